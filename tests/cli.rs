@@ -1,0 +1,171 @@
+//! The CLI through the built binary: bad inputs give clear errors and exit code 2.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn workbench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Asserts a failure with exit code 2 whose message contains every `needle`.
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let o = workbench(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` missing from: {err}");
+    }
+}
+
+#[test]
+fn list_names_every_experiment() {
+    let o = workbench(&["list"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    for name in [
+        "static_circle",
+        "static_rect",
+        "static_circle_noisy_position",
+        "static_circle_inflated",
+        "moving_stochastic",
+        "moving_deterministic",
+    ] {
+        assert!(out.lines().any(|l| l.starts_with(name)), "{name} in {out}");
+    }
+}
+
+#[test]
+fn unknown_experiment_lists_the_valid_names() {
+    fails_with(
+        &["eval", "static_circl", "--policy", "straight"],
+        &[
+            "unknown experiment `static_circl`",
+            "static_circle",
+            "moving_stochastic",
+        ],
+    );
+}
+
+#[test]
+fn bad_overrides_name_the_field() {
+    let out = tempfile::tempdir().unwrap();
+    let o = out.path().to_str().unwrap();
+    let base = ["eval", "static_circle", "--policy", "straight", "--out", o];
+    let case = |set: &str, needles: &[&str]| {
+        let mut args = base.to_vec();
+        args.extend(["--set", set]);
+        fails_with(&args, needles);
+    };
+    case("reward.c_gg=0.01", &["reward.c_gg", "unknown field `c_gg`"]);
+    case("rewards.c_g=0.01", &["unknown field `rewards`"]);
+    case("reward.c_g=abc", &["reward.c_g", "invalid type"]);
+    case("reward.c_g", &["expected KEY=VALUE"]);
+    case(
+        "dynamics.initial_speed_mps=-5",
+        &["dynamics.initial_speed_mps", "must be >= 0"],
+    );
+    case(
+        "dynamics.speed_range_mps=[10.0, 5.0]",
+        &["dynamics.speed_range_mps", "empty range"],
+    );
+    case(
+        "obstacles.0.center_m=[100.0, 100.0]",
+        &["obstacles[0]", "outside the map"],
+    );
+    case("obstacles.9.radius_m=1", &["index 9 out of range"]);
+    case(
+        "safety.separation_m=-1",
+        &["safety.separation_m", "must be >= 0"],
+    );
+    case("goal.radius_m=0", &["goal.radius_m", "must be > 0"]);
+    case("reward.c_1=17", &["reward.c_1", "intruders"]);
+    case("episode.max_steps=0", &["episode.max_steps"]);
+    case("uncertainty.kind=\"fog\"", &["unknown variant `fog`"]);
+    // Nothing was written for the failed commands.
+    assert!(!out.path().join("eval_summary.json").exists());
+}
+
+#[test]
+fn malformed_and_unknown_keys_in_files_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/static_circle.toml"),
+    )
+    .unwrap();
+    let bad_syntax = dir.path().join("broken.toml");
+    std::fs::write(&bad_syntax, text.replace("[goal]", "[goal")).unwrap();
+    fails_with(
+        &["eval", bad_syntax.to_str().unwrap(), "--policy", "straight"],
+        &["broken.toml", "line"],
+    );
+    let unknown = dir.path().join("extra.toml");
+    std::fs::write(
+        &unknown,
+        text.replace("radius_m = 400.0", "radius_m = 400.0\nradius_ft = 1312.0"),
+    )
+    .unwrap();
+    fails_with(
+        &["eval", unknown.to_str().unwrap(), "--policy", "straight"],
+        &["extra.toml", "radius_ft"],
+    );
+    let missing = dir.path().join("nothere.toml");
+    let o = workbench(&["eval", missing.to_str().unwrap(), "--policy", "straight"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("nothere.toml"));
+}
+
+#[test]
+fn unknown_policy_and_unwritable_output_are_errors() {
+    fails_with(
+        &["eval", "static_circle", "--policy", "ppo-magic"],
+        &["unknown policy `ppo-magic`", "straight", "orca"],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let out = file.join("sub");
+    let o = workbench(&[
+        "eval",
+        "static_circle",
+        "--policy",
+        "straight",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("a-file/sub"), "{}", stderr(&o));
+}
+
+#[test]
+fn eval_writes_a_summary_matching_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let o = workbench(&[
+        "eval",
+        "static_circle",
+        "--policy",
+        "straight",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "reward.c_g=0.002",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["episodes"], 160);
+    let successes = summary["successes"].as_u64().unwrap();
+    assert!(table.contains(&format!("{successes} / 160")), "{table}");
+    assert_eq!(summary["per_episode"].as_array().unwrap().len(), 160);
+}
