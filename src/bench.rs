@@ -55,3 +55,100 @@ pub fn env(exp: &Arc<Experiment>, steps: u64) -> EnvBench {
         env_ns_per_step,
     }
 }
+
+/// Result of `workbench bench train`.
+#[derive(Debug, Clone)]
+pub struct TrainBench {
+    pub experiment: String,
+    pub num_envs: usize,
+    pub batch: usize,
+    pub minibatch: usize,
+    pub epochs: usize,
+    pub iterations: usize,
+    pub steps: u64,
+    pub wall_s: f64,
+    pub env_s: f64,
+    pub inference_s: f64,
+    pub update_s: f64,
+    pub decisions: u64,
+    pub samples_epochs: u64,
+    /// One plain-Rust actor forward pass (normalise + MLP), batch 1.
+    pub plain_decision_ns: f64,
+}
+
+impl TrainBench {
+    pub fn report(&self) -> String {
+        let other = (self.wall_s - self.env_s - self.inference_s - self.update_s).max(0.0);
+        let pct = |x: f64| 100.0 * x / self.wall_s;
+        format!(
+            "experiment              {}\n\
+             schedule                {} envs, batch {}, minibatch {}, {} epochs; {} iterations measured\n\
+             env steps/s (end to end) {:.0}\n\
+             update                  {:.2} µs per sample per epoch\n\
+             rollout inference       {:.2} µs per decision (actor + critic + sampling)\n\
+             plain forward pass      {:.2} µs per decision (normalise + actor, batch 1)\n\
+             time share              env {:.1} %  inference {:.1} %  update {:.1} %  other {:.1} %",
+            self.experiment,
+            self.num_envs,
+            self.batch,
+            self.minibatch,
+            self.epochs,
+            self.iterations,
+            self.steps as f64 / self.wall_s,
+            1e6 * self.update_s / self.samples_epochs.max(1) as f64,
+            1e6 * self.inference_s / self.decisions.max(1) as f64,
+            self.plain_decision_ns / 1e3,
+            pct(self.env_s),
+            pct(self.inference_s),
+            pct(self.update_s),
+            pct(other),
+        )
+    }
+}
+
+/// Trains `iterations` PPO iterations (after one warm-up) with the experiment's schedule.
+pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBench> {
+    use crate::ppo::trainer::{Timings, Trainer};
+    let mut t = Trainer::new(exp.clone(), 0);
+    t.iterate()?;
+    t.timings = Timings::default();
+    let step0 = t.global_step();
+    let t0 = Instant::now();
+    for _ in 0..iterations {
+        t.iterate()?;
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    let tm = t.timings;
+
+    // Latency of one onboard decision.
+    let mut policy = t.policy();
+    let mut env = UasEnv::new(exp.clone(), 1);
+    let mut obs = vec![0.0f32; env.observation_dim()];
+    env.reset(Some(1), &mut obs);
+    let mut action = vec![0.0f32; env.action_dim()];
+    let n = 200_000;
+    let p0 = Instant::now();
+    for k in 0..n {
+        obs[0] += (k as f32) * 1e-9; // keep the optimiser from hoisting the call
+        policy.mean_action(&obs, &mut action);
+        std::hint::black_box(&action);
+    }
+    let plain_decision_ns = p0.elapsed().as_secs_f64() * 1e9 / n as f64;
+    let cfg = t.config();
+    Ok(TrainBench {
+        experiment: exp.name.clone(),
+        num_envs: cfg.num_envs,
+        batch: cfg.batch_size(),
+        minibatch: cfg.minibatch_size(),
+        epochs: cfg.update_epochs,
+        iterations,
+        steps: t.global_step() - step0,
+        wall_s,
+        env_s: tm.env.as_secs_f64(),
+        inference_s: tm.inference.as_secs_f64(),
+        update_s: tm.update.as_secs_f64(),
+        decisions: tm.decisions,
+        samples_epochs: tm.samples_epochs,
+        plain_decision_ns,
+    })
+}

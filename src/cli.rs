@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::error::{Error, Result};
 use crate::experiment::{self, Experiment};
-use crate::{bench, evaluation, output, policy};
+use crate::{bench, evaluation, output, policy, run};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -31,6 +31,8 @@ pub struct Cli {
 pub enum Command {
     /// List the experiments with one-line summaries.
     List,
+    /// Train PPO on an experiment, then evaluate the policy with its protocol.
+    Run(RunArgs),
     /// Evaluate a policy with the experiment's test protocol.
     Eval(EvalArgs),
     /// Benchmarks.
@@ -49,10 +51,28 @@ pub struct ExperimentArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+    /// Total environment steps (overrides `ppo.total_timesteps`).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of the networks, the action sampling and the training environments.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or empty.
+    #[arg(long, conflicts_with = "resume")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its checkpoint.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
 pub struct EvalArgs {
     #[command(flatten)]
     pub exp: ExperimentArgs,
-    /// `straight` or `orca`.
+    /// `straight`, `orca`, or a trained policy: a run directory or a checkpoint file.
     #[arg(long)]
     pub policy: String,
     /// Output folder (default: `recordings/<experiment>/eval-<policy>`, suffixed if taken).
@@ -70,6 +90,14 @@ pub enum BenchCommand {
         /// Only this experiment.
         #[arg(long)]
         experiment: Option<String>,
+    },
+    /// PPO training throughput and where its time goes, with the experiment's schedule.
+    Train {
+        #[arg(long, default_value = "moving_stochastic")]
+        experiment: String,
+        /// Measured iterations (after one warm-up iteration).
+        #[arg(long, default_value_t = 3)]
+        iterations: usize,
     },
 }
 
@@ -89,7 +117,17 @@ pub fn run(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
+        Command::Run(args) => train(&cli, args),
         Command::Eval(args) => eval(&cli, args),
+        Command::Bench(BenchCommand::Train {
+            experiment,
+            iterations,
+        }) => {
+            let exp = experiment::load(experiment, &cli.experiments_dir, &[]).map(Arc::new)?;
+            let b = bench::train(&exp, (*iterations).max(1))?;
+            println!("{}", b.report());
+            Ok(0)
+        }
         Command::Bench(BenchCommand::Env { steps, experiment }) => {
             if *steps == 0 {
                 return Err(Error::Usage("--steps must be >= 1".into()));
@@ -126,13 +164,22 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 fn eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
     let exp = load(&cli.experiments_dir, &args.exp)?;
-    let mut policy = policy::baseline(&args.policy, &exp)?;
+    let mut policy: Box<dyn policy::Policy> = if policy::BASELINES.contains(&args.policy.as_str()) {
+        policy::baseline(&args.policy, &exp)?
+    } else {
+        Box::new(crate::ppo::PpoPolicy::load(Path::new(&args.policy), &exp)?)
+    };
+    let policy_label = if policy::BASELINES.contains(&args.policy.as_str()) {
+        args.policy.clone()
+    } else {
+        "ppo".to_string()
+    };
     let out = match &args.out {
         Some(d) => d.clone(),
         None => output::fresh_dir(
             &Path::new("recordings")
                 .join(&exp.name)
-                .join(format!("eval-{}", args.policy)),
+                .join(format!("eval-{policy_label}")),
         ),
     };
     output::prepare_dir(&out)?;
@@ -144,4 +191,89 @@ fn eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
         println!("summary written to {}", path.display());
     }
     Ok(0)
+}
+
+fn train(cli: &Cli, args: &RunArgs) -> Result<i32> {
+    if args.steps == Some(0) {
+        return Err(Error::Usage("--steps must be >= 1".into()));
+    }
+    let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
+    let (exp, trainer, dir) = match &args.resume {
+        Some(dir) => {
+            if !args.exp.set.is_empty() {
+                return Err(Error::Usage(
+                    "--set cannot change a resumed run: it continues with its stored config.toml"
+                        .into(),
+                ));
+            }
+            let stored = run::stored_experiment(dir)?;
+            let asked = experiment::locate(&args.exp.experiment, &cli.experiments_dir)
+                .ok()
+                .and_then(|src| experiment::from_source(&src, &[]).ok())
+                .map(|e| e.name)
+                .unwrap_or_else(|| args.exp.experiment.clone());
+            if asked != stored.name {
+                return Err(Error::Usage(format!(
+                    "{} holds a run of `{}`, not `{asked}`",
+                    dir.display(),
+                    stored.name
+                )));
+            }
+            let src = experiment::Source {
+                origin: dir.join(run::CONFIG_FILE).display().to_string(),
+                text: stored.to_toml(),
+            };
+            let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
+            let ckpt = dir.join(crate::ppo::policy::CHECKPOINT_FILE);
+            let trainer = crate::ppo::Trainer::resume(exp.clone(), &ckpt)?;
+            run::write_config(dir, &exp)?;
+            (exp, trainer, dir.clone())
+        }
+        None => {
+            let mut set = args.exp.set.clone();
+            set.extend(steps_override);
+            let exp = Arc::new(experiment::load(
+                &args.exp.experiment,
+                &cli.experiments_dir,
+                &set,
+            )?);
+            let dir = run::new_run_dir(
+                &exp,
+                &run::RunOptions {
+                    seed: args.seed,
+                    out: args.out.clone(),
+                },
+            )?;
+            run::write_config(&dir, &exp)?;
+            let trainer = crate::ppo::Trainer::new(exp.clone(), args.seed);
+            (exp, trainer, dir)
+        }
+    };
+    if !cli.quiet {
+        println!(
+            "training {} for {} steps ({} envs × {} steps per rollout) into {}",
+            exp.name,
+            exp.ppo.total_timesteps,
+            exp.ppo.num_envs,
+            exp.ppo.num_steps,
+            dir.display()
+        );
+    }
+    let outcome = run::execute(exp, trainer, &dir, cli.quiet)?;
+    match outcome.status {
+        run::Status::Interrupted => {
+            eprintln!(
+                "interrupted: checkpoint and summary written to {}",
+                outcome.dir.display()
+            );
+            Ok(130)
+        }
+        _ => {
+            if let Some(eval) = &outcome.eval {
+                println!("{}", eval.table());
+            }
+            println!("run written to {}", outcome.dir.display());
+            Ok(0)
+        }
+    }
 }

@@ -65,6 +65,9 @@ pub struct Experiment {
     pub reward: Reward,
     pub episode: Episode,
     pub evaluation: Evaluation,
+    /// PPO schedule; absent fields take Baselines' defaults (`PpoConfig::default`).
+    #[serde(default)]
+    pub ppo: crate::ppo::PpoConfig,
 }
 
 /// Point-mass kinematics (paper §3.2, paper-facts "Shared dynamics").
@@ -653,6 +656,9 @@ impl Experiment {
             ));
         }
 
+        if let Err((field, message)) = self.ppo.validate() {
+            return Err(c.fail(field, message));
+        }
         if self.episode.max_steps == 0 {
             return Err(c.fail("episode.max_steps", "must be >= 1"));
         }

@@ -12,7 +12,9 @@ pub mod experiment;
 pub mod observation;
 pub mod output;
 pub mod policy;
+pub mod ppo;
 pub mod reward;
+pub mod run;
 pub mod time_limit;
 pub mod vec_env;
 

@@ -169,3 +169,169 @@ fn eval_writes_a_summary_matching_the_table() {
     assert!(table.contains(&format!("{successes} / 160")), "{table}");
     assert_eq!(summary["per_episode"].as_array().unwrap().len(), 160);
 }
+
+const SHORT: [&str; 8] = [
+    "--set",
+    "ppo.num_envs=4",
+    "--set",
+    "ppo.num_steps=128",
+    "--set",
+    "ppo.num_minibatches=2",
+    "--set",
+    "ppo.update_epochs=2",
+];
+
+fn run_args<'a>(exp: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["-q", "run", exp, "--out", out];
+    v.extend(SHORT);
+    v.extend_from_slice(extra);
+    v
+}
+
+#[test]
+fn run_writes_a_complete_run_directory_and_eval_reads_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = workbench(&run_args(
+        "static_circle",
+        out.to_str().unwrap(),
+        &["--steps", "2048", "--seed", "3"],
+    ));
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "config.toml",
+        "train_log.csv",
+        "checkpoint.ckpt",
+        "eval_summary.json",
+        "run_summary.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let log = std::fs::read_to_string(out.join("train_log.csv")).unwrap();
+    let rows = workbench::ppo::log::from_csv(&log).unwrap();
+    assert_eq!(rows.len(), 4, "2048 steps / 512 per iteration");
+    assert_eq!(rows.last().unwrap().step, 2048);
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("total_timesteps = 2048") && config.contains("num_envs = 4"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["steps"], 2048);
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(eval["episodes"], 160);
+
+    // The same policy evaluated from the run directory gives the same successes.
+    let eval_out = dir.path().join("eval");
+    let o = workbench(&[
+        "-q",
+        "eval",
+        "static_circle",
+        "--policy",
+        out.to_str().unwrap(),
+        "--out",
+        eval_out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(eval_out.join("eval_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(again["successes"], eval["successes"]);
+    assert_eq!(again["per_episode"], eval["per_episode"]);
+
+    // A run directory is never overwritten.
+    fails_with(
+        &run_args("static_circle", out.to_str().unwrap(), &["--steps", "512"]),
+        &["already exists", "--resume"],
+    );
+    // A checkpoint of another experiment is refused.
+    fails_with(
+        &["eval", "static_rect", "--policy", out.to_str().unwrap()],
+        &["trained on experiment `static_circle`"],
+    );
+    // A corrupt checkpoint is refused.
+    std::fs::write(out.join("checkpoint.ckpt"), b"garbage").unwrap();
+    fails_with(
+        &["eval", "static_circle", "--policy", out.to_str().unwrap()],
+        &["checkpoint", "bad magic"],
+    );
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let args = run_args(
+        "moving_stochastic",
+        out.to_str().unwrap(),
+        &["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"],
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(&args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the first logged iteration, then press Ctrl-C.
+    let log = out.join("train_log.csv");
+    let t0 = std::time::Instant::now();
+    while !log.exists() {
+        assert!(t0.elapsed().as_secs() < 60, "no iteration logged");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["status"], "interrupted");
+    let steps = summary["steps"].as_u64().unwrap();
+    assert!(
+        steps > 0 && steps % 512 == 0 && steps < 1_000_000,
+        "{steps}"
+    );
+    assert!(out.join("checkpoint.ckpt").is_file());
+
+    // Resume with a smaller total: it continues from `steps` and stops one iteration later.
+    let total = (steps + 512).to_string();
+    let o = workbench(&[
+        "-q",
+        "run",
+        "moving_stochastic",
+        "--resume",
+        out.to_str().unwrap(),
+        "--steps",
+        &total,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = workbench::ppo::log::from_csv(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    assert_eq!(rows.last().unwrap().step, steps + 512);
+    assert_eq!(rows.len() as u64, steps / 512 + 1, "log rows continue");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["status"], "completed");
+    // Resuming under another experiment's name or with --set is refused.
+    fails_with(
+        &["run", "static_circle", "--resume", out.to_str().unwrap()],
+        &["holds a run of `moving_stochastic`"],
+    );
+    fails_with(
+        &[
+            "run",
+            "moving_stochastic",
+            "--resume",
+            out.to_str().unwrap(),
+            "--set",
+            "reward.c_g=1",
+        ],
+        &["--set cannot change a resumed run"],
+    );
+}

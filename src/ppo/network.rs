@@ -1,0 +1,233 @@
+//! Separate actor and critic, each two tanh layers of 64 units (paper §3.5), as a burn
+//! module for training, and the same weights as a plain-Rust forward pass for rollouts,
+//! evaluation and onboard use (no autodiff, no tensor allocation).
+
+use burn::module::{Initializer, Module, Param};
+use burn::nn::Linear;
+use burn::prelude::*;
+
+/// A 3-layer MLP: in → hidden (tanh) → hidden (tanh) → out.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub l1: Linear,
+    pub l2: Linear,
+    pub l3: Linear,
+}
+
+fn orthogonal_linear(d_in: usize, d_out: usize, gain: f64, device: &Device) -> Linear {
+    Linear {
+        weight: Initializer::Orthogonal { gain }.init_with(
+            [d_in, d_out],
+            Some(d_in),
+            Some(d_out),
+            device,
+        ),
+        bias: Some(Initializer::Zeros.init([d_out], device)),
+    }
+}
+
+impl Mlp {
+    /// Orthogonal init: gain √2 on the hidden layers, `head_gain` on the output layer
+    /// (0.01 policy head, 1 value head), zero biases — Baselines' and CleanRL's scheme.
+    pub fn new(d_in: usize, hidden: usize, d_out: usize, head_gain: f64, device: &Device) -> Self {
+        let g = std::f64::consts::SQRT_2;
+        Mlp {
+            l1: orthogonal_linear(d_in, hidden, g, device),
+            l2: orthogonal_linear(hidden, hidden, g, device),
+            l3: orthogonal_linear(hidden, d_out, head_gain, device),
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let h = tanh(self.l1.forward(x));
+        let h = tanh(self.l2.forward(h));
+        self.l3.forward(h)
+    }
+}
+
+/// tanh(x) = 2·σ(2x) − 1. The same function as `Tensor::tanh`, but the flex backend computes
+/// σ with a fast `exp` while its `tanh` calls libm's `tanhf` per element, which made tanh
+/// two thirds of the training time (measured with perf, `workbench bench train`).
+pub fn tanh(x: Tensor<2>) -> Tensor<2> {
+    burn::tensor::activation::sigmoid(x.mul_scalar(2.0))
+        .mul_scalar(2.0)
+        .sub_scalar(1.0)
+}
+
+/// tanh for the plain forward pass: Eigen's rational approximation (degree 13/6 on
+/// [−7.9, 7.9], clamped outside), accurate to a few ulp and vectorisable, unlike libm's
+/// `tanhf`.
+#[inline(always)]
+pub fn fast_tanh(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_6e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let mut p = x2 * A13 + A11;
+    p = x2 * p + A9;
+    p = x2 * p + A7;
+    p = x2 * p + A5;
+    p = x2 * p + A3;
+    p = x2 * p + A1;
+    p *= x;
+    let mut q = x2 * B6 + B4;
+    q = x2 * q + B2;
+    q = x2 * q + B0;
+    p / q
+}
+
+/// The PPO networks: actor (Gaussian mean), state-independent log-std, critic.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    pub log_std: Param<Tensor<1>>,
+}
+
+impl ActorCritic {
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+        log_std_init: f64,
+        device: &Device,
+    ) -> Self {
+        ActorCritic {
+            actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, device),
+            critic: Mlp::new(obs_dim, hidden, 1, 1.0, device),
+            log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
+        }
+    }
+}
+
+/// One dense layer, weights row-major `[in][out]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dense {
+    pub d_in: usize,
+    pub d_out: usize,
+    pub w: Vec<f32>,
+    pub b: Vec<f32>,
+}
+
+impl Dense {
+    fn from_linear(l: &Linear) -> Self {
+        let w = l.weight.val();
+        let [d_in, d_out] = w.dims();
+        let w = w.into_data().try_into_vec::<f32>().expect("f32 weights");
+        let b = match &l.bias {
+            Some(b) => b.val().into_data().try_into_vec::<f32>().expect("f32 bias"),
+            None => vec![0.0; d_out],
+        };
+        Dense { d_in, d_out, w, b }
+    }
+
+    /// `out = x·W + b`, optionally followed by tanh. The inner loop runs over the output
+    /// units so that it vectorises.
+    #[inline]
+    fn forward(&self, x: &[f32], out: &mut [f32], tanh: bool) {
+        out.copy_from_slice(&self.b);
+        for (i, &xi) in x.iter().enumerate() {
+            let row = &self.w[i * self.d_out..(i + 1) * self.d_out];
+            for (o, &w) in out.iter_mut().zip(row) {
+                *o += xi * w;
+            }
+        }
+        if tanh {
+            out.iter_mut().for_each(|o| *o = fast_tanh(*o));
+        }
+    }
+}
+
+/// Plain-Rust copy of an [`Mlp`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlainMlp {
+    pub layers: [Dense; 3],
+}
+
+impl PlainMlp {
+    pub fn from_module(m: &Mlp) -> Self {
+        PlainMlp {
+            layers: [
+                Dense::from_linear(&m.l1),
+                Dense::from_linear(&m.l2),
+                Dense::from_linear(&m.l3),
+            ],
+        }
+    }
+
+    pub fn d_in(&self) -> usize {
+        self.layers[0].d_in
+    }
+    pub fn d_out(&self) -> usize {
+        self.layers[2].d_out
+    }
+    pub fn hidden(&self) -> usize {
+        self.layers[0].d_out
+    }
+
+    /// Forward pass of one input; `scratch` holds two hidden vectors.
+    pub fn forward(&self, x: &[f32], scratch: &mut [f32], out: &mut [f32]) {
+        let h = self.hidden();
+        let (h1, h2) = scratch[..2 * h].split_at_mut(h);
+        self.layers[0].forward(x, h1, true);
+        self.layers[1].forward(h1, h2, true);
+        self.layers[2].forward(h2, out, false);
+    }
+}
+
+/// Plain-Rust copy of an [`ActorCritic`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlainActorCritic {
+    pub actor: PlainMlp,
+    pub critic: PlainMlp,
+    pub log_std: Vec<f32>,
+    scratch: Vec<f32>,
+}
+
+impl PlainActorCritic {
+    pub fn from_module(m: &ActorCritic) -> Self {
+        let actor = PlainMlp::from_module(&m.actor);
+        let critic = PlainMlp::from_module(&m.critic);
+        let scratch = vec![0.0; 2 * actor.hidden().max(critic.hidden())];
+        PlainActorCritic {
+            log_std: m
+                .log_std
+                .val()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("f32 log-std"),
+            actor,
+            critic,
+            scratch,
+        }
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.actor.d_in()
+    }
+    pub fn act_dim(&self) -> usize {
+        self.actor.d_out()
+    }
+
+    /// Gaussian mean of one (normalised) observation.
+    pub fn mean(&mut self, obs: &[f32], out: &mut [f32]) {
+        self.actor.forward(obs, &mut self.scratch, out);
+    }
+
+    /// Value of one (normalised) observation.
+    pub fn value(&mut self, obs: &[f32]) -> f32 {
+        let mut v = [0.0f32];
+        self.critic.forward(obs, &mut self.scratch, &mut v);
+        v[0]
+    }
+}

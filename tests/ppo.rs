@@ -1,0 +1,298 @@
+//! PPO pieces against closed forms and hand-computed values; checkpoints; resume; determinism.
+
+mod common;
+
+use burn::module::Module;
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use workbench::env::{Env, UasEnv};
+use workbench::policy::Policy;
+use workbench::ppo::gae::{GaeInput, gae};
+use workbench::ppo::gaussian::{self, LN_SQRT_2PI};
+use workbench::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
+use workbench::ppo::update::{Minibatch, clip_global_norm, losses};
+use workbench::ppo::{PpoConfig, PpoPolicy, Trainer};
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol
+}
+
+#[test]
+fn gae_bootstraps_truncation_but_not_termination() {
+    // One env, 4 steps: terminated after step 1, truncated after step 2 (final value 10),
+    // rollout cut after step 3 (last value 7). γ = 0.9, λ = 0.8.
+    let (adv, ret) = gae(&GaeInput {
+        num_envs: 1,
+        rewards: &[1.0, 2.0, 3.0, 4.0],
+        values: &[0.5, 0.4, 0.3, 0.2],
+        terminated: &[false, true, false, false],
+        truncated: &[false, false, true, false],
+        final_values: &[0.0, 99.0, 10.0, 0.0],
+        last_values: &[7.0],
+        gamma: 0.9,
+        lambda: 0.8,
+    });
+    // δ3 = 4 + 0.9·7 − 0.2 = 10.1;  δ2 = 3 + 0.9·10 − 0.3 = 11.7 (chain cut);
+    // δ1 = 2 − 0.4 = 1.6 (no bootstrap);  A0 = (1 + 0.9·0.4 − 0.5) + 0.72·1.6 = 2.012.
+    let want = [2.012, 1.6, 11.7, 10.1];
+    for (a, w) in adv.iter().zip(want) {
+        assert!(close(*a as f64, w, 1e-5), "{adv:?}");
+    }
+    let want_ret = [2.512, 2.0, 12.0, 10.3];
+    for (r, w) in ret.iter().zip(want_ret) {
+        assert!(close(*r as f64, w, 1e-5), "{ret:?}");
+    }
+    // Two envs interleaved [step][env]: env 1 never ends, so A = δ + γλ·A_next throughout.
+    let (adv, _) = gae(&GaeInput {
+        num_envs: 2,
+        rewards: &[1.0, 0.0, 1.0, 0.0],
+        values: &[0.0, 1.0, 0.0, 1.0],
+        terminated: &[true, false, true, false],
+        truncated: &[false; 4],
+        final_values: &[0.0; 4],
+        last_values: &[0.0, 2.0],
+        gamma: 0.5,
+        lambda: 1.0,
+    });
+    // env 0: A = [1, 1]; env 1: δ1 = 0 + 0.5·2 − 1 = 0, δ0 = 0 + 0.5·1 − 1 = −0.5, A0 = −0.5.
+    assert_eq!(adv, vec![1.0, -0.5, 1.0, 0.0]);
+}
+
+#[test]
+fn gaussian_log_prob_and_entropy_match_closed_forms() {
+    let ls = [0.5f32.ln(), 0.2f32];
+    let mean = [-0.2f32, 1.0];
+    let a = [0.3f32, 0.0];
+    // N(0.3; −0.2, 0.5²) and N(0; 1, e^0.4).
+    let s2 = (0.2f64).exp();
+    let want = (-0.5 - 0.5f64.ln() - LN_SQRT_2PI) + (-0.5 * (1.0 / s2).powi(2) - 0.2 - LN_SQRT_2PI);
+    assert!(close(gaussian::log_prob(&a, &mean, &ls), want, 1e-6));
+    let h = |s: f64| 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E * s * s).ln();
+    assert!(close(gaussian::entropy(&ls), h(0.5) + h(s2), 1e-6));
+}
+
+#[test]
+fn fast_tanh_matches_tanh() {
+    for k in -2000..=2000 {
+        let x = k as f32 / 100.0;
+        assert!(
+            (fast_tanh(x) - x.tanh()).abs() < 5e-7,
+            "{x}: {} vs {}",
+            fast_tanh(x),
+            x.tanh()
+        );
+    }
+}
+
+fn tiny_model(obs: usize, act: usize, device: &Device) -> ActorCritic {
+    device.seed(3);
+    ActorCritic::new(obs, act, 16, -0.5, device)
+}
+
+#[test]
+fn burn_and_plain_forward_agree() {
+    let device = Device::flex();
+    let m = tiny_model(5, 2, &device);
+    let mut plain = PlainActorCritic::from_module(&m);
+    let x: Vec<f32> = (0..15).map(|k| (k as f32 * 0.37).sin()).collect();
+    let mean = m.actor.forward(Tensor::<2>::from_data(
+        TensorData::new(x.clone(), [3, 5]),
+        &device,
+    ));
+    let mean: Vec<f32> = mean.into_data().try_into_vec().unwrap();
+    let value = m.critic.forward(Tensor::<2>::from_data(
+        TensorData::new(x.clone(), [3, 5]),
+        &device,
+    ));
+    let value: Vec<f32> = value.into_data().try_into_vec().unwrap();
+    for r in 0..3 {
+        let mut out = [0.0f32; 2];
+        plain.mean(&x[r * 5..(r + 1) * 5], &mut out);
+        assert!((out[0] - mean[2 * r]).abs() < 1e-6 && (out[1] - mean[2 * r + 1]).abs() < 1e-6);
+        assert!((plain.value(&x[r * 5..(r + 1) * 5]) - value[r]).abs() < 1e-5);
+    }
+    assert_eq!(plain.log_std, vec![-0.5, -0.5]);
+}
+
+#[test]
+fn clipped_objective_on_crafted_ratios() {
+    let device = Device::flex().autodiff();
+    let m = tiny_model(3, 1, &device);
+    let mut plain = PlainActorCritic::from_module(&m);
+    let ratios = [0.5f64, 1.0, 1.5, 1.5, 0.5];
+    let advs = [1.0f32, 1.0, 1.0, -1.0, -1.0];
+    let obs: Vec<f32> = (0..15).map(|k| (k as f32 * 0.7).cos()).collect();
+    let actions: Vec<f32> = (0..5).map(|k| 0.1 * k as f32 - 0.2).collect();
+    let mut old = Vec::new();
+    for i in 0..5 {
+        let mut mean = [0.0f32];
+        plain.mean(&obs[i * 3..(i + 1) * 3], &mut mean);
+        let lp = gaussian::log_prob(&actions[i..i + 1], &mean, &plain.log_std);
+        old.push((lp - ratios[i].ln()) as f32);
+    }
+    let t1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [5]), &device);
+    let mb = Minibatch {
+        obs: Tensor::<2>::from_data(TensorData::new(obs, [5, 3]), &device),
+        actions: Tensor::<2>::from_data(TensorData::new(actions, [5, 1]), &device),
+        old_log_probs: t1(old),
+        advantages: t1(advs.to_vec()),
+        returns: t1(vec![0.0; 5]),
+        old_values: t1(vec![0.0; 5]),
+    };
+    let cfg = PpoConfig {
+        norm_adv: false,
+        ent_coef: 0.0,
+        ..PpoConfig::default()
+    };
+    let l = losses(&m, &mb, &cfg);
+    // max(−A·r, −A·clip(r, 0.8, 1.2)): −0.5, −1, −1.2, 1.5, 0.8 → mean −0.08.
+    let pg = l.policy.into_scalar::<f32>() as f64;
+    assert!(close(pg, -0.08, 1e-4), "{pg}");
+    let cf = l.clip_fraction.into_scalar::<f32>() as f64;
+    assert!(close(cf, 0.8, 1e-6), "{cf}");
+    // k3 KL: mean((r − 1) − ln r).
+    let kl: f64 = ratios.iter().map(|r| (r - 1.0) - r.ln()).sum::<f64>() / 5.0;
+    assert!(close(l.approx_kl.into_scalar::<f32>() as f64, kl, 1e-4));
+    // Entropy of N(σ = e^−0.5).
+    assert!(close(
+        l.entropy.into_scalar::<f32>() as f64,
+        -0.5 + 0.5 + LN_SQRT_2PI,
+        1e-5
+    ));
+}
+
+#[test]
+fn global_norm_clipping_scales_all_gradients_together() {
+    let device = Device::flex().autodiff();
+    let m = tiny_model(4, 2, &device);
+    // loss = Σ every parameter ⇒ every gradient entry is 1; the global norm is √(#params).
+    let s = |t: Tensor<2>| t.sum();
+    let lin = |l: &burn::nn::Linear| s(l.weight.val()) + l.bias.as_ref().unwrap().val().sum();
+    let loss = lin(&m.actor.l1)
+        + lin(&m.actor.l2)
+        + lin(&m.actor.l3)
+        + lin(&m.critic.l1)
+        + lin(&m.critic.l2)
+        + lin(&m.critic.l3)
+        + m.log_std.val().sum();
+    let mut grads = GradientsParams::from_grads(loss.backward(), &m);
+    let n = m.num_params() as f64;
+    let norm = clip_global_norm(&m, &mut grads, 0.5);
+    assert!(close(norm, n.sqrt(), 1e-3), "{norm} vs {}", n.sqrt());
+    // Every entry is now 0.5/√n: the clipped global norm is 0.5.
+    let g = grads.get::<2>(m.actor.l2.weight.id).unwrap();
+    let v: Vec<f32> = g.into_data().try_into_vec().unwrap();
+    assert!(v.iter().all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6)));
+    let g = grads.get::<1>(m.log_std.id).unwrap();
+    let v: Vec<f32> = g.into_data().try_into_vec().unwrap();
+    assert!(v.iter().all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6)));
+    // Below the limit nothing changes.
+    let mut grads = GradientsParams::from_grads((m.log_std.val().sum() * 0.1).backward(), &m);
+    let norm = clip_global_norm(&m, &mut grads, 0.5);
+    assert!(close(norm, 0.1 * 2f64.sqrt(), 1e-6));
+    let v: Vec<f32> = grads
+        .get::<1>(m.log_std.id)
+        .unwrap()
+        .into_data()
+        .try_into_vec()
+        .unwrap();
+    assert!(v.iter().all(|x| close(*x as f64, 0.1, 1e-7)));
+}
+
+fn short_schedule() -> [&'static str; 4] {
+    [
+        "ppo.num_envs=4",
+        "ppo.num_steps=64",
+        "ppo.num_minibatches=2",
+        "ppo.update_epochs=2",
+    ]
+}
+
+#[test]
+fn same_seed_gives_the_same_training_log() {
+    let exp = common::exp("moving_stochastic", &short_schedule());
+    let run = || {
+        let mut t = Trainer::new(exp.clone(), 7);
+        for _ in 0..3 {
+            t.iterate().unwrap();
+        }
+        // Wall-clock columns differ between runs; everything else must not.
+        t.log()
+            .iter()
+            .map(|r| {
+                let mut v = r.values();
+                v[1] = 0.0;
+                v[12] = 0.0;
+                v.map(f64::to_bits)
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
+    let exp = common::exp("static_circle", &short_schedule());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("checkpoint.ckpt");
+    let mut t = Trainer::new(exp.clone(), 5);
+    t.iterate().unwrap();
+    t.iterate().unwrap();
+    t.save(&path).unwrap();
+    let batch = (4 * 64) as u64;
+    assert_eq!(t.global_step(), 2 * batch);
+
+    let mut live = t.policy();
+    let mut loaded = PpoPolicy::load(&path, &exp).unwrap();
+    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut obs = vec![0.0; env.observation_dim()];
+    env.reset(Some(3), &mut obs);
+    for _ in 0..50 {
+        let (mut a, mut b) = ([0.0f32], [0.0f32]);
+        live.act(&env, &obs, &mut a);
+        loaded.act(&env, &obs, &mut b);
+        assert_eq!(a[0].to_bits(), b[0].to_bits());
+        if env.step(&a, &mut obs).done() {
+            env.reset(None, &mut obs);
+        }
+    }
+
+    let mut r = Trainer::resume(exp.clone(), &path).unwrap();
+    assert_eq!(
+        (r.global_step(), r.iteration(), r.log().len()),
+        (2 * batch, 2, 2)
+    );
+    r.iterate().unwrap();
+    assert_eq!(r.global_step(), 3 * batch);
+    assert_eq!(r.log()[2].step, 3 * batch);
+}
+
+#[test]
+fn corrupt_and_mismatched_checkpoints_are_errors() {
+    let exp = common::exp("static_circle", &short_schedule());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.ckpt");
+    let mut t = Trainer::new(exp.clone(), 5);
+    t.iterate().unwrap();
+    t.save(&path).unwrap();
+    // Another experiment with other shapes.
+    let other = common::exp("moving_stochastic", &short_schedule());
+    let e = PpoPolicy::load(&path, &other).unwrap_err().to_string();
+    assert!(e.contains("trained on experiment `static_circle`"), "{e}");
+    // Same shapes but renamed experiment is still refused.
+    let renamed = common::exp("static_rect", &short_schedule());
+    assert!(PpoPolicy::load(&path, &renamed).is_err());
+    // Truncated and garbled files.
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    assert!(e.contains("truncated"), "{e}");
+    std::fs::write(&path, b"hello world, not a checkpoint").unwrap();
+    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    assert!(e.contains("bad magic"), "{e}");
+    let mut garbled = bytes.clone();
+    let mid = 8 + 8 + 20;
+    garbled[mid] ^= 0xFF;
+    std::fs::write(&path, &garbled).unwrap();
+    assert!(PpoPolicy::load(&path, &exp).is_err());
+}
