@@ -183,10 +183,17 @@ fn eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
         ),
     };
     output::prepare_dir(&out)?;
-    let (summary, _episodes) = evaluation::evaluate(&exp, policy.as_mut());
+    let (summary, episodes) = evaluation::evaluate(&exp, policy.as_mut());
     println!("{}", summary.table());
     let path = out.join("eval_summary.json");
     output::write_json(&path, &summary)?;
+    let mut recorder = crate::recording::Recorder::create(
+        &out.join(crate::recording::EVAL_RECORDING),
+        &exp,
+        false,
+    )?;
+    recorder.log_episodes(&exp, &episodes)?;
+    recorder.finish()?;
     if !cli.quiet {
         println!("summary written to {}", path.display());
     }

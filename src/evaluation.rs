@@ -80,6 +80,8 @@ pub struct Trajectory {
     pub intruder_count: usize,
     /// Conflict flag per state.
     pub conflict: Vec<bool>,
+    /// Distance to the nearest hazard per state (m; infinite without hazards).
+    pub separation: Vec<f32>,
 }
 
 impl Trajectory {
@@ -89,6 +91,7 @@ impl Trajectory {
         self.intruders
             .extend(env.intruders().iter().map(|i| [i.position.x, i.position.y]));
         self.conflict.push(env.info().conflict);
+        self.separation.push(env.info().separation_m);
     }
 }
 

@@ -13,6 +13,7 @@ pub mod observation;
 pub mod output;
 pub mod policy;
 pub mod ppo;
+pub mod recording;
 pub mod reward;
 pub mod run;
 pub mod time_limit;

@@ -6,6 +6,7 @@
 //! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
 //! | `train_log.csv` | after every iteration (atomically), columns = `ppo::log::METRICS` |
 //! | `checkpoint.ckpt` | every `ppo.checkpoint_every` iterations and at the end |
+//! | `run.rrd` | rerun recording: training metrics live, then every evaluation episode |
 //! | `eval_summary.json` | after training: the protocol's summary of the final policy |
 //! | `run_summary.json` | at the end, also after an interruption or a failure |
 
@@ -24,6 +25,7 @@ use crate::output::{self, atomic_write, write_json};
 use crate::ppo::Trainer;
 use crate::ppo::log::{LogRow, to_csv};
 use crate::ppo::policy::CHECKPOINT_FILE;
+use crate::recording::{RUN_RECORDING, Recorder};
 
 pub const CONFIG_FILE: &str = "config.toml";
 pub const LOG_FILE: &str = "train_log.csv";
@@ -140,6 +142,11 @@ pub fn execute(
 ) -> Result<RunOutcome> {
     install_interrupt_handler();
     let ckpt = dir.join(CHECKPOINT_FILE);
+    // One recording per run; a resumed run rewrites it with the rows logged so far.
+    let mut recorder = Recorder::create(&dir.join(RUN_RECORDING), &exp, true)?;
+    for row in trainer.log() {
+        recorder.log_training_row(row)?;
+    }
     let total = trainer.config().total_timesteps;
     let bar = if quiet {
         ProgressBar::hidden()
@@ -175,6 +182,7 @@ pub fn execute(
             Ok(r) => r,
             Err(e) => {
                 bar.abandon();
+                recorder.finish()?;
                 write_json(
                     &dir.join(SUMMARY_FILE),
                     &summary(&trainer, Status::Failed, Some(e.to_string()), None),
@@ -183,6 +191,7 @@ pub fn execute(
             }
         };
         atomic_write(&dir.join(LOG_FILE), to_csv(trainer.log()).as_bytes())?;
+        recorder.log_training_row(&row)?;
         bar.set_position(trainer.global_step());
         bar.set_message(format!(
             "return {:.2}  success {:.0} %",
@@ -195,6 +204,7 @@ pub fn execute(
         if INTERRUPTED.load(Ordering::SeqCst) {
             trainer.save(&ckpt)?;
             bar.abandon_with_message("interrupted: checkpoint written");
+            recorder.finish()?;
             write_json(
                 &dir.join(SUMMARY_FILE),
                 &summary(&trainer, Status::Interrupted, None, None),
@@ -209,8 +219,10 @@ pub fn execute(
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
     let mut policy = trainer.policy();
-    let (eval, _episodes) = evaluation::evaluate(&exp, &mut policy);
+    let (eval, episodes) = evaluation::evaluate(&exp, &mut policy);
     write_json(&dir.join(EVAL_FILE), &eval)?;
+    recorder.log_episodes(&exp, &episodes)?;
+    recorder.finish()?;
     write_json(
         &dir.join(SUMMARY_FILE),
         &summary(&trainer, Status::Completed, None, Some(&eval)),

@@ -1,0 +1,172 @@
+//! Recordings are decoded with rerun's own decoder: entity paths, timelines, row counts and
+//! static-ness must be what the run or evaluation logged.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use rerun::StoreKind;
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+use workbench::evaluation::evaluate;
+use workbench::policy::baseline;
+use workbench::ppo::log::LogRow;
+use workbench::recording::Recorder;
+
+#[derive(Debug, Default)]
+struct Entity {
+    static_rows: usize,
+    temporal_rows: usize,
+    timelines: std::collections::BTreeSet<String>,
+}
+
+fn decode(path: &Path) -> BTreeMap<String, Entity> {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut out: BTreeMap<String, Entity> = BTreeMap::new();
+    for msg in DecoderApp::decode_eager(file).expect("valid rrd") {
+        if let LogMsg::ArrowMsg(store, arrow) = msg.expect("message decodes")
+            && store.kind() == StoreKind::Recording
+        {
+            let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+            let e = out.entry(chunk.entity_path().to_string()).or_default();
+            if chunk.is_static() {
+                e.static_rows += chunk.num_rows();
+            } else {
+                e.temporal_rows += chunk.num_rows();
+                // `log_time` is the SDK's own wall-clock timeline, added to every row.
+                e.timelines.extend(
+                    chunk
+                        .timelines()
+                        .keys()
+                        .map(|t| t.to_string())
+                        .filter(|t| t != "log_time"),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn evaluation_recording_holds_every_episode() {
+    let exp = common::exp("moving_stochastic", &["evaluation.protocol.episodes=3"]);
+    let mut policy = baseline("straight", &exp).unwrap();
+    let (_, episodes) = evaluate(&exp, policy.as_mut());
+    let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("eval.rrd");
+    let mut rec = Recorder::create(&path, &exp, false).unwrap();
+    rec.log_episodes(&exp, &episodes).unwrap();
+    rec.finish().unwrap();
+
+    let e = decode(&path);
+    for p in ["/map", "/map/bounds", "/map/goal/region", "/map/goal/point"] {
+        assert!(
+            e[p].static_rows >= 1 && e[p].temporal_rows == 0,
+            "{p} is static: {:?}",
+            e[p]
+        );
+    }
+    assert!(
+        !e.contains_key("/map/obstacles/circles"),
+        "no obstacles in this case"
+    );
+    for p in [
+        "/map/ownship",
+        "/map/ownship/body",
+        "/map/ownship/heading",
+        "/map/intruders/1",
+        "/map/intruders/3",
+        "/eval/separation",
+    ] {
+        assert_eq!(e[p].temporal_rows, states, "{p}: one row per state");
+        assert_eq!(e[p].static_rows, 0);
+        let tl: Vec<&str> = e[p].timelines.iter().map(String::as_str).collect();
+        assert_eq!(tl, ["episode", "eval_step", "sim_time"], "{p}");
+    }
+    for p in [
+        "/map/paths/ownship",
+        "/map/paths/intruders",
+        "/map/intruders/2/body",
+        "/eval/min_separation",
+        "/eval/success",
+    ] {
+        assert_eq!(e[p].temporal_rows, 3, "{p}: one row per episode");
+    }
+    assert!(
+        !e.keys().any(|k| k.starts_with("/train")),
+        "no training data in an eval recording"
+    );
+    // Zone rings: one per episode, plus a colour change whenever a conflict starts or ends.
+    let conflict_edges: usize = episodes
+        .iter()
+        .map(|ep| {
+            ep.trajectory
+                .conflict
+                .windows(2)
+                .filter(|w| w[0] != w[1])
+                .count()
+        })
+        .sum();
+    let zones: usize = (1..=3)
+        .map(|j| e[&format!("/map/intruders/{j}/zone")].temporal_rows)
+        .sum();
+    assert!(zones >= 9 && zones <= 9 + 3 * conflict_edges + 9, "{zones}");
+}
+
+#[test]
+fn run_recording_has_training_series_and_static_obstacles() {
+    let exp = common::exp(
+        "static_circle_inflated",
+        &["evaluation.protocol.spacing_m=4000"],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.rrd");
+    let mut rec = Recorder::create(&path, &exp, true).unwrap();
+    for k in 1..=5u64 {
+        let row = LogRow {
+            step: k * 2048,
+            wall_time_s: k as f64,
+            episode_return_mean: if k == 1 { f64::NAN } else { -10.0 + k as f64 },
+            episode_length_mean: 100.0,
+            success_rate: 0.5,
+            policy_loss: 0.1,
+            value_loss: 0.2,
+            entropy: 1.4,
+            approx_kl: 0.01,
+            clip_fraction: 0.1,
+            explained_variance: 0.5,
+            learning_rate: 3e-4,
+            steps_per_second: 1e4,
+        };
+        rec.log_training_row(&row).unwrap();
+    }
+    let mut policy = baseline("orca", &exp).unwrap();
+    let (_, episodes) = evaluate(&exp, policy.as_mut());
+    assert_eq!(episodes.len(), 4, "one start per map side");
+    rec.log_episodes(&exp, &episodes).unwrap();
+    rec.finish().unwrap();
+
+    let e = decode(&path);
+    assert_eq!(e["/map/obstacles/circles"].static_rows, 1);
+    assert_eq!(
+        e["/map/obstacles/separation"].static_rows, 1,
+        "75 m rings of the inflated case"
+    );
+    // NaN (no finished episode yet) is not logged.
+    assert_eq!(e["/train/episode_return_mean"].temporal_rows, 4);
+    assert_eq!(e["/train/entropy"].temporal_rows, 5);
+    assert_eq!(
+        e["/train/entropy"].timelines.iter().collect::<Vec<_>>(),
+        ["step"]
+    );
+    assert!(
+        e["/train/entropy"].static_rows >= 1,
+        "series style is static"
+    );
+    assert!(!e.contains_key("/train/step") && !e.contains_key("/train/wall_time_s"));
+    let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
+    assert_eq!(e["/map/ownship/body"].temporal_rows, states);
+    assert!(!e.contains_key("/map/intruders/1"));
+}
