@@ -35,9 +35,25 @@ pub enum Command {
     Run(RunArgs),
     /// Evaluate a policy with the experiment's test protocol.
     Eval(EvalArgs),
+    /// Regenerate the paper's figures (PNG) and animated episodes (GIF).
+    Figures(FiguresArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct FiguresArgs {
+    /// Only the figures of this experiment.
+    #[arg(long)]
+    pub experiment: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "figures")]
+    pub out: PathBuf,
+    /// Run directories (or folders holding them) to draw from; default: the shipped
+    /// reference runs in `experiments/trained/`.
+    #[arg(long, num_args = 1..)]
+    pub runs: Vec<PathBuf>,
 }
 
 /// Options shared by commands that load an experiment.
@@ -118,6 +134,7 @@ pub fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Run(args) => train(&cli, args),
+        Command::Figures(args) => figures(&cli, args),
         Command::Eval(args) => eval(&cli, args),
         Command::Bench(BenchCommand::Train {
             experiment,
@@ -283,4 +300,40 @@ fn train(cli: &Cli, args: &RunArgs) -> Result<i32> {
             Ok(0)
         }
     }
+}
+
+fn figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
+    let roots = if args.runs.is_empty() {
+        let shipped = PathBuf::from(crate::figures::TRAINED_DIR);
+        if shipped.is_dir() {
+            vec![shipped]
+        } else {
+            Vec::new()
+        }
+    } else {
+        args.runs.clone()
+    };
+    let t0 = std::time::Instant::now();
+    let cases = crate::figures::discover(&roots)?;
+    let report = crate::figures::generate(&cases, args.experiment.as_deref(), &args.out)?;
+    if !cli.quiet {
+        for p in &report.written {
+            println!("wrote {}", p.display());
+        }
+        println!(
+            "{} files in {:.1} s",
+            report.written.len(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    if report.skipped.is_empty() {
+        return Ok(0);
+    }
+    for (fig, why) in &report.skipped {
+        eprintln!("not drawn: {fig}: {why}");
+    }
+    Err(Error::Runtime(format!(
+        "{} figures lack data; pass --runs with run directories of those experiments",
+        report.skipped.len()
+    )))
 }

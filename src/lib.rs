@@ -9,6 +9,7 @@ pub mod env;
 pub mod error;
 pub mod evaluation;
 pub mod experiment;
+pub mod figures;
 pub mod observation;
 pub mod output;
 pub mod policy;

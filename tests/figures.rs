@@ -1,0 +1,157 @@
+//! `workbench figures` through the built binary: every expected file exists with the expected
+//! size and real content (pixel variance, several colours, the obstacles' blue present).
+
+use std::collections::HashSet;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn workbench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs")
+}
+
+fn short_run(exp: &str, out: &Path, steps: &str) {
+    let o = workbench(&[
+        "-q",
+        "run",
+        exp,
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        steps,
+        "--set",
+        "ppo.num_envs=4",
+        "--set",
+        "ppo.num_steps=128",
+        "--set",
+        "ppo.update_epochs=2",
+        "--set",
+        "ppo.num_minibatches=2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Checks a PNG's size and that it is a real picture, not a blank canvas.
+fn check_png(path: &Path, size: Option<(u32, u32)>) {
+    let img = image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgb8();
+    if let Some(s) = size {
+        assert_eq!(img.dimensions(), s, "{}", path.display());
+    }
+    let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    let colours: HashSet<[u8; 3]> = px.iter().copied().collect();
+    assert!(
+        colours.len() >= 8,
+        "{}: {} colours",
+        path.display(),
+        colours.len()
+    );
+    let lum: Vec<f64> = px
+        .iter()
+        .map(|p| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0)
+        .collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    let var = lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lum.len() as f64;
+    assert!(var > 50.0, "{}: luminance variance {var}", path.display());
+    let non_white = px.iter().filter(|p| p.iter().any(|&c| c < 240)).count();
+    assert!(
+        non_white > px.len() / 100,
+        "{}: almost blank",
+        path.display()
+    );
+}
+
+fn blue_share(path: &Path) -> f64 {
+    let img = image::open(path).unwrap().to_rgb8();
+    let blue = img
+        .pixels()
+        .filter(|p| p.0[2] > 180 && p.0[0] < 140 && p.0[1] < 170)
+        .count();
+    blue as f64 / (img.width() * img.height()) as f64
+}
+
+#[test]
+fn figures_of_static_circle_from_a_run_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    short_run("static_circle", &run, "1024");
+    let figs = dir.path().join("figs");
+    let o = workbench(&[
+        "figures",
+        "--experiment",
+        "static_circle",
+        "--runs",
+        run.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    check_png(&figs.join("fig01a_env_circle.png"), Some((910, 920)));
+    check_png(&figs.join("fig02a_reward_circle.png"), Some((1000, 620)));
+    check_png(&figs.join("fig03_heading_circle.png"), Some((1010, 1020)));
+    // Four circles of 200–300 m radius cover ≈ 7 % of the 4 km map.
+    let b = blue_share(&figs.join("fig01a_env_circle.png"));
+    assert!((0.03..0.12).contains(&b), "obstacle blue share {b}");
+    let gif = std::fs::read(figs.join("anim_static_circle.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    let frames = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(gif)).unwrap();
+    let n = image::AnimationDecoder::into_frames(frames).count();
+    assert!(n > 10, "{n} frames");
+}
+
+#[test]
+fn figures_of_the_deterministic_intruders_and_the_reward_term() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    // Untrained episodes last up to the 450-step cap: 4 × 1024 steps finish some.
+    short_run("moving_deterministic", &run, "4096");
+    let figs = dir.path().join("figs");
+    let o = workbench(&[
+        "-q",
+        "figures",
+        "--experiment",
+        "moving_deterministic",
+        "--runs",
+        run.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "fig07b_reward_deterministic.png",
+        "fig11_min_distance_deterministic.png",
+    ] {
+        check_png(&figs.join(f), Some((1000, 620)));
+    }
+    check_png(&figs.join("fig10_demo_deterministic.png"), None);
+    // The reward term needs no run; the stochastic case's other figures do.
+    let o = workbench(&[
+        "figures",
+        "--experiment",
+        "moving_stochastic",
+        "--runs",
+        run.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("not drawn: fig08_demo_stochastic") && err.contains("lack data"),
+        "{err}"
+    );
+    check_png(&figs.join("fig06_reward_term.png"), Some((1000, 620)));
+    // Unknown experiment names are refused.
+    let o = workbench(&[
+        "figures",
+        "--experiment",
+        "nope",
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}
