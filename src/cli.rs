@@ -35,11 +35,41 @@ pub enum Command {
     Run(RunArgs),
     /// Evaluate a policy with the experiment's test protocol.
     Eval(EvalArgs),
+    /// Compare reward-coefficient variants over seeds (each variant × seed an ordinary run).
+    Compare(CompareArgs),
     /// Regenerate the paper's figures (PNG) and animated episodes (GIF).
     Figures(FiguresArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Experiment (optional with --variants, whose file names it).
+    pub experiment: Option<String>,
+    /// A variant `NAME:key=value[,key=value…]` of `reward.*` / `ppo.*` fields (repeatable);
+    /// a bare `NAME` is the experiment unchanged.
+    #[arg(long = "variant", value_name = "SPEC")]
+    pub variants: Vec<String>,
+    /// A variants file (see `experiments/variants/`).
+    #[arg(long = "variants", value_name = "FILE")]
+    pub variants_file: Option<PathBuf>,
+    /// Seeds per variant (1..=K).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Training steps per run (overrides `ppo.total_timesteps`).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Training processes at once (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder (default `recordings/compare/<experiment>-<variants file stem>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a field for every variant (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -135,6 +165,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         }
         Command::Run(args) => train(&cli, args),
         Command::Figures(args) => figures(&cli, args),
+        Command::Compare(args) => compare(&cli, args),
         Command::Eval(args) => eval(&cli, args),
         Command::Bench(BenchCommand::Train {
             experiment,
@@ -336,4 +367,73 @@ fn figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
         "{} figures lack data; pass --runs with run directories of those experiments",
         report.skipped.len()
     )))
+}
+
+fn compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
+    use crate::compare::{self, ComparePlan};
+    let mut base_set = Vec::new();
+    let mut variants = Vec::new();
+    let mut label = "variants".to_string();
+    let experiment = match &args.variants_file {
+        Some(f) => {
+            let (exp, set, vs) = compare::read_variants_file(f)?;
+            if let Some(e) = &args.experiment
+                && *e != exp
+            {
+                return Err(Error::Usage(format!(
+                    "{} compares `{exp}`, not `{e}`",
+                    f.display()
+                )));
+            }
+            base_set = set;
+            variants = vs;
+            label = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or(label);
+            exp
+        }
+        None => args.experiment.clone().ok_or_else(|| {
+            Error::Usage("compare: name an experiment or pass --variants FILE".into())
+        })?,
+    };
+    base_set.extend(args.set.iter().cloned());
+    for v in &args.variants {
+        variants.push(compare::parse_variant(v)?);
+    }
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let out = args.out.clone().unwrap_or_else(|| {
+        Path::new("recordings")
+            .join("compare")
+            .join(format!("{experiment}-{label}"))
+    });
+    let plan = ComparePlan {
+        experiment,
+        experiments_dir: cli.experiments_dir.clone(),
+        base_set,
+        variants,
+        seeds: args.seeds,
+        steps: args.steps,
+        jobs,
+        out,
+        quiet: cli.quiet,
+    };
+    let (results, trained) = compare::compare(&plan)?;
+    let skipped = results.len() - trained;
+    println!(
+        "{}",
+        std::fs::read_to_string(plan.out.join("comparison.md"))
+            .map_err(|e| Error::io(plan.out.join("comparison.md"), e))?
+    );
+    println!(
+        "{} runs trained, {} already complete (skipped); outputs in {}",
+        trained,
+        skipped,
+        plan.out.display()
+    );
+    Ok(0)
 }

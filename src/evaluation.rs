@@ -95,6 +95,23 @@ impl Trajectory {
     }
 }
 
+/// Serde helper: infinite separations (no hazard in the experiment) as JSON `null`.
+mod f32_non_finite_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f32(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
+    }
+}
+
 /// Metrics of one evaluation episode.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EpisodeMetrics {
@@ -106,7 +123,9 @@ pub struct EpisodeMetrics {
     pub goal_reached: bool,
     /// Number of steps spent in conflict.
     pub conflict_steps: u32,
-    /// Smallest distance to any hazard over the episode (obstacle boundary / intruder).
+    /// Smallest distance to any hazard over the episode (obstacle boundary / intruder);
+    /// `null` in JSON when the experiment has no hazard.
+    #[serde(with = "f32_non_finite_as_null")]
     pub min_separation_m: f32,
     pub path_length_m: f32,
     /// Distance from the start to the goal region's edge.
@@ -292,7 +311,12 @@ pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec
         conflict_steps: metrics.iter().map(|m| m.conflict_steps as u64).sum(),
         truncated: metrics.iter().filter(|m| m.truncated).count(),
         separation_m: exp.safety.separation_m,
-        min_separation_m: Spread::of(metrics.iter().map(|m| m.min_separation_m)),
+        min_separation_m: Spread::of(
+            metrics
+                .iter()
+                .map(|m| m.min_separation_m)
+                .filter(|d| d.is_finite()),
+        ),
         path_ratio: Spread::of(
             metrics
                 .iter()

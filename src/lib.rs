@@ -5,6 +5,7 @@
 pub mod airspace;
 pub mod bench;
 pub mod cli;
+pub mod compare;
 pub mod env;
 pub mod error;
 pub mod evaluation;

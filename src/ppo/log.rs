@@ -53,21 +53,51 @@ pub const METRICS: &[(&str, &str)] = &[
     ),
 ];
 
+/// Serde helpers that write non-finite floats (NaN before the first finished episode) as
+/// JSON `null` and read `null` back as NaN, since JSON has no NaN.
+pub mod non_finite_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// One row of the training log, fields in [`METRICS`] order.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct LogRow {
     pub step: u64,
+    #[serde(with = "non_finite_as_null")]
     pub wall_time_s: f64,
+    #[serde(with = "non_finite_as_null")]
     pub episode_return_mean: f64,
+    #[serde(with = "non_finite_as_null")]
     pub episode_length_mean: f64,
+    #[serde(with = "non_finite_as_null")]
     pub success_rate: f64,
+    #[serde(with = "non_finite_as_null")]
     pub policy_loss: f64,
+    #[serde(with = "non_finite_as_null")]
     pub value_loss: f64,
+    #[serde(with = "non_finite_as_null")]
     pub entropy: f64,
+    #[serde(with = "non_finite_as_null")]
     pub approx_kl: f64,
+    #[serde(with = "non_finite_as_null")]
     pub clip_fraction: f64,
+    #[serde(with = "non_finite_as_null")]
     pub explained_variance: f64,
+    #[serde(with = "non_finite_as_null")]
     pub learning_rate: f64,
+    #[serde(with = "non_finite_as_null")]
     pub steps_per_second: f64,
 }
 

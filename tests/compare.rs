@@ -1,0 +1,189 @@
+//! `workbench compare` through the built binary: a tiny 2 variants × 2 seeds comparison,
+//! its table and files, and re-runs that skip finished runs and resume unfinished ones.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn workbench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs")
+}
+
+fn compare(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "-q",
+        "compare",
+        "moving_stochastic",
+        "--variant",
+        "paper",
+        "--variant",
+        "no_arctan:reward.c_1=0.0,ppo.ent_coef=0.01",
+        "--seeds",
+        "2",
+        "--steps",
+        "1024",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "ppo.num_envs=4",
+        "--set",
+        "ppo.num_steps=128",
+        "--set",
+        "ppo.update_epochs=2",
+        "--set",
+        "evaluation.protocol.episodes=10",
+    ];
+    args.extend_from_slice(extra);
+    workbench(&args)
+}
+
+#[test]
+fn tiny_compare_writes_its_table_and_skips_finished_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let o = compare(&out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("4 runs trained, 0 already complete"),
+        "{stdout}"
+    );
+
+    for f in [
+        "comparison.md",
+        "comparison.csv",
+        "reward_curves.png",
+        "success_min_separation.png",
+        "comparison.rrd",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    for v in ["paper", "no_arctan"] {
+        for s in [1, 2] {
+            let run = out.join(v).join(format!("seed{s}"));
+            for f in [
+                "config.toml",
+                "train_log.csv",
+                "checkpoint.ckpt",
+                "eval_summary.json",
+                "run_summary.json",
+            ] {
+                assert!(run.join(f).is_file(), "{v} seed {s}: {f}");
+            }
+        }
+    }
+    // The variant's overrides reached its runs, and only its runs.
+    let cfg = std::fs::read_to_string(out.join("no_arctan/seed1/config.toml")).unwrap();
+    assert!(
+        cfg.contains("c_1 = 0.0") && cfg.contains("ent_coef = 0.01"),
+        "{cfg}"
+    );
+    let cfg = std::fs::read_to_string(out.join("paper/seed2/config.toml")).unwrap();
+    assert!(cfg.contains("c_1 = 17.0"));
+
+    let csv = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    assert!(rows[0].starts_with("variant,overrides,seeds,success_mean,success_sd"));
+    assert!(rows[1].starts_with("paper,") && rows[2].starts_with("no_arctan,"));
+    // Success is the protocol's: the mean of the two runs' eval summaries.
+    let rate = |v: &str, s: u32| -> f64 {
+        let t = std::fs::read_to_string(out.join(v).join(format!("seed{s}/eval_summary.json")))
+            .unwrap();
+        serde_json::from_str::<serde_json::Value>(&t).unwrap()["success_rate"]
+            .as_f64()
+            .unwrap()
+    };
+    let mean: f64 = rows[2].split(',').nth(3).unwrap().parse().unwrap();
+    assert!((mean - (rate("no_arctan", 1) + rate("no_arctan", 2)) / 2.0).abs() < 1e-9);
+    let md = std::fs::read_to_string(out.join("comparison.md")).unwrap();
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| paper") || l.starts_with("| no_arctan"))
+            .count(),
+        2
+    );
+
+    // Same command again: nothing trains, the checkpoints are untouched.
+    let ckpt = out.join("paper/seed1/checkpoint.ckpt");
+    let before = std::fs::metadata(&ckpt).unwrap().modified().unwrap();
+    let o = compare(&out, &[]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("0 runs trained, 4 already complete"));
+    assert_eq!(
+        std::fs::metadata(&ckpt).unwrap().modified().unwrap(),
+        before
+    );
+
+    // An unfinished run (checkpoint, no completed summary) is resumed, not restarted.
+    std::fs::remove_file(out.join("no_arctan/seed2/run_summary.json")).unwrap();
+    let o = compare(&out, &[]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("1 runs trained, 3 already complete"));
+    let log = std::fs::read_to_string(out.join("no_arctan/seed2.log")).unwrap_or_default();
+    assert!(!log.contains("error"), "{log}");
+    assert!(out.join("no_arctan/seed2/run_summary.json").is_file());
+}
+
+#[test]
+fn bad_variants_stop_before_any_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    for (spec, needle) in [
+        ("x:reward.c_gg=1", "unknown field `c_gg`"),
+        ("x:reward.c_g=abc", "invalid type"),
+        ("x:safety.separation_m=75", "variants may change only"),
+        ("x:evaluation.seed=3", "variants may change only"),
+        ("bad name:reward.c_g=1", "variant name"),
+    ] {
+        let o = workbench(&[
+            "compare",
+            "moving_stochastic",
+            "--variant",
+            "ok",
+            "--variant",
+            spec,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{spec}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(needle), "{spec}: {err}");
+        assert!(!out.join("ok").exists(), "{spec}: nothing trained");
+    }
+    let o = workbench(&[
+        "compare",
+        "moving_stochastic",
+        "--variant",
+        "a",
+        "--variant",
+        "a",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    // Every shipped variants file is valid.
+    for entry in
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/variants"))
+            .unwrap()
+    {
+        let path = entry.unwrap().path();
+        let (exp, base, variants) = workbench::compare::read_variants_file(&path).unwrap();
+        assert!(variants.len() >= 2, "{}", path.display());
+        for v in &variants {
+            let mut set = base.clone();
+            set.extend(v.set.iter().cloned());
+            workbench::experiment::load(
+                &exp,
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
+                &set,
+            )
+            .unwrap_or_else(|e| panic!("{} / {}: {e}", path.display(), v.name));
+        }
+    }
+}
