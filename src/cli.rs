@@ -119,8 +119,9 @@ pub struct EvalArgs {
     #[command(flatten)]
     pub exp: ExperimentArgs,
     /// `straight`, `orca`, or a trained policy: a run directory or a checkpoint file.
+    /// Default: the experiment's shipped policy (`experiments/trained/<experiment>/`).
     #[arg(long)]
-    pub policy: String,
+    pub policy: Option<String>,
     /// Output folder (default: `recordings/<experiment>/eval-<policy>`, suffixed if taken).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -212,13 +213,25 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 fn eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
     let exp = load(&cli.experiments_dir, &args.exp)?;
-    let mut policy: Box<dyn policy::Policy> = if policy::BASELINES.contains(&args.policy.as_str()) {
-        policy::baseline(&args.policy, &exp)?
-    } else {
-        Box::new(crate::ppo::PpoPolicy::load(Path::new(&args.policy), &exp)?)
+    let chosen = match &args.policy {
+        Some(p) => p.clone(),
+        None => crate::trained::shipped_policy(Path::new(crate::trained::TRAINED_DIR), &exp.name)
+            .map(|p| p.display().to_string())
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "no shipped policy for `{}` in {}/; pass --policy straight|orca|RUN_DIR",
+                    exp.name,
+                    crate::trained::TRAINED_DIR
+                ))
+            })?,
     };
-    let policy_label = if policy::BASELINES.contains(&args.policy.as_str()) {
-        args.policy.clone()
+    let mut policy: Box<dyn policy::Policy> = if policy::BASELINES.contains(&chosen.as_str()) {
+        policy::baseline(&chosen, &exp)?
+    } else {
+        Box::new(crate::ppo::PpoPolicy::load(Path::new(&chosen), &exp)?)
+    };
+    let policy_label = if policy::BASELINES.contains(&chosen.as_str()) {
+        chosen.clone()
     } else {
         "ppo".to_string()
     };
@@ -335,7 +348,7 @@ fn train(cli: &Cli, args: &RunArgs) -> Result<i32> {
 
 fn figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
     let roots = if args.runs.is_empty() {
-        let shipped = PathBuf::from(crate::figures::TRAINED_DIR);
+        let shipped = PathBuf::from(crate::trained::TRAINED_DIR);
         if shipped.is_dir() {
             vec![shipped]
         } else {

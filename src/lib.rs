@@ -19,6 +19,7 @@ pub mod recording;
 pub mod reward;
 pub mod run;
 pub mod time_limit;
+pub mod trained;
 pub mod vec_env;
 
 pub use error::{Error, Result};

@@ -26,10 +26,6 @@ use crate::run::{CONFIG_FILE, LOG_FILE};
 use crate::time_limit::TimeLimit;
 use canvas::{FONT, draw_err, save_png, text};
 
-/// Where the shipped reference runs live (one folder per experiment, one `seed<k>` run
-/// directory per seed; the shipped policy is the seed folder holding `checkpoint.ckpt`).
-pub const TRAINED_DIR: &str = "experiments/trained";
-
 /// Training logs and (optionally) a trained policy of one experiment.
 pub struct Case {
     pub exp: Arc<Experiment>,
@@ -378,12 +374,12 @@ fn legend<'a, 'b: 'a>(chart: &mut map::MapChart<'a, 'b>) -> std::result::Result<
         .map_err(draw_err)
 }
 
-/// An animated GIF of one episode: at most ~120 frames (one every 2 steps or more), 80 ms
+/// An animated GIF of one episode: at most ~80 frames (one every 3 steps or more), 80 ms
 /// per frame, the last held 1.5 s.
 pub fn animate(path: &Path, exp: &Experiment, ep: &Episode) -> Result<()> {
     let fail = |m: String| Error::Runtime(format!("animation {}: {m}", path.display()));
     let b = map::view_bounds(exp, &[ep]);
-    let (w, h) = map::map_size(b, 440);
+    let (w, h) = map::map_size(b, 380);
     let tr = &ep.trajectory;
     let n = tr.intruder_count;
     let span = (b.0.1 - b.0.0).max(b.1.1 - b.1.0);
@@ -391,7 +387,7 @@ pub fn animate(path: &Path, exp: &Experiment, ep: &Episode) -> Result<()> {
     let body = |speed: f64| speed.max(0.01 * span);
     let mut frames = Vec::new();
     let steps = tr.ownship.len();
-    let stride = (steps / 120).max(2);
+    let stride = (steps / 80).max(3);
     for t in (0..steps).step_by(stride).chain(std::iter::once(steps - 1)) {
         let rgb = canvas::render_rgb(w, h, |root| {
             let caption = format!("{}  t = {} s", exp.name, t as f64 * exp.dynamics.dt_s);

@@ -141,7 +141,9 @@ pub fn to_csv(rows: &[LogRow]) -> String {
                 } else if k == 0 {
                     format!("{}", *v as u64)
                 } else {
-                    format!("{v}")
+                    // Shortest round-trip text of the f32 value: 7 significant digits
+                    // are plenty for a training log and halve its size.
+                    format!("{}", *v as f32)
                 }
             })
             .collect();
