@@ -24,7 +24,7 @@ use crate::error::{Error, Result};
 use crate::evaluation::Summary;
 use crate::experiment;
 use crate::figures::canvas::{FONT, draw_err, save_png, text};
-use crate::figures::curves::band;
+use crate::figures::curves::{PALETTE, band, reward_curves};
 use crate::output::{atomic_write, prepare_dir};
 use crate::ppo::log::{LogRow, from_csv};
 use crate::run::{EVAL_FILE, LOG_FILE, RunSummary, SUMMARY_FILE, Status};
@@ -490,17 +490,6 @@ fn write_outputs(plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
     record(&plan.out.join("comparison.rrd"), plan, results)
 }
 
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
 fn plot_curves(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
     let bands: Vec<(String, crate::figures::curves::Band)> = plan
         .variants
@@ -514,73 +503,12 @@ fn plot_curves(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result
             band(&logs).map(|b| (v.name.clone(), b))
         })
         .collect();
+    let caption = format!(
+        "{}: episode reward mean per variant, min–max over {} seeds (training rewards differ)",
+        plan.experiment, plan.seeds
+    );
     save_png(path, 1100, 650, |root| {
-        let x1 = bands
-            .iter()
-            .filter_map(|(_, b)| b.steps.last().copied())
-            .fold(1.0, f64::max)
-            / 1e6;
-        let lo = bands
-            .iter()
-            .flat_map(|(_, b)| b.lo.iter().copied())
-            .fold(f64::INFINITY, f64::min);
-        let hi = bands
-            .iter()
-            .flat_map(|(_, b)| b.hi.iter().copied())
-            .fold(f64::NEG_INFINITY, f64::max);
-        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
-        let pad = 0.05 * (hi - lo).max(1e-3);
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!("{}: episode reward mean per variant ({} seeds; training reward differs by variant)", plan.experiment, plan.seeds),
-                (FONT, 20),
-            )
-            .margin(20)
-            .margin_left(28)
-            .x_label_area_size(55)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0.0..x1, (lo - pad)..(hi + pad))
-            .map_err(draw_err)?;
-        chart
-            .configure_mesh()
-            .light_line_style(BLACK.mix(0.03))
-            .x_desc("environment steps (millions)")
-            .y_desc("episode reward mean")
-            .label_style(text(16))
-            .axis_desc_style(text(18))
-            .draw()
-            .map_err(draw_err)?;
-        for (k, (name, b)) in bands.iter().enumerate() {
-            let c = PALETTE[k % PALETTE.len()];
-            let mut poly: Vec<(f64, f64)> = b
-                .steps
-                .iter()
-                .zip(&b.hi)
-                .map(|(s, v)| (s / 1e6, *v))
-                .collect();
-            poly.extend(b.steps.iter().zip(&b.lo).rev().map(|(s, v)| (s / 1e6, *v)));
-            chart
-                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled())))
-                .map_err(draw_err)?;
-            chart
-                .draw_series(LineSeries::new(
-                    b.steps.iter().zip(&b.mean).map(|(s, v)| (s / 1e6, *v)),
-                    c.stroke_width(2),
-                ))
-                .map_err(draw_err)?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font(text(16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .draw()
-            .map_err(draw_err)
+        reward_curves(root, &caption, &bands)
     })
 }
 

@@ -64,6 +64,22 @@ pub struct StepInfo {
     pub path_length_m: f32,
 }
 
+impl Default for StepInfo {
+    /// The state before the first assessment: no steps, no hazard seen (infinite distances).
+    fn default() -> Self {
+        StepInfo {
+            steps: 0,
+            goal_distance_m: 0.0,
+            separation_m: f32::INFINITY,
+            min_separation_m: f32::INFINITY,
+            conflict: false,
+            conflict_steps: 0,
+            goal_reached: false,
+            path_length_m: 0.0,
+        }
+    }
+}
+
 /// An intruder's state: constant velocity within an episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intruder {
@@ -137,16 +153,7 @@ impl UasEnv {
             heading: 0.0,
             speed: exp.dynamics.initial_speed_mps as f32,
             intruders: Vec::with_capacity(n),
-            info: StepInfo {
-                steps: 0,
-                goal_distance_m: 0.0,
-                separation_m: f32::INFINITY,
-                min_separation_m: f32::INFINITY,
-                conflict: false,
-                conflict_steps: 0,
-                goal_reached: false,
-                path_length_m: 0.0,
-            },
+            info: StepInfo::default(),
             next_start: None,
             intruder_pairs: Vec::with_capacity(n),
             intruder_distances: Vec::with_capacity(n),
@@ -347,16 +354,7 @@ impl Env for UasEnv {
         self.heading = to_goal.y.atan2(to_goal.x);
         self.speed = self.exp.dynamics.initial_speed_mps as f32;
         self.draw_intruders();
-        self.info = StepInfo {
-            steps: 0,
-            goal_distance_m: 0.0,
-            separation_m: f32::INFINITY,
-            min_separation_m: f32::INFINITY,
-            conflict: false,
-            conflict_steps: 0,
-            goal_reached: false,
-            path_length_m: 0.0,
-        };
+        self.info = StepInfo::default();
         let start = self.start;
         let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
         self.assess(start, &here);

@@ -664,7 +664,17 @@ impl Experiment {
         }
         match self.evaluation.protocol {
             Protocol::BoundaryStarts { spacing_m } => {
-                c.positive("evaluation.protocol.spacing_m", spacing_m)?
+                c.positive("evaluation.protocol.spacing_m", spacing_m)?;
+                let perimeter =
+                    2.0 * (self.map.x_m[1] - self.map.x_m[0] + self.map.y_m[1] - self.map.y_m[0]);
+                if spacing_m > perimeter / 2.0 {
+                    return Err(c.fail(
+                        "evaluation.protocol.spacing_m",
+                        format!(
+                            "{spacing_m} m leaves fewer than 2 starts on the {perimeter} m boundary"
+                        ),
+                    ));
+                }
             }
             Protocol::SeededEpisodes { episodes } => {
                 if episodes == 0 {

@@ -16,7 +16,11 @@ pub fn shipped_runs(root: &Path, experiment: &str) -> Vec<PathBuf> {
         .map(|it| {
             it.flatten()
                 .map(|e| e.path())
-                .filter(|p| p.is_dir() && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("seed")))
+                .filter(|p| {
+                    p.is_dir()
+                        && p.file_name()
+                            .is_some_and(|n| n.to_string_lossy().starts_with("seed"))
+                })
                 .collect()
         })
         .unwrap_or_default();

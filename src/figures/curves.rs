@@ -52,18 +52,59 @@ fn range(lo: f64, hi: f64) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Episode reward mean against environment steps; mean line with the seeds' min–max band.
-pub fn reward_curve(
+/// Colours of successive series.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Draws the series legend of a chart in a white box.
+pub fn legend<'a, 'b: 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font(text(16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .draw()
+        .map_err(draw_err)
+}
+
+/// Episode reward mean against environment steps: one mean line with its seeds' min–max
+/// band per `(label, band)`. A single band is labelled by its seed count.
+pub fn reward_curves(
     root: &DrawingArea<BitMapBackend<'_>, Shift>,
     caption: &str,
-    b: &Band,
+    bands: &[(String, Band)],
 ) -> Result<(), String> {
-    let x1 = *b.steps.last().unwrap_or(&1.0);
-    let lo = b.lo.iter().cloned().fold(f64::INFINITY, f64::min);
-    let hi = b.hi.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let (y0, y1) = range(lo, hi);
+    let x1 = bands
+        .iter()
+        .filter_map(|(_, b)| b.steps.last().copied())
+        .fold(1.0, f64::max);
+    let lo = bands
+        .iter()
+        .flat_map(|(_, b)| b.lo.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    let hi = bands
+        .iter()
+        .flat_map(|(_, b)| b.hi.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = if lo.is_finite() {
+        range(lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
     let mut chart = ChartBuilder::on(root)
-        .caption(caption, (FONT, 24))
+        .caption(caption, (FONT, 22))
         .margin(20)
         .margin_left(28)
         .x_label_area_size(55)
@@ -79,43 +120,42 @@ pub fn reward_curve(
         .axis_desc_style(text(18))
         .draw()
         .map_err(draw_err)?;
-    let blue = RGBColor(31, 119, 180);
-    if b.seeds > 1 {
-        let mut poly: Vec<(f64, f64)> = b
-            .steps
-            .iter()
-            .zip(&b.hi)
-            .map(|(s, v)| (s / 1e6, *v))
-            .collect();
-        poly.extend(b.steps.iter().zip(&b.lo).rev().map(|(s, v)| (s / 1e6, *v)));
+    let single = bands.len() == 1;
+    for (k, (label, b)) in bands.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        if b.seeds > 1 {
+            let mut poly: Vec<(f64, f64)> = b
+                .steps
+                .iter()
+                .zip(&b.hi)
+                .map(|(s, v)| (s / 1e6, *v))
+                .collect();
+            poly.extend(b.steps.iter().zip(&b.lo).rev().map(|(s, v)| (s / 1e6, *v)));
+            let band = chart
+                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.22).filled())))
+                .map_err(draw_err)?;
+            if single {
+                band.label(format!("min–max over {} seeds", b.seeds))
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.mix(0.22).filled())
+                    });
+            }
+        }
+        let name = match (single, b.seeds) {
+            (true, 1) => "1 seed".to_string(),
+            (true, n) => format!("mean of {n} seeds"),
+            (false, _) => label.clone(),
+        };
         chart
-            .draw_series(std::iter::once(Polygon::new(poly, blue.mix(0.25).filled())))
+            .draw_series(LineSeries::new(
+                b.steps.iter().zip(&b.mean).map(|(s, v)| (s / 1e6, *v)),
+                c.stroke_width(2),
+            ))
             .map_err(draw_err)?
-            .label(format!("min–max over {} seeds", b.seeds))
-            .legend(move |(x, y)| {
-                Rectangle::new([(x, y - 6), (x + 20, y + 6)], blue.mix(0.25).filled())
-            });
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
     }
-    chart
-        .draw_series(LineSeries::new(
-            b.steps.iter().zip(&b.mean).map(|(s, v)| (s / 1e6, *v)),
-            blue.stroke_width(2),
-        ))
-        .map_err(draw_err)?
-        .label(if b.seeds > 1 {
-            format!("mean of {} seeds", b.seeds)
-        } else {
-            "1 seed".to_string()
-        })
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font(text(16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(draw_err)
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// Paper Fig. 6: c_1·(atan(c_2·(d − c_3)) − π/2) against the distance d (m), one curve per
@@ -169,14 +209,7 @@ pub fn reward_term(
             .label(label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font(text(16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(draw_err)
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// Paper Figs. 9 and 11: per-episode minimum distance against the episode index, with the
@@ -236,12 +269,5 @@ pub fn min_distance_scatter(
         .map_err(draw_err)?
         .label(format!("separation requirement {separation} m"))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(3)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(text(16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(draw_err)
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
 }

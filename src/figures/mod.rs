@@ -24,7 +24,7 @@ use crate::ppo::log::{LogRow, from_csv};
 use crate::ppo::policy::CHECKPOINT_FILE;
 use crate::run::{CONFIG_FILE, LOG_FILE};
 use crate::time_limit::TimeLimit;
-use canvas::{FONT, draw_err, save_png, text};
+use canvas::{FONT, draw_err, save_png};
 
 /// Training logs and (optionally) a trained policy of one experiment.
 pub struct Case {
@@ -285,8 +285,9 @@ fn draw_figure(
                 return Ok(Err("training logs have no finished episode".into()));
             };
             let caption = format!("Episode reward mean — {}", exp.name);
+            let bands = [(exp.name.clone(), b)];
             save_png(path, 1000, 620, |root| {
-                curves::reward_curve(root, &caption, &b)
+                curves::reward_curves(root, &caption, &bands)
             })?;
         }
         "heading" => {
@@ -364,14 +365,7 @@ fn draw_figure(
 }
 
 fn legend<'a, 'b: 'a>(chart: &mut map::MapChart<'a, 'b>) -> std::result::Result<(), String> {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(text(15))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(draw_err)
+    curves::legend(chart, SeriesLabelPosition::UpperLeft)
 }
 
 /// An animated GIF of one episode: at most ~80 frames (one every 3 steps or more), 80 ms
