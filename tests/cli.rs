@@ -298,6 +298,22 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         "{steps}"
     );
     assert!(out.join("checkpoint.ckpt").is_file());
+    // The recording was closed properly: it decodes to the end and holds the logged rows.
+    let file = std::io::BufReader::new(std::fs::File::open(out.join("run.rrd")).unwrap());
+    let mut train_rows = 0;
+    for msg in rerun::external::re_log_encoding::DecoderApp::decode_eager(file).unwrap() {
+        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg.unwrap() {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+            if chunk.entity_path().to_string() == "/train/entropy" && !chunk.is_static() {
+                train_rows += chunk.num_rows();
+            }
+        }
+    }
+    assert_eq!(
+        train_rows as u64,
+        steps / 512,
+        "one entropy row per iteration"
+    );
 
     // Resume with a smaller total: it continues from `steps` and stops one iteration later.
     let total = (steps + 512).to_string();
@@ -334,4 +350,32 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         ],
         &["--set cannot change a resumed run"],
     );
+}
+
+#[test]
+fn a_non_finite_loss_stops_training_with_an_error_naming_the_iteration() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    // A velocity scale that is 0 in f32 makes the observations infinite, the loss NaN.
+    let o = workbench(&run_args(
+        "static_circle",
+        out.to_str().unwrap(),
+        &[
+            "--steps",
+            "2048",
+            "--set",
+            "observation.velocity_scale_mps=1e-300",
+        ],
+    ));
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("non-finite loss at iteration 1") && !err.contains("panicked"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["status"], "failed");
+    assert!(!out.join("eval_summary.json").exists());
 }
