@@ -4,7 +4,7 @@
 //! Units in files and in the API are metres, seconds and degrees. The paper's reward
 //! coefficients assume its 10 m pixel: that is the explicit field [`Reward::length_unit_m`].
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -716,7 +716,4 @@ pub fn list(dir: &Path) -> Vec<(String, std::result::Result<String, String>)> {
         .collect()
 }
 
-/// Resolved experiment directory, for messages.
-pub fn default_dir() -> PathBuf {
-    PathBuf::from("experiments")
-}
+
