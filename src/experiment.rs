@@ -715,5 +715,3 @@ pub fn list(dir: &Path) -> Vec<(String, std::result::Result<String, String>)> {
         })
         .collect()
 }
-
-

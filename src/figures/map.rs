@@ -86,24 +86,29 @@ pub fn draw_world<'a, 'b: 'a>(
     rings: bool,
 ) -> Result<(), String> {
     let area = OBSTACLE_BLUE.mix(0.85).filled();
-    for o in &exp.obstacles {
-        match o {
-            Obstacle::Circle { center_m, radius_m } => {
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        circle_points((center_m[0], center_m[1]), *radius_m, 96),
-                        area,
-                    )))
-                    .map_err(draw_err)?;
-            }
-            Obstacle::Rectangle { x_m, y_m } => {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(x_m[0], y_m[0]), (x_m[1], y_m[1])],
-                        area,
-                    )))
-                    .map_err(draw_err)?;
-            }
+    for (k, o) in exp.obstacles.iter().enumerate() {
+        let anno = match o {
+            Obstacle::Circle { center_m, radius_m } => chart
+                .draw_series(std::iter::once(Polygon::new(
+                    circle_points((center_m[0], center_m[1]), *radius_m, 96),
+                    area,
+                )))
+                .map_err(draw_err)?,
+            Obstacle::Rectangle { x_m, y_m } => chart
+                .draw_series(std::iter::once(Polygon::new(
+                    vec![
+                        (x_m[0], y_m[0]),
+                        (x_m[1], y_m[0]),
+                        (x_m[1], y_m[1]),
+                        (x_m[0], y_m[1]),
+                    ],
+                    area,
+                )))
+                .map_err(draw_err)?,
+        };
+        if k == 0 {
+            anno.label("no-passing area (obstacle)")
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], area));
         }
     }
     let sep = exp.safety.separation_m;
@@ -118,12 +123,18 @@ pub fn draw_world<'a, 'b: 'a>(
                     vec![(a, c), (b, c), (b, d), (a, d), (a, c)]
                 }
             };
-            chart
+            let anno = chart
                 .draw_series(std::iter::once(PathElement::new(
                     pts,
                     SEP_RED.stroke_width(2),
                 )))
                 .map_err(draw_err)?;
+            if std::ptr::eq(o, &exp.obstacles[0]) {
+                anno.label(format!("{sep} m separation requirement"))
+                    .legend(|(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], SEP_RED.stroke_width(2))
+                    });
+            }
         }
     }
     let g = exp.goal.position_m;
