@@ -271,40 +271,61 @@ impl UasEnv {
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
     }
 
-    /// Distances, conflict and goal flags after a step along `before → self.position` (and
-    /// the intruders from `intruders_before`); updates the episode's minima. Conflicts and
-    /// the minimum separation are taken over the whole flown segment, the reward's distances
-    /// at the new state. At reset `before` is the start and nothing has moved.
-    fn assess(&mut self, before: Vector, intruders_before: &[Vector]) -> (bool, bool) {
+    /// Distances, conflict and goal flags after a step flown along `before → flown` (the
+    /// commanded motion; the intruders from `intruders_before`) that ended at
+    /// `self.position` (= `flown` unless position noise moved it). Conflicts and the minimum
+    /// separation are taken over the whole flown segment and at the final position — a noise
+    /// jump is a position error, not a flight through what lies between; the reward's
+    /// distances are those of the final state. At reset nothing has moved.
+    fn assess(
+        &mut self,
+        before: Vector,
+        flown: Vector,
+        intruders_before: &[Vector],
+    ) -> (bool, bool) {
         let p = self.position;
         let sep = self.exp.safety.separation_m as f32;
-        let step_len = (p - before).length();
+        let step_len = (flown - before).length();
+        let jumped = flown != p;
         let mut nearest_now = f32::INFINITY;
         let mut path_min = f32::INFINITY;
         let mut conflict = false;
         for i in 0..self.airspace.obstacle_count() {
             let d = self.airspace.obstacle_distance(i, p);
             nearest_now = nearest_now.min(d);
-            // Every point of the segment is within `step_len` of its end: the exact swept
-            // query is needed only when the segment might dip below the standard or the minimum.
-            let bound = sep.max(self.info.min_separation_m.min(path_min));
-            let swept = if d - step_len < bound || (sep == 0.0 && d - step_len <= 0.0) {
-                self.airspace.obstacle_path_distance(i, before, p)
+            let d_flown = if jumped {
+                self.airspace.obstacle_distance(i, flown)
             } else {
                 d
             };
-            path_min = path_min.min(swept);
+            // Every point of the segment is within `step_len` of its end: the exact swept
+            // query is needed only when the segment might dip below the standard or the minimum.
+            let bound = sep.max(self.info.min_separation_m.min(path_min));
+            let swept = if d_flown - step_len < bound || (sep == 0.0 && d_flown - step_len <= 0.0) {
+                self.airspace.obstacle_path_distance(i, before, flown)
+            } else {
+                d_flown
+            };
+            let closest = swept.min(d);
+            path_min = path_min.min(closest);
             // With a zero standard the conflict is touching or entering the obstacle.
-            conflict |= if sep > 0.0 { swept < sep } else { swept <= 0.0 };
+            conflict |= if sep > 0.0 {
+                closest < sep
+            } else {
+                closest <= 0.0
+            };
         }
         self.intruder_distances.clear();
         for (j, &was) in intruders_before.iter().enumerate() {
             let d = (self.airspace.intruder_position(j) - p).length();
             nearest_now = nearest_now.min(d);
             self.intruder_distances.push(d as f64);
-            let swept = self.airspace.intruder_path_distance(j, before, p, was);
-            path_min = path_min.min(swept);
-            conflict |= swept < self.airspace.zone_radius();
+            let closest = self
+                .airspace
+                .intruder_path_distance(j, before, flown, was)
+                .min(d);
+            path_min = path_min.min(closest);
+            conflict |= closest < self.airspace.zone_radius();
         }
         let dg = (self.goal - p).length();
         let goal = dg <= self.exp.goal.radius_m as f32;
@@ -357,7 +378,7 @@ impl Env for UasEnv {
         self.info = StepInfo::default();
         let start = self.start;
         let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
-        self.assess(start, &here);
+        self.assess(start, start, &here);
         // The initial state is not a step: a start inside a zone is reported by
         // `min_separation_m`, not counted as a conflict step.
         self.info.conflict_steps = 0;
@@ -378,7 +399,16 @@ impl Env for UasEnv {
             self.speed = (lo + (hi - lo) * u as f64) as f32;
         }
         let before = self.position;
-        let mut next = before + self.velocity() * dt;
+        let map = &self.exp.map;
+        let clamp = |mut q: Vector| {
+            if map.clamp {
+                q.x = q.x.clamp(map.x_m[0] as f32, map.x_m[1] as f32);
+                q.y = q.y.clamp(map.y_m[0] as f32, map.y_m[1] as f32);
+            }
+            q
+        };
+        let flown = clamp(before + self.velocity() * dt);
+        let mut next = flown;
         // Paper §4.1.3: with probability p the next position is a uniform point on the ring.
         if let Uncertainty::PositionRing {
             probability,
@@ -387,12 +417,7 @@ impl Env for UasEnv {
             && self.rng.random::<f64>() < probability
         {
             let theta = self.rng.random::<f32>() * 2.0 * PI;
-            next += radius_m as f32 * Vector::new(theta.cos(), theta.sin());
-        }
-        let map = &self.exp.map;
-        if map.clamp {
-            next.x = next.x.clamp(map.x_m[0] as f32, map.x_m[1] as f32);
-            next.y = next.y.clamp(map.y_m[0] as f32, map.y_m[1] as f32);
+            next = clamp(flown + radius_m as f32 * Vector::new(theta.cos(), theta.sin()));
         }
         self.position = next;
         self.info.path_length_m += (next - before).length();
@@ -407,7 +432,7 @@ impl Env for UasEnv {
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
 
         let intruders_before = std::mem::take(&mut self.intruders_before);
-        let (conflict, goal) = self.assess(before, &intruders_before);
+        let (conflict, goal) = self.assess(before, flown, &intruders_before);
         self.intruders_before = intruders_before;
         let reward = self.exp.reward.step(RewardInput {
             goal_distance_m: self.info.goal_distance_m as f64,
