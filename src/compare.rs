@@ -512,38 +512,63 @@ fn plot_curves(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result
     })
 }
 
+/// A categorical strip chart: one column per variant name, y from 0 to `y_max`.
+fn strip_chart<'a, 'b: 'a>(
+    area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    y_max: f64,
+    y_desc: &str,
+    names: &[String],
+) -> std::result::Result<
+    ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    String,
+> {
+    let n = names.len() as f64;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..n - 0.5, 0.0..y_max)
+        .map_err(draw_err)?;
+    let label = |x: &f64| {
+        let k = x.round();
+        if (x - k).abs() < 1e-6 && k >= 0.0 {
+            names.get(k as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(names.len() * 2 + 1)
+        .x_label_formatter(&label)
+        .y_desc(y_desc)
+        .label_style(text(14))
+        .axis_desc_style(text(16))
+        .draw()
+        .map_err(draw_err)?;
+    Ok(chart)
+}
+
 fn plot_scores(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
     let sep = results.first().map(|r| r.eval.separation_m).unwrap_or(0.0);
     save_png(path, 1300, 620, |root| {
         let (left, right) = root.split_horizontally(520);
         let n = plan.variants.len() as f64;
         let names: Vec<String> = plan.variants.iter().map(|v| v.name.clone()).collect();
-        let names2 = names.clone();
-        let fmt = move |x: &f64| {
-            let k = x.round();
-            if (x - k).abs() < 1e-6 && k >= 0.0 {
-                names.get(k as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        };
-        let mut chart = ChartBuilder::on(&left)
-            .caption("success rate per run (dots) and mean (bar)", (FONT, 18))
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-0.5..n - 0.5, 0.0..1.05)
-            .map_err(draw_err)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(plan.variants.len() * 2 + 1)
-            .x_label_formatter(&fmt)
-            .y_desc("success rate (protocol)")
-            .label_style(text(14))
-            .axis_desc_style(text(16))
-            .draw()
-            .map_err(draw_err)?;
+        let mut chart = strip_chart(
+            &left,
+            "success rate per run (dots) and mean (bar)",
+            1.05,
+            "success rate (protocol)",
+            &names,
+        )?;
         for (k, v) in plan.variants.iter().enumerate() {
             let c = PALETTE[k % PALETTE.len()];
             let rs: Vec<f64> = results
@@ -575,31 +600,13 @@ fn plot_scores(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result
             .filter(|x| x.is_finite())
             .fold(sep.max(1.0), f64::max)
             * 1.05;
-        let fmt2 = move |x: &f64| {
-            let k = x.round();
-            if (x - k).abs() < 1e-6 && k >= 0.0 {
-                names2.get(k as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        };
-        let mut chart = ChartBuilder::on(&right)
-            .caption("per-episode minimum separation, all seeds", (FONT, 18))
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(70)
-            .build_cartesian_2d(-0.5..n - 0.5, 0.0..hi)
-            .map_err(draw_err)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(plan.variants.len() * 2 + 1)
-            .x_label_formatter(&fmt2)
-            .y_desc("minimum separation (m)")
-            .label_style(text(14))
-            .axis_desc_style(text(16))
-            .draw()
-            .map_err(draw_err)?;
+        let mut chart = strip_chart(
+            &right,
+            "per-episode minimum separation, all seeds",
+            hi,
+            "minimum separation (m)",
+            &names,
+        )?;
         for (k, v) in plan.variants.iter().enumerate() {
             let c = PALETTE[k % PALETTE.len()];
             let pts: Vec<f64> = results

@@ -1,15 +1,11 @@
 //! The CLI through the built binary: bad inputs give clear errors and exit code 2.
 
+mod common;
+
+use common::workbench;
+
 use std::path::Path;
 use std::process::{Command, Output};
-
-fn workbench(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("binary runs")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,16 +1,12 @@
 //! `workbench compare` through the built binary: a tiny 2 variants × 2 seeds comparison,
 //! its table and files, and re-runs that skip finished runs and resume unfinished ones.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn workbench(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("binary runs")
-}
+use common::workbench;
+
+use std::path::Path;
+use std::process::Output;
 
 fn compare(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec![

@@ -1,17 +1,12 @@
 //! `workbench figures` through the built binary: every expected file exists with the expected
 //! size and real content (pixel variance, several colours, the obstacles' blue present).
 
+mod common;
+
+use common::workbench;
+
 use std::collections::HashSet;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn workbench(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("binary runs")
-}
 
 fn short_run(exp: &str, out: &Path, steps: &str) {
     let o = workbench(&[

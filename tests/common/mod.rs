@@ -1,5 +1,6 @@
 #![allow(dead_code)]
 use std::path::Path;
+use std::process::{Command, Output};
 use std::sync::Arc;
 
 use workbench::experiment::{self, Experiment};
@@ -17,4 +18,13 @@ pub fn exp(name: &str, set: &[&str]) -> Arc<Experiment> {
         )
         .expect("experiment loads"),
     )
+}
+
+/// Runs the built `workbench` binary in the repository root.
+pub fn workbench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs")
 }
