@@ -85,8 +85,51 @@ fn fast_tanh_matches_tanh() {
 }
 
 fn tiny_model(obs: usize, act: usize, device: &Device) -> ActorCritic {
-    device.seed(3);
-    ActorCritic::new(obs, act, 16, -0.5, device)
+    ActorCritic::new(obs, act, 16, -0.5, 3, device)
+}
+
+#[test]
+fn orthogonal_init_has_orthonormal_vectors_times_the_gain() {
+    let mut rng = <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(1);
+    for (d_in, d_out, gain) in [
+        (26usize, 64usize, 2f64.sqrt()),
+        (64, 64, 2f64.sqrt()),
+        (64, 1, 0.01),
+        (64, 2, 1.0),
+    ] {
+        let w = workbench::ppo::network::orthogonal(d_in, d_out, gain, &mut rng);
+        // Gram matrix over the shorter dimension is gain² · I.
+        let (short, long) = (d_in.min(d_out), d_in.max(d_out));
+        let at = |s: usize, l: usize| if d_out >= d_in { w[s * d_out + l] } else { w[l * d_out + s] } as f64;
+        for a in 0..short {
+            for b in 0..short {
+                let dot: f64 = (0..long).map(|l| at(a, l) * at(b, l)).sum();
+                let want = if a == b { gain * gain } else { 0.0 };
+                assert!((dot - want).abs() < 1e-5, "{d_in}×{d_out}: ({a},{b}) {dot}");
+            }
+        }
+    }
+    // Same seed, same weights; another seed, other weights.
+    let w1 = workbench::ppo::network::orthogonal(
+        8,
+        8,
+        1.0,
+        &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
+    );
+    let w2 = workbench::ppo::network::orthogonal(
+        8,
+        8,
+        1.0,
+        &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
+    );
+    let w3 = workbench::ppo::network::orthogonal(
+        8,
+        8,
+        1.0,
+        &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(6),
+    );
+    assert_eq!(w1, w2);
+    assert_ne!(w1, w3);
 }
 
 #[test]

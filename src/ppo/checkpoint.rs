@@ -163,6 +163,7 @@ pub fn load(path: &Path, exp: &Experiment, device: &Device) -> Result<Checkpoint
         state.act_dim,
         state.hidden_units,
         0.0,
+        0, // the weights are replaced by the record
         device,
     )
     .try_load_record(record)

@@ -2,9 +2,12 @@
 //! module for training, and the same weights as a plain-Rust forward pass for rollouts,
 //! evaluation and onboard use (no autodiff, no tensor allocation).
 
-use burn::module::{Initializer, Module, Param};
+use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::prelude::*;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
 
 /// A 3-layer MLP: in → hidden (tanh) → hidden (tanh) → out.
 #[derive(Module, Debug)]
@@ -14,27 +17,74 @@ pub struct Mlp {
     pub l3: Linear,
 }
 
-fn orthogonal_linear(d_in: usize, d_out: usize, gain: f64, device: &Device) -> Linear {
+/// A `[d_in, d_out]` weight with orthonormal rows or columns times `gain` (PyTorch's
+/// `orthogonal_`: Gram–Schmidt on a Gaussian matrix, i.e. QR with a positive diagonal), drawn
+/// from the trainer's own generator — not burn's process-wide one, so that two trainers in
+/// one process (tests, compare) stay independent and reproducible.
+pub fn orthogonal(d_in: usize, d_out: usize, gain: f64, rng: &mut Pcg64Mcg) -> Vec<f32> {
+    // Orthonormalise the `k` longest-dimension vectors of length `n`.
+    let (n, k) = if d_out >= d_in {
+        (d_out, d_in)
+    } else {
+        (d_in, d_out)
+    };
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(k);
+    while q.len() < k {
+        let mut v: Vec<f64> = (0..n).map(|_| StandardNormal.sample(rng)).collect();
+        for u in &q {
+            let dot: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+            v.iter_mut().zip(u).for_each(|(a, b)| *a -= dot * b);
+        }
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 1e-8 {
+            v.iter_mut().for_each(|a| *a /= norm);
+            q.push(v);
+        }
+    }
+    let mut w = vec![0.0f32; d_in * d_out];
+    for i in 0..d_in {
+        for o in 0..d_out {
+            // Vectors run along the longer dimension: rows of W when d_out ≥ d_in.
+            let x = if d_out >= d_in { q[i][o] } else { q[o][i] };
+            w[i * d_out + o] = (gain * x) as f32;
+        }
+    }
+    w
+}
+
+fn orthogonal_linear(
+    d_in: usize,
+    d_out: usize,
+    gain: f64,
+    rng: &mut Pcg64Mcg,
+    device: &Device,
+) -> Linear {
+    let w = orthogonal(d_in, d_out, gain, rng);
     Linear {
-        weight: Initializer::Orthogonal { gain }.init_with(
-            [d_in, d_out],
-            Some(d_in),
-            Some(d_out),
+        weight: Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(w, [d_in, d_out]),
             device,
-        ),
-        bias: Some(Initializer::Zeros.init([d_out], device)),
+        )),
+        bias: Some(Param::from_tensor(Tensor::<1>::zeros([d_out], device))),
     }
 }
 
 impl Mlp {
     /// Orthogonal init: gain √2 on the hidden layers, `head_gain` on the output layer
     /// (0.01 policy head, 1 value head), zero biases — Baselines' and CleanRL's scheme.
-    pub fn new(d_in: usize, hidden: usize, d_out: usize, head_gain: f64, device: &Device) -> Self {
+    pub fn new(
+        d_in: usize,
+        hidden: usize,
+        d_out: usize,
+        head_gain: f64,
+        rng: &mut Pcg64Mcg,
+        device: &Device,
+    ) -> Self {
         let g = std::f64::consts::SQRT_2;
         Mlp {
-            l1: orthogonal_linear(d_in, hidden, g, device),
-            l2: orthogonal_linear(hidden, hidden, g, device),
-            l3: orthogonal_linear(hidden, d_out, head_gain, device),
+            l1: orthogonal_linear(d_in, hidden, g, rng, device),
+            l2: orthogonal_linear(hidden, hidden, g, rng, device),
+            l3: orthogonal_linear(hidden, d_out, head_gain, rng, device),
         }
     }
 
@@ -95,16 +145,19 @@ pub struct ActorCritic {
 }
 
 impl ActorCritic {
+    /// Fresh networks, initialised from `seed`.
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
         hidden: usize,
         log_std_init: f64,
+        seed: u64,
         device: &Device,
     ) -> Self {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
         ActorCritic {
-            actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, device),
-            critic: Mlp::new(obs_dim, hidden, 1, 1.0, device),
+            actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, &mut rng, device),
+            critic: Mlp::new(obs_dim, hidden, 1, 1.0, &mut rng, device),
             log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
         }
     }

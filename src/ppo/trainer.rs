@@ -77,9 +77,16 @@ impl Trainer {
     pub fn new(exp: Arc<Experiment>, seed: u64) -> Self {
         let cfg = exp.ppo.clone();
         let device = Device::flex().autodiff();
-        device.seed(seed);
         let (d, a) = (exp.observation_dim(), exp.action_dim());
-        let model = ActorCritic::new(d, a, cfg.hidden_units, cfg.log_std_init, &device);
+        // The networks' init has its own stream, apart from action sampling and shuffling.
+        let model = ActorCritic::new(
+            d,
+            a,
+            cfg.hidden_units,
+            cfg.log_std_init,
+            seed ^ 0x1A17_0000_0000_0001,
+            &device,
+        );
         let optim = new_optimizer(&cfg);
         let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip);
         let reward_scaler = RewardScaler::new(
