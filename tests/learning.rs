@@ -1,6 +1,6 @@
 //! PPO must learn: a 1 M-step run on `static_circle` (≈ 70 s here, the experiment's own
 //! schedule, fixed seed) clearly beats the `straight` baseline on the paper's 160-start
-//! protocol. Measured: seed 1 reaches 144 / 160 (straight: 106 / 160).
+//! protocol. Measured: seed 1 reaches 139 / 160 (straight: 106 / 160).
 
 mod common;
 
