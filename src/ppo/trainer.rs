@@ -59,6 +59,19 @@ pub struct Trainer {
     pub timings: Timings,
 }
 
+/// What a run has accumulated besides its networks: fresh for a new run, read from the
+/// checkpoint when resuming.
+struct Progress {
+    obs_norm: ObsNormalizer,
+    reward_scaler: RewardScaler,
+    rng: Pcg64Mcg,
+    seed: u64,
+    iteration: usize,
+    global_step: u64,
+    wall_before: f64,
+    log: Vec<LogRow>,
+}
+
 /// Episodes averaged in the log's return / length / success columns.
 const RECENT_EPISODES: usize = 100;
 
@@ -95,21 +108,17 @@ impl Trainer {
             cfg.reward_clip,
             cfg.gamma,
         );
-        Self::assemble(
-            exp,
-            cfg,
-            device,
-            model,
-            optim,
+        let progress = Progress {
             obs_norm,
             reward_scaler,
-            Pcg64Mcg::seed_from_u64(seed),
+            rng: Pcg64Mcg::seed_from_u64(seed),
             seed,
-            0,
-            0,
-            0.0,
-            Vec::new(),
-        )
+            iteration: 0,
+            global_step: 0,
+            wall_before: 0.0,
+            log: Vec::new(),
+        };
+        Self::assemble(exp, cfg, device, model, optim, progress)
     }
 
     /// Continues the run saved in `path`. The environments start fresh episodes (their seed
@@ -141,39 +150,37 @@ impl Trainer {
         let optim = ck.restore_optimizer(new_optimizer(&cfg), path)?;
         let s = ck.state.clone();
         let log = s.log().expect("validated by checkpoint::load");
-        Ok(Self::assemble(
-            exp,
-            cfg,
-            device,
-            ck.model,
-            optim,
-            s.obs_norm,
-            s.reward_scaler,
-            s.rng,
-            s.seed,
-            s.iteration,
-            s.global_step,
-            s.wall_time_s,
+        let progress = Progress {
+            obs_norm: s.obs_norm,
+            reward_scaler: s.reward_scaler,
+            rng: s.rng,
+            seed: s.seed,
+            iteration: s.iteration,
+            global_step: s.global_step,
+            wall_before: s.wall_time_s,
             log,
-        ))
+        };
+        Ok(Self::assemble(exp, cfg, device, ck.model, optim, progress))
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn assemble(
         exp: Arc<Experiment>,
         cfg: PpoConfig,
         device: Device,
         model: ActorCritic,
         optim: ModuleOptimizer,
-        obs_norm: ObsNormalizer,
-        reward_scaler: RewardScaler,
-        rng: Pcg64Mcg,
-        seed: u64,
-        iteration: usize,
-        global_step: u64,
-        wall_before: f64,
-        log: Vec<LogRow>,
+        progress: Progress,
     ) -> Self {
+        let Progress {
+            obs_norm,
+            reward_scaler,
+            rng,
+            seed,
+            iteration,
+            global_step,
+            wall_before,
+            log,
+        } = progress;
         let envs = VecEnv::new(exp.clone(), cfg.num_envs, env_seed(seed, iteration));
         let plain = PlainActorCritic::from_module(&model);
         let mut t = Trainer {
