@@ -3,8 +3,8 @@
 use clap::Parser;
 
 fn main() {
-    let cli = workbench::cli::Cli::parse();
-    let code = match workbench::cli::run(cli) {
+    let cli = workbench::app::cli::Cli::parse();
+    let code = match workbench::app::cli::execute(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");

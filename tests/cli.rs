@@ -2,14 +2,10 @@
 
 mod common;
 
-use common::workbench;
+use common::{short_set_args, stderr, workbench};
 
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Command;
 
 /// Asserts a failure with exit code 2 whose message contains every `needle`.
 fn fails_with(args: &[&str], needles: &[&str]) {
@@ -123,7 +119,11 @@ fn malformed_and_unknown_keys_in_files_name_the_file() {
 fn unknown_policy_and_unwritable_output_are_errors() {
     fails_with(
         &["eval", "static_circle", "--policy", "ppo-magic"],
-        &["unknown policy `ppo-magic`", "straight", "orca"],
+        &[
+            "unknown policy `ppo-magic`",
+            "straight",
+            "velocity_obstacle",
+        ],
     );
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("a-file");
@@ -166,20 +166,9 @@ fn eval_writes_a_summary_matching_the_table() {
     assert_eq!(summary["per_episode"].as_array().unwrap().len(), 160);
 }
 
-const SHORT: [&str; 8] = [
-    "--set",
-    "ppo.num_envs=4",
-    "--set",
-    "ppo.num_steps=128",
-    "--set",
-    "ppo.num_minibatches=2",
-    "--set",
-    "ppo.update_epochs=2",
-];
-
 fn run_args<'a>(exp: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut v = vec!["-q", "run", exp, "--out", out];
-    v.extend(SHORT);
+    v.extend(short_set_args());
     v.extend_from_slice(extra);
     v
 }
@@ -194,17 +183,9 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
         &["--steps", "2048", "--seed", "3"],
     ));
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in [
-        "config.toml",
-        "train_log.csv",
-        "checkpoint.ckpt",
-        "eval_summary.json",
-        "run_summary.json",
-    ] {
-        assert!(out.join(f).is_file(), "{f}");
-    }
+    common::assert_complete_run(&out);
     let log = std::fs::read_to_string(out.join("train_log.csv")).unwrap();
-    let rows = workbench::ppo::log::from_csv(&log).unwrap();
+    let rows = workbench::agents::ppo::log::from_csv(&log).unwrap();
     assert_eq!(rows.len(), 4, "2048 steps / 512 per iteration");
     assert_eq!(rows.last().unwrap().step, 2048);
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
@@ -290,7 +271,7 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
     assert_eq!(summary["status"], "interrupted");
     let steps = summary["steps"].as_u64().unwrap();
     assert!(
-        steps > 0 && steps % 512 == 0 && steps < 1_000_000,
+        steps > 0 && steps.is_multiple_of(512) && steps < 1_000_000,
         "{steps}"
     );
     assert!(out.join("checkpoint.ckpt").is_file());
@@ -323,7 +304,8 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         &total,
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows = workbench::ppo::log::from_csv(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    let rows =
+        workbench::agents::ppo::log::from_csv(&std::fs::read_to_string(&log).unwrap()).unwrap();
     assert_eq!(rows.last().unwrap().step, steps + 512);
     assert_eq!(rows.len() as u64, steps / 512 + 1, "log rows continue");
     let summary: serde_json::Value =

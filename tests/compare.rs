@@ -26,14 +26,9 @@ fn compare(out: &Path, extra: &[&str]) -> Output {
         "--out",
         out.to_str().unwrap(),
         "--set",
-        "ppo.num_envs=4",
-        "--set",
-        "ppo.num_steps=128",
-        "--set",
-        "ppo.update_epochs=2",
-        "--set",
         "evaluation.protocol.episodes=10",
     ];
+    args.extend(common::short_set_args());
     args.extend_from_slice(extra);
     workbench(&args)
 }
@@ -61,16 +56,7 @@ fn tiny_compare_writes_its_table_and_skips_finished_runs() {
     }
     for v in ["paper", "no_arctan"] {
         for s in [1, 2] {
-            let run = out.join(v).join(format!("seed{s}"));
-            for f in [
-                "config.toml",
-                "train_log.csv",
-                "checkpoint.ckpt",
-                "eval_summary.json",
-                "run_summary.json",
-            ] {
-                assert!(run.join(f).is_file(), "{v} seed {s}: {f}");
-            }
+            common::assert_complete_run(&out.join(v).join(format!("seed{s}")));
         }
     }
     // The variant's overrides reached its runs, and only its runs.
@@ -116,14 +102,18 @@ fn tiny_compare_writes_its_table_and_skips_finished_runs() {
         before
     );
 
-    // An unfinished run (checkpoint, no completed summary) is resumed, not restarted.
+    // An unfinished run (checkpoint, no completed summary) is resumed, not restarted: its
+    // training log (wall-clock columns included) stays as it was.
+    let train_log = out.join("no_arctan/seed2/train_log.csv");
+    let rows_before = std::fs::read_to_string(&train_log).unwrap();
     std::fs::remove_file(out.join("no_arctan/seed2/run_summary.json")).unwrap();
     let o = compare(&out, &[]);
-    assert!(o.status.success());
+    assert!(o.status.success(), "{}", common::stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("1 runs trained, 3 already complete"));
-    let log = std::fs::read_to_string(out.join("no_arctan/seed2.log")).unwrap_or_default();
+    let log = std::fs::read_to_string(out.join("no_arctan/seed2.log")).unwrap();
     assert!(!log.contains("error"), "{log}");
     assert!(out.join("no_arctan/seed2/run_summary.json").is_file());
+    assert_eq!(std::fs::read_to_string(&train_log).unwrap(), rows_before);
 }
 
 #[test]
@@ -169,12 +159,12 @@ fn bad_variants_stop_before_any_training() {
             .unwrap()
     {
         let path = entry.unwrap().path();
-        let (exp, base, variants) = workbench::compare::read_variants_file(&path).unwrap();
+        let (exp, base, variants) = workbench::app::compare::read_variants_file(&path).unwrap();
         assert!(variants.len() >= 2, "{}", path.display());
         for v in &variants {
             let mut set = base.clone();
             set.extend(v.set.iter().cloned());
-            workbench::experiment::load(
+            workbench::sim::experiment::load(
                 &exp,
                 &Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
                 &set,

@@ -6,16 +6,15 @@ mod common;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
-use workbench::env::{Env, Transition, UasEnv};
-use workbench::evaluation::{self, boundary_starts};
-use workbench::experiment::Obstacle;
-use workbench::policy::Straight;
-use workbench::time_limit::TimeLimit;
-use workbench::vec_env::VecEnv;
+use workbench::agents::Straight;
+use workbench::protocol::{self, boundary_starts};
+use workbench::sim::experiment::Obstacle;
+use workbench::sim::{Env, Transition, UasEnv};
+use workbench::sim::{VecEnv, make_env};
 
 fn rollout(name: &str, seed: u64, steps: usize) -> (Vec<f32>, Vec<Transition>) {
     let exp = common::exp(name, &[]);
-    let mut env = TimeLimit::new(UasEnv::new(exp.clone(), 0), exp.episode.max_steps);
+    let mut env = make_env(&exp, 0);
     let mut rng = Pcg64Mcg::seed_from_u64(99);
     let mut obs = vec![0.0; env.observation_dim()];
     let mut all_obs = Vec::new();
@@ -67,7 +66,7 @@ fn same_seed_gives_identical_episodes() {
 fn vec_env_is_deterministic_and_auto_resets() {
     let exp = common::exp("moving_stochastic", &[]);
     let run = || {
-        let mut v = VecEnv::new(exp.clone(), 4, 11);
+        let mut v = VecEnv::new(4, 11, |s| make_env(&exp, s));
         let mut rng = Pcg64Mcg::seed_from_u64(3);
         let mut trace = Vec::new();
         let mut finished = 0;
@@ -84,7 +83,7 @@ fn vec_env_is_deterministic_and_auto_resets() {
             {
                 if done {
                     // The observation after auto-reset is a fresh episode's.
-                    assert_eq!(v.env(i).info().steps, 0);
+                    assert_eq!(v.env(i).unwrapped().info().steps, 0);
                 }
             }
             finished += v.drain_finished().len();
@@ -104,7 +103,7 @@ fn vec_env_is_deterministic_and_auto_resets() {
 #[test]
 fn time_limit_truncates_and_does_not_terminate() {
     let exp = common::exp("moving_stochastic", &["episode.max_steps=5"]);
-    let mut env = TimeLimit::new(UasEnv::new(exp.clone(), 0), exp.episode.max_steps);
+    let mut env = make_env(&exp, 0);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(1), &mut obs);
     for k in 1..=5 {
@@ -265,7 +264,7 @@ fn straight_fails_exactly_where_the_segment_to_the_goal_region_crosses_an_obstac
                 exp.obstacles.iter().any(|o| segment_hits(o, s, end))
             })
             .collect();
-        let (summary, _) = evaluation::evaluate(&exp, &mut Straight);
+        let (summary, _) = protocol::evaluate(&exp, &mut Straight);
         let got_fail: Vec<bool> = summary.per_episode.iter().map(|m| !m.success).collect();
         assert_eq!(got_fail, expected_fail, "{name}");
         let failures = expected_fail.iter().filter(|f| **f).count();
@@ -275,7 +274,7 @@ fn straight_fails_exactly_where_the_segment_to_the_goal_region_crosses_an_obstac
             "{name}: {failures} failures"
         );
         // Straight flights that succeed fly the straight line: ratio 1 up to the last step.
-        let r = summary.path_ratio.unwrap();
+        let r = summary.spread("path_ratio").unwrap();
         assert!(r.min >= 0.999 && r.max < 1.0 + 20.0 / 1000.0, "{r:?}");
     }
 }

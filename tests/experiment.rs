@@ -4,7 +4,7 @@ mod common;
 
 use std::path::Path;
 
-use workbench::experiment::{self, BUILTIN, Obstacle};
+use workbench::sim::experiment::{self, BUILTIN, Obstacle};
 
 #[test]
 fn every_shipped_experiment_is_valid_and_matches_its_file_name() {

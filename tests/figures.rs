@@ -3,31 +3,10 @@
 
 mod common;
 
-use common::workbench;
+use common::{short_run, workbench};
 
 use std::collections::HashSet;
 use std::path::Path;
-
-fn short_run(exp: &str, out: &Path, steps: &str) {
-    let o = workbench(&[
-        "-q",
-        "run",
-        exp,
-        "--out",
-        out.to_str().unwrap(),
-        "--steps",
-        steps,
-        "--set",
-        "ppo.num_envs=4",
-        "--set",
-        "ppo.num_steps=128",
-        "--set",
-        "ppo.update_epochs=2",
-        "--set",
-        "ppo.num_minibatches=2",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
 
 /// Checks a PNG's size and that it is a real picture, not a blank canvas.
 fn check_png(path: &Path, size: Option<(u32, u32)>) {
@@ -73,7 +52,7 @@ fn blue_share(path: &Path) -> f64 {
 fn figures_of_static_circle_from_a_run_directory() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    short_run("static_circle", &run, "1024");
+    short_run("static_circle", &run, "1024", &[]);
     let figs = dir.path().join("figs");
     let o = workbench(&[
         "figures",
@@ -103,7 +82,7 @@ fn figures_of_the_deterministic_intruders_and_the_reward_term() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     // Untrained episodes last up to the 450-step cap: 4 × 1024 steps finish some.
-    short_run("moving_deterministic", &run, "4096");
+    short_run("moving_deterministic", &run, "4096", &[]);
     let figs = dir.path().join("figs");
     let o = workbench(&[
         "-q",
@@ -149,4 +128,78 @@ fn figures_of_the_deterministic_intruders_and_the_reward_term() {
         figs.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_new_scenario_is_one_toml_file() {
+    // A copy of the circle case with one obstacle moved and the inflated case's 75 m
+    // separation, under a new name, in its own experiments folder: nothing else is added.
+    let dir = tempfile::tempdir().unwrap();
+    let exps = dir.path().join("exps");
+    std::fs::create_dir(&exps).unwrap();
+    let src = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/static_circle.toml"),
+    )
+    .unwrap();
+    let text = src
+        .replace("name = \"static_circle\"", "name = \"my_case\"")
+        .replace("center_m = [1160.0, 1560.0]", "center_m = [1500.0, 1500.0]")
+        .replace("separation_m = 0.0", "separation_m = 75.0");
+    assert_ne!(text, src);
+    std::fs::write(exps.join("my_case.toml"), text).unwrap();
+    let ed = exps.to_str().unwrap();
+
+    let o = workbench(&["--experiments-dir", ed, "list"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("my_case"));
+    let o = workbench(&[
+        "--experiments-dir",
+        ed,
+        "bench",
+        "env",
+        "--experiment",
+        "my_case",
+        "--steps",
+        "20000",
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("my_case"));
+
+    let run = dir.path().join("run");
+    common::short_run("my_case", &run, "1024", &["--experiments-dir", ed]);
+    let figs = dir.path().join("figs");
+    let o = workbench(&[
+        "--experiments-dir",
+        ed,
+        "-q",
+        "figures",
+        "--experiment",
+        "my_case",
+        "--runs",
+        run.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut written: Vec<String> = std::fs::read_dir(&figs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    written.sort();
+    assert_eq!(
+        written,
+        [
+            "anim_my_case.gif",
+            "my_case_env.png",
+            "my_case_heading.png",
+            "my_case_min_distance.png",
+            "my_case_reward.png"
+        ]
+    );
+    for f in &written[1..] {
+        check_png(&figs.join(f), None);
+    }
+    // The moved obstacle is drawn where the file says: the map's blue share is that of the
+    // paper case (same radii), give or take the 75 m rings.
+    let b = blue_share(&figs.join("my_case_env.png"));
+    assert!((0.03..0.12).contains(&b), "obstacle blue share {b}");
 }

@@ -5,10 +5,10 @@ mod common;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
-use workbench::airspace::Airspace;
-use workbench::evaluation::boundary_starts;
-use workbench::experiment::Obstacle;
-use workbench::observation::{ObservationInput, RobotFrame};
+use workbench::protocol::boundary_starts;
+use workbench::sim::airspace::Airspace;
+use workbench::sim::experiment::Obstacle;
+use workbench::sim::observation::{ObservationInput, RobotFrame};
 
 fn close(a: f32, b: f32, tol: f32) -> bool {
     (a - b).abs() <= tol

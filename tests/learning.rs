@@ -1,19 +1,21 @@
-//! PPO must learn: a 1 M-step run on `static_circle` (≈ 70 s here, the experiment's own
+//! Slow test (its name starts with `slow_`; `cargo test --release -- --skip slow_` leaves it
+//! out). PPO must learn: a 1 M-step run on `static_circle` (≈ 70 s here, the experiment's own
 //! schedule, fixed seed) clearly beats the `straight` baseline on the paper's 160-start
 //! protocol. Measured: seed 1 reaches 139 / 160 (straight: 106 / 160).
 
 mod common;
 
-use workbench::evaluation::evaluate;
-use workbench::policy::Straight;
-use workbench::ppo::Trainer;
+use workbench::agents::Straight;
+use workbench::agents::ppo::Trainer;
+use workbench::protocol::evaluate;
 
 #[test]
-fn ppo_beats_straight_on_static_circle() {
+fn slow_ppo_beats_straight_on_static_circle() {
     let exp = common::exp("static_circle", &["ppo.total_timesteps=1000000"]);
     let mut trainer = Trainer::new(exp.clone(), 1);
+    let mut log = Vec::new();
     while !trainer.done() {
-        trainer.iterate().unwrap();
+        log.push(trainer.iterate().unwrap());
     }
     let (ppo, _) = evaluate(&exp, &mut trainer.policy());
     let (straight, _) = evaluate(&exp, &mut Straight);
@@ -25,7 +27,6 @@ fn ppo_beats_straight_on_static_circle() {
         straight.successes
     );
     // The training log went up: late success rate above the early one.
-    let log = trainer.log();
     let early = log[5].success_rate;
     let late = log.last().unwrap().success_rate;
     assert!(late > early, "training success {early} → {late}");

@@ -5,13 +5,13 @@ mod common;
 use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use workbench::env::{Env, UasEnv};
-use workbench::policy::Policy;
-use workbench::ppo::gae::{GaeInput, gae};
-use workbench::ppo::gaussian::{self, LN_SQRT_2PI};
-use workbench::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
-use workbench::ppo::update::{Minibatch, clip_global_norm, losses};
-use workbench::ppo::{PpoConfig, PpoPolicy, Trainer};
+use workbench::agents::Policy;
+use workbench::agents::ppo::gae::{GaeInput, gae};
+use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
+use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
+use workbench::agents::ppo::update::{Minibatch, clip_global_norm, losses};
+use workbench::agents::ppo::{PpoConfig, PpoPolicy, Trainer};
+use workbench::sim::{Env, UasEnv};
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
@@ -97,7 +97,7 @@ fn orthogonal_init_has_orthonormal_vectors_times_the_gain() {
         (64, 1, 0.01),
         (64, 2, 1.0),
     ] {
-        let w = workbench::ppo::network::orthogonal(d_in, d_out, gain, &mut rng);
+        let w = workbench::agents::ppo::network::orthogonal(d_in, d_out, gain, &mut rng);
         // Gram matrix over the shorter dimension is gain² · I.
         let (short, long) = (d_in.min(d_out), d_in.max(d_out));
         let at = |s: usize, l: usize| if d_out >= d_in { w[s * d_out + l] } else { w[l * d_out + s] } as f64;
@@ -110,19 +110,19 @@ fn orthogonal_init_has_orthonormal_vectors_times_the_gain() {
         }
     }
     // Same seed, same weights; another seed, other weights.
-    let w1 = workbench::ppo::network::orthogonal(
+    let w1 = workbench::agents::ppo::network::orthogonal(
         8,
         8,
         1.0,
         &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
     );
-    let w2 = workbench::ppo::network::orthogonal(
+    let w2 = workbench::agents::ppo::network::orthogonal(
         8,
         8,
         1.0,
         &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
     );
-    let w3 = workbench::ppo::network::orthogonal(
+    let w3 = workbench::agents::ppo::network::orthogonal(
         8,
         8,
         1.0,
@@ -242,47 +242,38 @@ fn global_norm_clipping_scales_all_gradients_together() {
     assert!(v.iter().all(|x| close(*x as f64, 0.1, 1e-7)));
 }
 
-fn short_schedule() -> [&'static str; 4] {
-    [
-        "ppo.num_envs=4",
-        "ppo.num_steps=64",
-        "ppo.num_minibatches=2",
-        "ppo.update_epochs=2",
-    ]
-}
-
 #[test]
 fn same_seed_gives_the_same_training_log() {
-    let exp = common::exp("moving_stochastic", &short_schedule());
+    let exp = common::short_exp("moving_stochastic", &[]);
     let run = || {
         let mut t = Trainer::new(exp.clone(), 7);
-        for _ in 0..3 {
-            t.iterate().unwrap();
-        }
         // Wall-clock columns differ between runs; everything else must not.
-        t.log()
-            .iter()
-            .map(|r| {
-                let mut v = r.values();
-                v[1] = 0.0;
-                v[12] = 0.0;
-                v.map(f64::to_bits)
-            })
+        (0..3)
+            .map(|_| t.iterate().unwrap().without_wall_clock().bits())
             .collect::<Vec<_>>()
     };
-    assert_eq!(run(), run());
+    let a = run();
+    assert_eq!(a, run());
+    // The new columns are filled.
+    let mut t = Trainer::new(exp.clone(), 7);
+    let row = t.iterate().unwrap();
+    assert!(row.grad_norm > 0.0 && row.grad_norm.is_finite(), "{row:?}");
+    assert!(
+        (row.action_std - 1.0).abs() < 0.05,
+        "log-std starts at 0: {row:?}"
+    );
 }
 
 #[test]
 fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
-    let exp = common::exp("static_circle", &short_schedule());
+    let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("checkpoint.ckpt");
     let mut t = Trainer::new(exp.clone(), 5);
     t.iterate().unwrap();
     t.iterate().unwrap();
     t.save(&path).unwrap();
-    let batch = (4 * 64) as u64;
+    let batch = common::SHORT_BATCH;
     assert_eq!(t.global_step(), 2 * batch);
 
     let mut live = t.policy();
@@ -300,30 +291,27 @@ fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
         }
     }
 
+    // Resumed, it continues the step and iteration counts.
     let mut r = Trainer::resume(exp.clone(), &path).unwrap();
-    assert_eq!(
-        (r.global_step(), r.iteration(), r.log().len()),
-        (2 * batch, 2, 2)
-    );
-    r.iterate().unwrap();
-    assert_eq!(r.global_step(), 3 * batch);
-    assert_eq!(r.log()[2].step, 3 * batch);
+    assert_eq!((r.global_step(), r.iteration()), (2 * batch, 2));
+    let row = r.iterate().unwrap();
+    assert_eq!((row.step, r.global_step()), (3 * batch, 3 * batch));
 }
 
 #[test]
 fn corrupt_and_mismatched_checkpoints_are_errors() {
-    let exp = common::exp("static_circle", &short_schedule());
+    let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.ckpt");
     let mut t = Trainer::new(exp.clone(), 5);
     t.iterate().unwrap();
     t.save(&path).unwrap();
     // Another experiment with other shapes.
-    let other = common::exp("moving_stochastic", &short_schedule());
+    let other = common::short_exp("moving_stochastic", &[]);
     let e = PpoPolicy::load(&path, &other).unwrap_err().to_string();
     assert!(e.contains("trained on experiment `static_circle`"), "{e}");
     // Same shapes but renamed experiment is still refused.
-    let renamed = common::exp("static_rect", &short_schedule());
+    let renamed = common::short_exp("static_rect", &[]);
     assert!(PpoPolicy::load(&path, &renamed).is_err());
     // Truncated and garbled files.
     let bytes = std::fs::read(&path).unwrap();
@@ -338,4 +326,59 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     garbled[mid] ^= 0xFF;
     std::fs::write(&path, &garbled).unwrap();
     assert!(PpoPolicy::load(&path, &exp).is_err());
+}
+
+#[test]
+fn a_training_log_lacking_newer_columns_still_reads_by_name() {
+    use workbench::agents::ppo::log::{LogRow, METRICS, from_csv, to_csv};
+    // The header of logs written before `grad_norm` and `action_std` existed, one row before
+    // the first finished episode (empty cells) and one after.
+    let old = "step,wall_time_s,episode_return_mean,episode_length_mean,success_rate,policy_loss,value_loss,entropy,approx_kl,clip_fraction,explained_variance,learning_rate,steps_per_second\n\
+               2048,1.5,,,,0.01,0.2,1.42,0.003,0.05,0.1,0.0003,15000\n\
+               4096,3,-12.5,210,0.25,0.02,0.3,1.4,0.004,0.06,0.2,0.00029,16000\n";
+    let rows = from_csv(old).unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!((rows[0].step, rows[1].step), (2048, 4096));
+    assert!(rows[0].episode_return_mean.is_nan() && rows[0].success_rate.is_nan());
+    assert_eq!(rows[1].episode_return_mean, -12.5);
+    assert_eq!(rows[1].entropy, 1.4);
+    assert_eq!(rows[1].steps_per_second, 16000.0);
+    assert!(
+        rows[1].grad_norm.is_nan() && rows[1].action_std.is_nan(),
+        "absent, not an error"
+    );
+    // Columns in another order, and a column this build does not know, read by name.
+    let shuffled = "entropy,step,some_future_metric\n1.25,512,7\n";
+    let r = from_csv(shuffled).unwrap();
+    assert_eq!((r[0].step, r[0].entropy), (512, 1.25));
+    assert!(r[0].policy_loss.is_nan());
+    // A log without its key column, or with a malformed value, is an error naming it.
+    assert!(from_csv("entropy\n1.0\n").unwrap_err().contains("step"));
+    let e = from_csv("step,entropy\n512,abc\n").unwrap_err();
+    assert!(e.contains("entropy") && e.contains("row 1"), "{e}");
+    // A full row round-trips through the CSV (values as f32 text).
+    let mut full = LogRow {
+        step: 8192,
+        ..LogRow::default()
+    };
+    assert!(METRICS.iter().all(|m| (m.get)(&full).is_nan()));
+    full.grad_norm = 0.375;
+    full.action_std = 0.5;
+    let back = from_csv(&to_csv(&[full])).unwrap();
+    assert_eq!(back[0].bits(), full.bits());
+    // The header is `step` and then every metric, once.
+    let header = to_csv(&[]).lines().next().unwrap().to_string();
+    let names: Vec<&str> = std::iter::once("step")
+        .chain(METRICS.iter().map(|m| m.name))
+        .collect();
+    assert_eq!(header, names.join(","));
+    // The shipped logs (written before the new columns) read too.
+    let shipped = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("experiments/trained/static_circle/seed1/train_log.csv"),
+    )
+    .unwrap();
+    let rows = from_csv(&shipped).unwrap();
+    assert!(rows.len() > 100 && rows.iter().all(|r| r.grad_norm.is_nan()));
+    assert!(rows.last().unwrap().success_rate > 0.5);
 }

@@ -9,10 +9,10 @@ use std::path::Path;
 use rerun::StoreKind;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
-use workbench::evaluation::evaluate;
-use workbench::policy::baseline;
-use workbench::ppo::log::LogRow;
-use workbench::recording::Recorder;
+use workbench::agents::baseline;
+use workbench::agents::ppo::log::LogRow;
+use workbench::app::recording::Recorder;
+use workbench::protocol::evaluate;
 
 #[derive(Debug, Default)]
 struct Entity {
@@ -139,10 +139,12 @@ fn run_recording_has_training_series_and_static_obstacles() {
             explained_variance: 0.5,
             learning_rate: 3e-4,
             steps_per_second: 1e4,
+            grad_norm: 0.4,
+            action_std: 0.9,
         };
         rec.log_training_row(&row).unwrap();
     }
-    let mut policy = baseline("orca", &exp).unwrap();
+    let mut policy = baseline("velocity_obstacle", &exp).unwrap();
     let (_, episodes) = evaluate(&exp, policy.as_mut());
     assert_eq!(episodes.len(), 4, "one start per map side");
     rec.log_episodes(&exp, &episodes).unwrap();
@@ -165,7 +167,13 @@ fn run_recording_has_training_series_and_static_obstacles() {
         e["/train/entropy"].static_rows >= 1,
         "series style is static"
     );
-    assert!(!e.contains_key("/train/step") && !e.contains_key("/train/wall_time_s"));
+    // Wall-clock columns are not recorded: the same seed gives the same recording content.
+    assert!(
+        !e.contains_key("/train/step")
+            && !e.contains_key("/train/wall_time_s")
+            && !e.contains_key("/train/steps_per_second")
+    );
+    assert_eq!(e["/train/grad_norm"].temporal_rows, 5);
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
     assert_eq!(e["/map/ownship/body"].temporal_rows, states);
     assert!(!e.contains_key("/map/intruders/1"));

@@ -2,7 +2,7 @@
 
 mod common;
 
-use workbench::reward::RewardInput;
+use workbench::sim::reward::RewardInput;
 
 fn input(dg: f64, ds: &[f64], conflict: bool, goal: bool) -> RewardInput<'_> {
     RewardInput {

@@ -1,0 +1,87 @@
+//! The agents layer: controllers of the ownship behind one [`Policy`] interface, so that one
+//! evaluation protocol runs any of them — the classical baselines (a registry, below) and
+//! PPO (training on burn, deployment on a plain-Rust forward pass).
+
+pub mod ppo;
+mod straight;
+mod velocity_obstacle;
+
+pub use straight::Straight;
+pub use velocity_obstacle::{VelocityObstacle, VelocityObstacleConfig};
+
+use crate::error::{Error, Result};
+use crate::sim::UasEnv;
+use crate::sim::experiment::{ActionMode, Experiment};
+
+/// A controller of the ownship. Actions are raw policy outputs in [-1, 1] per component
+/// (heading change, then speed when the experiment has speed control); the environment
+/// clips and scales them.
+pub trait Policy {
+    /// Name used in tables and summaries.
+    fn name(&self) -> String;
+    /// The controller's settings, echoed into evaluation summaries (`None`: nothing to say).
+    fn settings(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// Called before every episode with the episode's seed and whether to act with the
+    /// mean or a sampled action. Deterministic controllers ignore both.
+    fn begin_episode(&mut self, _seed: u64, _mode: ActionMode) {}
+    /// Chooses the action for the current state. `obs` is the environment's observation;
+    /// classical controllers read the ground truth through `env` instead (pass
+    /// [`crate::sim::Env::unwrapped`] of a wrapped environment).
+    fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]);
+}
+
+/// A classical baseline of the registry.
+pub struct Baseline {
+    /// Name on the command line (`--policy NAME`) and in summaries.
+    pub name: &'static str,
+    /// One line for help texts.
+    pub about: &'static str,
+    /// Builds the controller for an experiment (its tuning comes from the experiment file).
+    pub make: fn(&Experiment) -> Box<dyn Policy>,
+}
+
+/// Every classical baseline. Adding one: a file in this folder implementing [`Policy`], and
+/// one line here.
+pub const BASELINES: &[Baseline] = &[
+    Baseline {
+        name: "straight",
+        about: "fly at the goal, ignore every hazard",
+        make: |_| Box::new(Straight),
+    },
+    Baseline {
+        name: "velocity_obstacle",
+        about: "sampling velocity-obstacle planner over reachable velocities ([baselines.velocity_obstacle])",
+        make: |exp| {
+            Box::new(VelocityObstacle::new(
+                exp.baselines.velocity_obstacle.clone(),
+                exp,
+            ))
+        },
+    },
+];
+
+/// Names of the baselines, comma-separated (for messages).
+pub fn baseline_names() -> String {
+    BASELINES
+        .iter()
+        .map(|b| b.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The registry entry called `name`, if any.
+pub fn find_baseline(name: &str) -> Option<&'static Baseline> {
+    BASELINES.iter().find(|b| b.name == name)
+}
+
+/// A classical baseline by name, built for `exp`.
+pub fn baseline(name: &str, exp: &Experiment) -> Result<Box<dyn Policy>> {
+    find_baseline(name).map(|b| (b.make)(exp)).ok_or_else(|| {
+        Error::Usage(format!(
+            "unknown policy `{name}`; valid policies: {}",
+            baseline_names()
+        ))
+    })
+}

@@ -1,0 +1,201 @@
+//! Checkpoints: one file holding the trainer's state as JSON (step count, normaliser
+//! statistics, RNG state) and the model and optimizer as burnpack records. The training log
+//! is not in it: it lives in the run directory's `train_log.csv`.
+//! Written atomically; a truncated, corrupt or mismatched file is a clear error.
+//!
+//! Layout: `UASWBCK1` magic, then three length-prefixed (u64 little-endian) sections:
+//! state JSON, model burnpack, optimizer burnpack.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use burn::prelude::*;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+
+use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
+use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
+use crate::app::output::atomic_write;
+use crate::error::{Error, Result};
+use crate::sim::experiment::Experiment;
+
+const MAGIC: &[u8; 8] = b"UASWBCK1";
+/// Bumped when the state layout changes. Version 1 also embedded the training log (now
+/// ignored when read); version 2 does not.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format version this build reads.
+const OLDEST_READABLE: u32 = 1;
+
+/// Everything of the trainer that is not a tensor.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainerState {
+    /// Layout version of this file ([`FORMAT_VERSION`] when written).
+    pub format_version: u32,
+    /// Experiment trained.
+    pub experiment: String,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+    /// Hidden units per layer.
+    pub hidden_units: usize,
+    /// Training seed.
+    pub seed: u64,
+    /// PPO iterations done.
+    pub iteration: usize,
+    /// Environment steps done.
+    pub global_step: u64,
+    /// Seconds of training so far.
+    pub wall_time_s: f64,
+    /// Observation normaliser statistics.
+    pub obs_norm: ObsNormalizer,
+    /// Reward scaler statistics.
+    pub reward_scaler: RewardScaler,
+    /// The trainer's generator (action sampling, shuffling).
+    pub rng: Pcg64Mcg,
+}
+
+/// A loaded checkpoint.
+pub struct Checkpoint {
+    /// Everything that is not a tensor.
+    pub state: TrainerState,
+    /// The networks.
+    pub model: ActorCritic,
+    /// Raw optimizer record (applied with [`Checkpoint::restore_optimizer`]).
+    optimizer: Vec<u8>,
+}
+
+/// Writes a checkpoint atomically.
+pub fn save(
+    path: &Path,
+    state: &TrainerState,
+    model: &ActorCritic,
+    optim: &ModuleOptimizer,
+) -> Result<()> {
+    let fail = |m: String| Error::Checkpoint {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    let json = serde_json::to_vec(state).map_err(|e| fail(format!("serialising state: {e}")))?;
+    let model_bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| fail(format!("serialising model: {e:?}")))?;
+    let optim_bytes = optim
+        .into_bytes()
+        .map_err(|e| fail(format!("serialising optimizer: {e:?}")))?;
+    let mut out = Vec::with_capacity(8 + 24 + json.len() + model_bytes.len() + optim_bytes.len());
+    out.extend_from_slice(MAGIC);
+    for section in [&json[..], &model_bytes[..], &optim_bytes[..]] {
+        out.extend_from_slice(&(section.len() as u64).to_le_bytes());
+        out.extend_from_slice(section);
+    }
+    atomic_write(path, &out)
+}
+
+fn sections(bytes: &[u8]) -> std::result::Result<[&[u8]; 3], String> {
+    if bytes.len() < 8 || &bytes[..8] != MAGIC {
+        return Err("not a workbench checkpoint (bad magic)".into());
+    }
+    let mut rest = &bytes[8..];
+    let mut out: [&[u8]; 3] = [&[]; 3];
+    for (k, name) in ["state", "model", "optimizer"].iter().enumerate() {
+        if rest.len() < 8 {
+            return Err(format!("truncated before the {name} section"));
+        }
+        let len = u64::from_le_bytes(rest[..8].try_into().expect("8 bytes")) as usize;
+        rest = &rest[8..];
+        if rest.len() < len {
+            return Err(format!(
+                "truncated {name} section ({} of {len} bytes)",
+                rest.len()
+            ));
+        }
+        out[k] = &rest[..len];
+        rest = &rest[len..];
+    }
+    if !rest.is_empty() {
+        return Err(format!("{} trailing bytes", rest.len()));
+    }
+    Ok(out)
+}
+
+/// Loads a checkpoint and checks it against `exp`: same experiment name, observation and
+/// action sizes, hidden width.
+pub fn load(path: &Path, exp: &Experiment, device: &Device) -> Result<Checkpoint> {
+    let fail = |m: String| Error::Checkpoint {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let [json, model_bytes, optim_bytes] = sections(&bytes).map_err(fail)?;
+    let state: TrainerState =
+        serde_json::from_slice(json).map_err(|e| fail(format!("corrupt state section: {e}")))?;
+    if !(OLDEST_READABLE..=FORMAT_VERSION).contains(&state.format_version) {
+        return Err(fail(format!(
+            "format version {} (this build reads {OLDEST_READABLE}–{FORMAT_VERSION})",
+            state.format_version
+        )));
+    }
+    if state.experiment != exp.name {
+        return Err(fail(format!(
+            "trained on experiment `{}`, not `{}`",
+            state.experiment, exp.name
+        )));
+    }
+    if state.obs_dim != exp.observation_dim() || state.act_dim != exp.action_dim() {
+        return Err(fail(format!(
+            "network shapes obs {} → act {} do not match `{}` (obs {} → act {})",
+            state.obs_dim,
+            state.act_dim,
+            exp.name,
+            exp.observation_dim(),
+            exp.action_dim()
+        )));
+    }
+    if state.obs_norm.stats.mean.len() != state.obs_dim {
+        return Err(fail("observation normaliser has the wrong size".into()));
+    }
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
+        .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;
+    let model = ActorCritic::new(
+        state.obs_dim,
+        state.act_dim,
+        state.hidden_units,
+        0.0,
+        0, // the weights are replaced by the record
+        device,
+    )
+    .try_load_record(record)
+    .map_err(|e| fail(format!("model does not fit the stated shapes: {e:?}")))?;
+    Ok(Checkpoint {
+        state,
+        model,
+        optimizer: optim_bytes.to_vec(),
+    })
+}
+
+impl Checkpoint {
+    /// Applies the saved optimizer state to a fresh optimizer.
+    pub fn restore_optimizer(
+        &self,
+        optim: ModuleOptimizer,
+        path: &Path,
+    ) -> Result<ModuleOptimizer> {
+        optim
+            .from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
+            .map_err(|e| Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!("corrupt optimizer section: {e:?}"),
+            })
+    }
+
+    /// The plain-Rust policy of this checkpoint.
+    pub fn plain(&self) -> PlainActorCritic {
+        PlainActorCritic::from_module(&self.model)
+    }
+}

@@ -1,0 +1,166 @@
+//! The PPO schedule: every hyper-parameter is one documented field of the experiment's
+//! `[ppo]` table. `Default` holds OpenAI Baselines' ppo2 MuJoCo defaults (the paper trained
+//! with Baselines and gives no other values, paper §3.5 and §4).
+
+use serde::{Deserialize, Serialize};
+
+/// PPO hyper-parameters (CleanRL `ppo_continuous_action.py` names).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Environment steps of the whole run (all environments together).
+    pub total_timesteps: u64,
+    /// Environments stepped together (one batched policy pass per step).
+    pub num_envs: usize,
+    /// Steps per environment per rollout; the batch is `num_envs × num_steps`.
+    pub num_steps: usize,
+    /// Minibatches per epoch; the minibatch is `batch / num_minibatches`.
+    pub num_minibatches: usize,
+    /// Passes over each batch.
+    pub update_epochs: usize,
+    /// Adam learning rate (annealed linearly to 0 when `anneal_lr`).
+    pub learning_rate: f64,
+    /// Anneal the learning rate linearly to 0 over the run.
+    pub anneal_lr: bool,
+    /// Adam ε.
+    pub adam_eps: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Surrogate clipping ε (paper: 0.2).
+    pub clip_coef: f64,
+    /// Clip the value update to `clip_coef` around the old value (Baselines does).
+    pub clip_vloss: bool,
+    /// Entropy bonus β (paper eq. 16).
+    pub ent_coef: f64,
+    /// Value-loss coefficient.
+    pub vf_coef: f64,
+    /// Global gradient-norm clip (over all parameters together).
+    pub max_grad_norm: f64,
+    /// Stop an update's epochs early when the approximate KL exceeds this (off when absent).
+    pub target_kl: Option<f64>,
+    /// Hidden units of each of the two tanh layers, actor and critic alike (paper: 64).
+    pub hidden_units: usize,
+    /// Initial log standard deviation of the Gaussian policy.
+    pub log_std_init: f64,
+    /// Running mean/variance observation normalisation (Baselines VecNormalize).
+    pub normalize_obs: bool,
+    /// Scale rewards by the running std of the discounted return (Baselines VecNormalize).
+    pub normalize_reward: bool,
+    /// Clip normalised observations to ±this.
+    pub obs_clip: f64,
+    /// Clip scaled rewards to ±this.
+    pub reward_clip: f64,
+    /// Write a checkpoint every this many iterations (and always at the end).
+    pub checkpoint_every: usize,
+}
+
+impl Default for PpoConfig {
+    /// Baselines ppo2 `mujoco()` defaults: 1 M steps, 1 env, nsteps 2048, 32 minibatches,
+    /// 10 epochs, lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped
+    /// too), ent 0, vf 0.5, max grad norm 0.5, 2×64 tanh, log-std 0, VecNormalize on with
+    /// clip 10; checkpoints every 10 iterations.
+    fn default() -> Self {
+        PpoConfig {
+            total_timesteps: 1_000_000,
+            num_envs: 1,
+            num_steps: 2048,
+            num_minibatches: 32,
+            update_epochs: 10,
+            learning_rate: 3e-4,
+            anneal_lr: true,
+            adam_eps: 1e-5,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            hidden_units: 64,
+            log_std_init: 0.0,
+            normalize_obs: true,
+            normalize_reward: true,
+            obs_clip: 10.0,
+            reward_clip: 10.0,
+            checkpoint_every: 10,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Samples per rollout.
+    pub fn batch_size(&self) -> usize {
+        self.num_envs * self.num_steps
+    }
+    /// Samples per minibatch.
+    pub fn minibatch_size(&self) -> usize {
+        self.batch_size() / self.num_minibatches.max(1)
+    }
+    /// Iterations needed for `total_timesteps` (rounded up).
+    pub fn num_iterations(&self) -> usize {
+        (self.total_timesteps as usize).div_ceil(self.batch_size().max(1))
+    }
+
+    /// Range checks, reported against `origin` and `ppo.<field>`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |f: &str, m: &str| Err((format!("ppo.{f}"), m.to_string()));
+        if self.total_timesteps == 0 {
+            return bad("total_timesteps", "must be >= 1");
+        }
+        if self.num_envs == 0 {
+            return bad("num_envs", "must be >= 1");
+        }
+        if self.num_steps == 0 {
+            return bad("num_steps", "must be >= 1");
+        }
+        if self.num_minibatches == 0 || self.num_minibatches > self.batch_size() {
+            return bad("num_minibatches", "must be within 1..=num_envs·num_steps");
+        }
+        if self.update_epochs == 0 {
+            return bad("update_epochs", "must be >= 1");
+        }
+        if self.hidden_units == 0 {
+            return bad("hidden_units", "must be >= 1");
+        }
+        if self.checkpoint_every == 0 {
+            return bad("checkpoint_every", "must be >= 1");
+        }
+        for (f, v, lo, hi) in [
+            ("learning_rate", self.learning_rate, 0.0, f64::INFINITY),
+            ("adam_eps", self.adam_eps, 0.0, f64::INFINITY),
+            ("clip_coef", self.clip_coef, 0.0, f64::INFINITY),
+            ("max_grad_norm", self.max_grad_norm, 0.0, f64::INFINITY),
+            ("obs_clip", self.obs_clip, 0.0, f64::INFINITY),
+            ("reward_clip", self.reward_clip, 0.0, f64::INFINITY),
+        ] {
+            if !(v.is_finite() && v > lo && v < hi) {
+                return bad(f, "must be a finite number > 0");
+            }
+        }
+        for (f, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(f, "must be within [0, 1]");
+            }
+        }
+        for (f, v) in [("ent_coef", self.ent_coef), ("vf_coef", self.vf_coef)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, "must be a finite number >= 0");
+            }
+        }
+        if !self.log_std_init.is_finite() {
+            return bad("log_std_init", "must be finite");
+        }
+        if let Some(kl) = self.target_kl
+            && !(kl.is_finite() && kl > 0.0)
+        {
+            return bad("target_kl", "must be a finite number > 0");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,308 @@
+//! Separate actor and critic, each two tanh layers of 64 units (paper §3.5), as a burn
+//! module for training, and the same weights as a plain-Rust forward pass for rollouts,
+//! evaluation and onboard use (no autodiff, no tensor allocation).
+
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::prelude::*;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+/// A 3-layer MLP: in → hidden (tanh) → hidden (tanh) → out.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    /// Input → hidden.
+    pub l1: Linear,
+    /// Hidden → hidden.
+    pub l2: Linear,
+    /// Hidden → output (no activation).
+    pub l3: Linear,
+}
+
+/// A `[d_in, d_out]` weight with orthonormal rows or columns times `gain` (PyTorch's
+/// `orthogonal_`: Gram–Schmidt on a Gaussian matrix, i.e. QR with a positive diagonal), drawn
+/// from the trainer's own generator — not burn's process-wide one, so that two trainers in
+/// one process (tests, compare) stay independent and reproducible.
+pub fn orthogonal(d_in: usize, d_out: usize, gain: f64, rng: &mut Pcg64Mcg) -> Vec<f32> {
+    // Orthonormalise the `k` longest-dimension vectors of length `n`.
+    let (n, k) = if d_out >= d_in {
+        (d_out, d_in)
+    } else {
+        (d_in, d_out)
+    };
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(k);
+    while q.len() < k {
+        let mut v: Vec<f64> = (0..n).map(|_| StandardNormal.sample(rng)).collect();
+        for u in &q {
+            let dot: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+            v.iter_mut().zip(u).for_each(|(a, b)| *a -= dot * b);
+        }
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 1e-8 {
+            v.iter_mut().for_each(|a| *a /= norm);
+            q.push(v);
+        }
+    }
+    let mut w = vec![0.0f32; d_in * d_out];
+    for i in 0..d_in {
+        for o in 0..d_out {
+            // Vectors run along the longer dimension: rows of W when d_out ≥ d_in.
+            let x = if d_out >= d_in { q[i][o] } else { q[o][i] };
+            w[i * d_out + o] = (gain * x) as f32;
+        }
+    }
+    w
+}
+
+fn orthogonal_linear(
+    d_in: usize,
+    d_out: usize,
+    gain: f64,
+    rng: &mut Pcg64Mcg,
+    device: &Device,
+) -> Linear {
+    let w = orthogonal(d_in, d_out, gain, rng);
+    Linear {
+        weight: Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(w, [d_in, d_out]),
+            device,
+        )),
+        bias: Some(Param::from_tensor(Tensor::<1>::zeros([d_out], device))),
+    }
+}
+
+impl Mlp {
+    /// Orthogonal init: gain √2 on the hidden layers, `head_gain` on the output layer
+    /// (0.01 policy head, 1 value head), zero biases — Baselines' and CleanRL's scheme.
+    pub fn new(
+        d_in: usize,
+        hidden: usize,
+        d_out: usize,
+        head_gain: f64,
+        rng: &mut Pcg64Mcg,
+        device: &Device,
+    ) -> Self {
+        let g = std::f64::consts::SQRT_2;
+        Mlp {
+            l1: orthogonal_linear(d_in, hidden, g, rng, device),
+            l2: orthogonal_linear(hidden, hidden, g, rng, device),
+            l3: orthogonal_linear(hidden, d_out, head_gain, rng, device),
+        }
+    }
+
+    /// The MLP on a batch of rows.
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let h = tanh(self.l1.forward(x));
+        let h = tanh(self.l2.forward(h));
+        self.l3.forward(h)
+    }
+}
+
+/// tanh(x) = 2·σ(2x) − 1. The same function as `Tensor::tanh`, but the flex backend computes
+/// σ with a fast `exp` while its `tanh` calls libm's `tanhf` per element, which made tanh
+/// two thirds of the training time (measured with perf, `workbench bench train`).
+pub fn tanh(x: Tensor<2>) -> Tensor<2> {
+    burn::tensor::activation::sigmoid(x.mul_scalar(2.0))
+        .mul_scalar(2.0)
+        .sub_scalar(1.0)
+}
+
+/// tanh for the plain forward pass: Eigen's rational approximation (degree 13/6 on
+/// [−7.9, 7.9], clamped outside), accurate to a few ulp and vectorisable, unlike libm's
+/// `tanhf`.
+#[inline(always)]
+pub fn fast_tanh(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_6e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let mut p = x2 * A13 + A11;
+    p = x2 * p + A9;
+    p = x2 * p + A7;
+    p = x2 * p + A5;
+    p = x2 * p + A3;
+    p = x2 * p + A1;
+    p *= x;
+    let mut q = x2 * B6 + B4;
+    q = x2 * q + B2;
+    q = x2 * q + B0;
+    p / q
+}
+
+/// The PPO networks: actor (Gaussian mean), state-independent log-std, critic.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    /// Observation → Gaussian mean.
+    pub actor: Mlp,
+    /// Observation → value.
+    pub critic: Mlp,
+    /// Log standard deviation per action component.
+    pub log_std: Param<Tensor<1>>,
+}
+
+impl ActorCritic {
+    /// Fresh networks, initialised from `seed`.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+        log_std_init: f64,
+        seed: u64,
+        device: &Device,
+    ) -> Self {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        ActorCritic {
+            actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, &mut rng, device),
+            critic: Mlp::new(obs_dim, hidden, 1, 1.0, &mut rng, device),
+            log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
+        }
+    }
+}
+
+/// One dense layer, weights row-major `[in][out]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dense {
+    /// Inputs.
+    pub d_in: usize,
+    /// Outputs.
+    pub d_out: usize,
+    /// Weights, `d_in × d_out`.
+    pub w: Vec<f32>,
+    /// Biases.
+    pub b: Vec<f32>,
+}
+
+impl Dense {
+    fn from_linear(l: &Linear) -> Self {
+        let w = l.weight.val();
+        let [d_in, d_out] = w.dims();
+        let w = w.into_data().try_into_vec::<f32>().expect("f32 weights");
+        let b = match &l.bias {
+            Some(b) => b.val().into_data().try_into_vec::<f32>().expect("f32 bias"),
+            None => vec![0.0; d_out],
+        };
+        Dense { d_in, d_out, w, b }
+    }
+
+    /// `out = x·W + b`, optionally followed by tanh. The inner loop runs over the output
+    /// units so that it vectorises.
+    #[inline]
+    fn forward(&self, x: &[f32], out: &mut [f32], tanh: bool) {
+        out.copy_from_slice(&self.b);
+        for (i, &xi) in x.iter().enumerate() {
+            let row = &self.w[i * self.d_out..(i + 1) * self.d_out];
+            for (o, &w) in out.iter_mut().zip(row) {
+                *o += xi * w;
+            }
+        }
+        if tanh {
+            out.iter_mut().for_each(|o| *o = fast_tanh(*o));
+        }
+    }
+}
+
+/// Plain-Rust copy of an [`Mlp`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlainMlp {
+    /// The three layers.
+    pub layers: [Dense; 3],
+}
+
+impl PlainMlp {
+    /// Copies the weights of a burn [`Mlp`].
+    pub fn from_module(m: &Mlp) -> Self {
+        PlainMlp {
+            layers: [
+                Dense::from_linear(&m.l1),
+                Dense::from_linear(&m.l2),
+                Dense::from_linear(&m.l3),
+            ],
+        }
+    }
+
+    /// Input width.
+    pub fn d_in(&self) -> usize {
+        self.layers[0].d_in
+    }
+    /// Output width.
+    pub fn d_out(&self) -> usize {
+        self.layers[2].d_out
+    }
+    /// Hidden width.
+    pub fn hidden(&self) -> usize {
+        self.layers[0].d_out
+    }
+
+    /// Forward pass of one input; `scratch` holds two hidden vectors.
+    pub fn forward(&self, x: &[f32], scratch: &mut [f32], out: &mut [f32]) {
+        let h = self.hidden();
+        let (h1, h2) = scratch[..2 * h].split_at_mut(h);
+        self.layers[0].forward(x, h1, true);
+        self.layers[1].forward(h1, h2, true);
+        self.layers[2].forward(h2, out, false);
+    }
+}
+
+/// Plain-Rust copy of an [`ActorCritic`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlainActorCritic {
+    /// The actor (Gaussian mean).
+    pub actor: PlainMlp,
+    /// The critic (value).
+    pub critic: PlainMlp,
+    /// Log standard deviation per action component.
+    pub log_std: Vec<f32>,
+    scratch: Vec<f32>,
+}
+
+impl PlainActorCritic {
+    /// Copies the weights of a burn [`ActorCritic`].
+    pub fn from_module(m: &ActorCritic) -> Self {
+        let actor = PlainMlp::from_module(&m.actor);
+        let critic = PlainMlp::from_module(&m.critic);
+        let scratch = vec![0.0; 2 * actor.hidden().max(critic.hidden())];
+        PlainActorCritic {
+            log_std: m
+                .log_std
+                .val()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("f32 log-std"),
+            actor,
+            critic,
+            scratch,
+        }
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.actor.d_in()
+    }
+    /// Action width.
+    pub fn act_dim(&self) -> usize {
+        self.actor.d_out()
+    }
+
+    /// Gaussian mean of one (normalised) observation.
+    pub fn mean(&mut self, obs: &[f32], out: &mut [f32]) {
+        self.actor.forward(obs, &mut self.scratch, out);
+    }
+
+    /// Value of one (normalised) observation.
+    pub fn value(&mut self, obs: &[f32]) -> f32 {
+        let mut v = [0.0f32];
+        self.critic.forward(obs, &mut self.scratch, &mut v);
+        v[0]
+    }
+}

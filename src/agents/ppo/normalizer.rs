@@ -1,0 +1,153 @@
+//! Baselines' VecNormalize: running observation mean/variance and reward scaling by the
+//! running std of the discounted return. Both are saved with the policy.
+
+use serde::{Deserialize, Serialize};
+
+/// Running mean and variance (Chan et al. parallel update), per component.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunningMeanStd {
+    /// Running mean per component.
+    pub mean: Vec<f64>,
+    /// Running variance per component.
+    pub var: Vec<f64>,
+    /// Samples seen (starts at a small ε, as Baselines).
+    pub count: f64,
+}
+
+impl RunningMeanStd {
+    /// Baselines starts with mean 0, var 1 and a pseudo-count of 1e-4.
+    pub fn new(dim: usize) -> Self {
+        RunningMeanStd {
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+            count: 1e-4,
+        }
+    }
+
+    /// Folds in a batch of `rows` (`rows.len()` a multiple of the dimension).
+    pub fn update(&mut self, rows: &[f32]) {
+        let d = self.mean.len();
+        let n = rows.len() / d;
+        if n == 0 {
+            return;
+        }
+        let mut bmean = vec![0.0f64; d];
+        for r in rows.chunks_exact(d) {
+            for (m, &x) in bmean.iter_mut().zip(r) {
+                *m += x as f64;
+            }
+        }
+        bmean.iter_mut().for_each(|m| *m /= n as f64);
+        let mut bvar = vec![0.0f64; d];
+        for r in rows.chunks_exact(d) {
+            for ((v, &x), &m) in bvar.iter_mut().zip(r).zip(&bmean) {
+                *v += (x as f64 - m).powi(2);
+            }
+        }
+        bvar.iter_mut().for_each(|v| *v /= n as f64);
+        let bcount = n as f64;
+        let total = self.count + bcount;
+        for k in 0..d {
+            let delta = bmean[k] - self.mean[k];
+            let m_a = self.var[k] * self.count;
+            let m_b = bvar[k] * bcount;
+            let m2 = m_a + m_b + delta * delta * self.count * bcount / total;
+            self.mean[k] += delta * bcount / total;
+            self.var[k] = m2 / total;
+        }
+        self.count = total;
+    }
+}
+
+/// Observation normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ObsNormalizer {
+    /// Off: observations pass unchanged.
+    pub enabled: bool,
+    /// Normalised observations are clipped to ±this.
+    pub clip: f64,
+    /// Running statistics of the raw observations.
+    pub stats: RunningMeanStd,
+}
+
+impl ObsNormalizer {
+    /// A normaliser for `dim`-wide observations.
+    pub fn new(dim: usize, enabled: bool, clip: f64) -> Self {
+        ObsNormalizer {
+            enabled,
+            clip,
+            stats: RunningMeanStd::new(dim),
+        }
+    }
+
+    /// Normalises `rows` in place (no statistics update).
+    pub fn apply(&self, rows: &mut [f32]) {
+        if !self.enabled {
+            return;
+        }
+        let d = self.stats.mean.len();
+        let clip = self.clip as f32;
+        for r in rows.chunks_exact_mut(d) {
+            for ((x, &m), &v) in r.iter_mut().zip(&self.stats.mean).zip(&self.stats.var) {
+                *x = ((*x as f64 - m) / (v + 1e-8).sqrt()) as f32;
+                *x = x.clamp(-clip, clip);
+            }
+        }
+    }
+
+    /// Updates the statistics with raw `rows`, then normalises them in place.
+    pub fn update_and_apply(&mut self, rows: &mut [f32]) {
+        if self.enabled {
+            self.stats.update(rows);
+        }
+        self.apply(rows);
+    }
+}
+
+/// Reward scaler: divides rewards by the running std of the discounted return.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RewardScaler {
+    /// Off: rewards pass unchanged.
+    pub enabled: bool,
+    /// Scaled rewards are clipped to ±this.
+    pub clip: f64,
+    /// Discount of the running return whose spread scales the rewards.
+    pub gamma: f64,
+    /// Running statistics of the discounted return.
+    pub stats: RunningMeanStd,
+    /// Discounted return of each environment's current episode.
+    pub returns: Vec<f64>,
+}
+
+impl RewardScaler {
+    /// A scaler for `num_envs` environments.
+    pub fn new(num_envs: usize, enabled: bool, clip: f64, gamma: f64) -> Self {
+        RewardScaler {
+            enabled,
+            clip,
+            gamma,
+            stats: RunningMeanStd::new(1),
+            returns: vec![0.0; num_envs],
+        }
+    }
+
+    /// Scales one step's rewards in place; `done[i]` resets environment `i`'s return.
+    pub fn scale(&mut self, rewards: &mut [f32], done: impl Fn(usize) -> bool) {
+        if !self.enabled {
+            return;
+        }
+        for (ret, &r) in self.returns.iter_mut().zip(rewards.iter()) {
+            *ret = *ret * self.gamma + r as f64;
+        }
+        let rets: Vec<f32> = self.returns.iter().map(|&x| x as f32).collect();
+        self.stats.update(&rets);
+        let std = (self.stats.var[0] + 1e-8).sqrt();
+        let clip = self.clip as f32;
+        for (i, r) in rewards.iter_mut().enumerate() {
+            *r = ((*r as f64 / std) as f32).clamp(-clip, clip);
+            if done(i) {
+                self.returns[i] = 0.0;
+            }
+        }
+    }
+}

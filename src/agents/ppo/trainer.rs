@@ -1,0 +1,434 @@
+//! The PPO training loop, in the order of CleanRL's `ppo_continuous_action.py`:
+//! rollout with the plain-Rust policy over N vectorised environments → GAE → epochs of
+//! minibatch updates on burn → copy the weights back into the plain policy → log.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::prelude::*;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, TrainerState};
+use crate::agents::ppo::config::PpoConfig;
+use crate::agents::ppo::gae::{GaeInput, gae};
+use crate::agents::ppo::gaussian;
+use crate::agents::ppo::log::LogRow;
+use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
+use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
+use crate::agents::ppo::update::{self, Batch};
+use crate::error::{Error, Result};
+use crate::sim::experiment::Experiment;
+use crate::sim::vec_env::{EpisodeStats, VecEnv};
+use crate::sim::{MadeEnv, make_env};
+
+/// Where the time of training goes (for `workbench bench train`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Timings {
+    /// Stepping the environments.
+    pub env: Duration,
+    /// Policy and value passes of the rollout, action sampling, bookkeeping.
+    pub inference: Duration,
+    /// The PPO update.
+    pub update: Duration,
+    /// Rollout decisions made.
+    pub decisions: u64,
+    /// Samples × epochs the update went through.
+    pub samples_epochs: u64,
+}
+
+/// A PPO run in progress.
+pub struct Trainer {
+    exp: Arc<Experiment>,
+    cfg: PpoConfig,
+    device: Device,
+    model: ActorCritic,
+    optim: ModuleOptimizer,
+    plain: PlainActorCritic,
+    envs: VecEnv<MadeEnv>,
+    obs_norm: ObsNormalizer,
+    reward_scaler: RewardScaler,
+    rng: Pcg64Mcg,
+    seed: u64,
+    iteration: usize,
+    global_step: u64,
+    wall_before: f64,
+    started: Instant,
+    recent: VecDeque<EpisodeStats>,
+    /// Normalised current observations, `num_envs × obs_dim`.
+    next_obs: Vec<f32>,
+    /// Where the time went so far.
+    pub timings: Timings,
+}
+
+/// What a run has accumulated besides its networks: fresh for a new run, read from the
+/// checkpoint when resuming.
+struct Progress {
+    obs_norm: ObsNormalizer,
+    reward_scaler: RewardScaler,
+    rng: Pcg64Mcg,
+    seed: u64,
+    iteration: usize,
+    global_step: u64,
+    wall_before: f64,
+}
+
+/// Episodes averaged in the log's return / length / success columns.
+const RECENT_EPISODES: usize = 100;
+
+fn new_optimizer(cfg: &PpoConfig) -> ModuleOptimizer {
+    AdamConfig::new().with_epsilon(cfg.adam_eps as f32).init()
+}
+
+/// The environments' seed for iteration `it`: fresh episodes after a resume.
+fn env_seed(seed: u64, iteration: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(iteration as u64)
+}
+
+impl Trainer {
+    /// A fresh run of `exp` with `seed`.
+    pub fn new(exp: Arc<Experiment>, seed: u64) -> Self {
+        let cfg = exp.ppo.clone();
+        let device = Device::flex().autodiff();
+        let (d, a) = (exp.observation_dim(), exp.action_dim());
+        // The networks' init has its own stream, apart from action sampling and shuffling.
+        let model = ActorCritic::new(
+            d,
+            a,
+            cfg.hidden_units,
+            cfg.log_std_init,
+            seed ^ 0x1A17_0000_0000_0001,
+            &device,
+        );
+        let optim = new_optimizer(&cfg);
+        let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip);
+        let reward_scaler = RewardScaler::new(
+            cfg.num_envs,
+            cfg.normalize_reward,
+            cfg.reward_clip,
+            cfg.gamma,
+        );
+        let progress = Progress {
+            obs_norm,
+            reward_scaler,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            seed,
+            iteration: 0,
+            global_step: 0,
+            wall_before: 0.0,
+        };
+        Self::assemble(exp, cfg, device, model, optim, progress)
+    }
+
+    /// Continues the run saved in `path`. The environments start fresh episodes (their seed
+    /// mixes the run seed and the iteration); model, optimizer, normalisers, RNG, step count
+    /// and log continue.
+    pub fn resume(exp: Arc<Experiment>, path: &Path) -> Result<Self> {
+        let cfg = exp.ppo.clone();
+        let device = Device::flex().autodiff();
+        let ck = checkpoint::load(path, &exp, &device)?;
+        if ck.state.hidden_units != cfg.hidden_units {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "hidden width {} differs from the experiment's ppo.hidden_units {}",
+                    ck.state.hidden_units, cfg.hidden_units
+                ),
+            });
+        }
+        if ck.state.reward_scaler.returns.len() != cfg.num_envs {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "trained with {} environments, the experiment has ppo.num_envs = {}",
+                    ck.state.reward_scaler.returns.len(),
+                    cfg.num_envs
+                ),
+            });
+        }
+        let optim = ck.restore_optimizer(new_optimizer(&cfg), path)?;
+        let s = ck.state.clone();
+        let progress = Progress {
+            obs_norm: s.obs_norm,
+            reward_scaler: s.reward_scaler,
+            rng: s.rng,
+            seed: s.seed,
+            iteration: s.iteration,
+            global_step: s.global_step,
+            wall_before: s.wall_time_s,
+        };
+        Ok(Self::assemble(exp, cfg, device, ck.model, optim, progress))
+    }
+
+    fn assemble(
+        exp: Arc<Experiment>,
+        cfg: PpoConfig,
+        device: Device,
+        model: ActorCritic,
+        optim: ModuleOptimizer,
+        progress: Progress,
+    ) -> Self {
+        let Progress {
+            obs_norm,
+            reward_scaler,
+            rng,
+            seed,
+            iteration,
+            global_step,
+            wall_before,
+        } = progress;
+        let envs = VecEnv::new(cfg.num_envs, env_seed(seed, iteration), |s| {
+            make_env(&exp, s)
+        });
+        let plain = PlainActorCritic::from_module(&model);
+        let mut t = Trainer {
+            next_obs: envs.obs.clone(),
+            exp,
+            cfg,
+            device,
+            model,
+            optim,
+            plain,
+            envs,
+            obs_norm,
+            reward_scaler,
+            rng,
+            seed,
+            iteration,
+            global_step,
+            wall_before,
+            started: Instant::now(),
+            recent: VecDeque::with_capacity(RECENT_EPISODES),
+            timings: Timings::default(),
+        };
+        let mut obs = std::mem::take(&mut t.next_obs);
+        t.obs_norm.update_and_apply(&mut obs);
+        t.next_obs = obs;
+        t
+    }
+
+    /// Training seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Iterations done.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+    /// Environment steps done.
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+    /// The PPO schedule.
+    pub fn config(&self) -> &PpoConfig {
+        &self.cfg
+    }
+    /// Whether the step budget is spent.
+    pub fn done(&self) -> bool {
+        self.global_step >= self.cfg.total_timesteps
+    }
+    /// Seconds of training, earlier sessions included.
+    pub fn wall_time_s(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The trained policy (plain forward pass + observation normaliser).
+    pub fn policy(&self) -> crate::agents::ppo::PpoPolicy {
+        crate::agents::ppo::PpoPolicy::new(self.plain.clone(), self.obs_norm.clone())
+    }
+
+    /// Runs one iteration: rollout, GAE, update. Returns its log row.
+    pub fn iterate(&mut self) -> Result<LogRow> {
+        let it_start = Instant::now();
+        let cfg = &self.cfg;
+        let (n, t_len) = (cfg.num_envs, cfg.num_steps);
+        let (d, a) = (self.envs.observation_dim(), self.envs.action_dim());
+        let total = n * t_len;
+
+        // Learning-rate annealing: linear from lr to 0 over the run.
+        let lr = if cfg.anneal_lr {
+            let frac = 1.0 - self.iteration as f64 / cfg.num_iterations().max(1) as f64;
+            cfg.learning_rate * frac.max(0.0)
+        } else {
+            cfg.learning_rate
+        };
+
+        // --- Rollout ------------------------------------------------------------------------
+        let mut batch = Batch {
+            obs_dim: d,
+            act_dim: a,
+            obs: Vec::with_capacity(total * d),
+            actions: Vec::with_capacity(total * a),
+            log_probs: Vec::with_capacity(total),
+            advantages: Vec::new(),
+            returns: Vec::new(),
+            values: Vec::with_capacity(total),
+        };
+        let mut rewards = Vec::with_capacity(total);
+        let mut terminated = Vec::with_capacity(total);
+        let mut truncated = Vec::with_capacity(total);
+        let mut final_values = vec![0.0f32; total];
+        let mut actions = vec![0.0f32; n * a];
+        let mut mean = vec![0.0f32; a];
+        let std: Vec<f32> = self.plain.log_std.iter().map(|l| l.exp()).collect();
+        for step in 0..t_len {
+            let t0 = Instant::now();
+            batch.obs.extend_from_slice(&self.next_obs);
+            for i in 0..n {
+                let o = &self.next_obs[i * d..(i + 1) * d];
+                self.plain.mean(o, &mut mean);
+                let act = &mut actions[i * a..(i + 1) * a];
+                for k in 0..a {
+                    let eps: f32 = StandardNormal.sample(&mut self.rng);
+                    act[k] = mean[k] + std[k] * eps;
+                }
+                batch
+                    .log_probs
+                    .push(gaussian::log_prob(act, &mean, &self.plain.log_std) as f32);
+                batch.values.push(self.plain.value(o));
+            }
+            batch.actions.extend_from_slice(&actions);
+            let t1 = Instant::now();
+            self.envs.step(&actions);
+            let t2 = Instant::now();
+            self.timings.env += t2 - t1;
+
+            let mut r = self.envs.rewards.clone();
+            let (term, trunc) = (&self.envs.terminated, &self.envs.truncated);
+            self.reward_scaler.scale(&mut r, |i| term[i] || trunc[i]);
+            rewards.extend_from_slice(&r);
+            terminated.extend_from_slice(term);
+            truncated.extend_from_slice(trunc);
+            // A truncated episode bootstraps from the value of its final observation.
+            for i in 0..n {
+                if self.envs.truncated[i] && !self.envs.terminated[i] {
+                    let mut fo = self.envs.final_obs[i * d..(i + 1) * d].to_vec();
+                    self.obs_norm.apply(&mut fo);
+                    final_values[step * n + i] = self.plain.value(&fo);
+                }
+            }
+            self.next_obs.copy_from_slice(&self.envs.obs);
+            let mut obs = std::mem::take(&mut self.next_obs);
+            self.obs_norm.update_and_apply(&mut obs);
+            self.next_obs = obs;
+            for e in self.envs.drain_finished() {
+                if self.recent.len() == RECENT_EPISODES {
+                    self.recent.pop_front();
+                }
+                self.recent.push_back(e);
+            }
+            self.timings.inference += (t1 - t0) + t2.elapsed();
+        }
+        self.timings.decisions += total as u64;
+        self.global_step += total as u64;
+        let last_values: Vec<f32> = (0..n)
+            .map(|i| self.plain.value(&self.next_obs[i * d..(i + 1) * d]))
+            .collect();
+
+        // --- Advantages ---------------------------------------------------------------------
+        let (adv, ret) = gae(&GaeInput {
+            num_envs: n,
+            rewards: &rewards,
+            values: &batch.values,
+            terminated: &terminated,
+            truncated: &truncated,
+            final_values: &final_values,
+            last_values: &last_values,
+            gamma: cfg.gamma as f32,
+            lambda: cfg.gae_lambda as f32,
+        });
+        batch.advantages = adv;
+        batch.returns = ret;
+        let explained_variance = explained_variance(&batch.values, &batch.returns);
+
+        // --- Update -------------------------------------------------------------------------
+        let t_up = Instant::now();
+        let model = self.model.clone();
+        let (model, stats) = update::update(model, &mut self.optim, &batch, cfg, lr, &mut self.rng, &self.device)
+            .map_err(|nf| {
+                Error::Runtime(format!(
+                    "non-finite loss at iteration {} (epoch {}, minibatch {}); the last good checkpoint is kept",
+                    self.iteration + 1,
+                    nf.epoch + 1,
+                    nf.minibatch + 1
+                ))
+            })?;
+        self.model = model;
+        self.plain = PlainActorCritic::from_module(&self.model);
+        self.timings.update += t_up.elapsed();
+        self.timings.samples_epochs += (total * stats.epochs) as u64;
+        self.iteration += 1;
+
+        let k = self.recent.len().max(1) as f64;
+        let nan_if_empty = |v: f64| if self.recent.is_empty() { f64::NAN } else { v };
+        let row = LogRow {
+            step: self.global_step,
+            wall_time_s: self.wall_time_s(),
+            episode_return_mean: nan_if_empty(
+                self.recent.iter().map(|e| e.return_).sum::<f64>() / k,
+            ),
+            episode_length_mean: nan_if_empty(
+                self.recent.iter().map(|e| e.length as f64).sum::<f64>() / k,
+            ),
+            success_rate: nan_if_empty(self.recent.iter().filter(|e| e.success).count() as f64 / k),
+            policy_loss: stats.policy_loss,
+            value_loss: stats.value_loss,
+            entropy: stats.entropy,
+            approx_kl: stats.approx_kl,
+            clip_fraction: stats.clip_fraction,
+            explained_variance,
+            learning_rate: lr,
+            steps_per_second: total as f64 / it_start.elapsed().as_secs_f64(),
+            grad_norm: stats.grad_norm,
+            action_std: {
+                let a = self.plain.log_std.len().max(1) as f64;
+                self.plain
+                    .log_std
+                    .iter()
+                    .map(|l| (*l as f64).exp())
+                    .sum::<f64>()
+                    / a
+            },
+        };
+        Ok(row)
+    }
+
+    /// Writes a checkpoint (atomically).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let state = TrainerState {
+            format_version: FORMAT_VERSION,
+            experiment: self.exp.name.clone(),
+            obs_dim: self.exp.observation_dim(),
+            act_dim: self.exp.action_dim(),
+            hidden_units: self.cfg.hidden_units,
+            seed: self.seed,
+            iteration: self.iteration,
+            global_step: self.global_step,
+            wall_time_s: self.wall_time_s(),
+            obs_norm: self.obs_norm.clone(),
+            reward_scaler: self.reward_scaler.clone(),
+            rng: self.rng.clone(),
+        };
+        checkpoint::save(path, &state, &self.model, &self.optim)
+    }
+}
+
+/// 1 − Var(returns − values) / Var(returns); NaN when the returns do not vary.
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    let var = |x: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = x.collect();
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        v.iter().map(|a| (a - m).powi(2)).sum::<f64>() / v.len().max(1) as f64
+    };
+    let vr = var(&mut returns.iter().map(|&r| r as f64));
+    if vr == 0.0 {
+        return f64::NAN;
+    }
+    let vd = var(&mut returns.iter().zip(values).map(|(&r, &v)| (r - v) as f64));
+    1.0 - vd / vr
+}

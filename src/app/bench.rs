@@ -1,0 +1,168 @@
+//! `workbench bench env`: environment steps per second, single thread, per experiment, with
+//! the `straight` policy (episodes auto-reset through the time limit).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::agents::{Policy, Straight};
+use crate::sim::{Env, Experiment, MadeEnv, UasEnv, make_env};
+
+/// Result of one environment benchmark.
+#[derive(Debug, Clone)]
+pub struct EnvBench {
+    /// Experiment name.
+    pub experiment: String,
+    /// Steps timed.
+    pub steps: u64,
+    /// Nanoseconds per step, policy included.
+    pub ns_per_step: f64,
+    /// Nanoseconds per step of the environment alone (fixed zero action).
+    pub env_ns_per_step: f64,
+}
+
+fn time_steps(
+    env: &mut MadeEnv,
+    steps: u64,
+    mut choose: impl FnMut(&UasEnv, &[f32], &mut [f32]),
+) -> f64 {
+    let mut obs = vec![0.0f32; env.observation_dim()];
+    let mut action = vec![0.0f32; env.action_dim()];
+    env.reset(Some(0), &mut obs);
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        choose(env.unwrapped(), &obs, &mut action);
+        let t = env.step(&action, &mut obs);
+        if t.done() {
+            env.reset(None, &mut obs);
+        }
+    }
+    std::hint::black_box(&obs);
+    t0.elapsed().as_secs_f64() * 1e9 / steps as f64
+}
+
+/// Times `steps` steps of `exp` with the straight policy and with a zero action.
+pub fn env(exp: &Arc<Experiment>, steps: u64) -> EnvBench {
+    let mut env = make_env(exp, 0);
+    // Warm-up.
+    time_steps(&mut env, steps / 10 + 1, |_, _, a| a.fill(0.0));
+    let mut straight = Straight;
+    let ns_per_step = time_steps(&mut env, steps, |e, o, a| straight.act(e, o, a));
+    let env_ns_per_step = time_steps(&mut env, steps, |_, _, a| a.fill(0.0));
+    EnvBench {
+        experiment: exp.name.clone(),
+        steps,
+        ns_per_step,
+        env_ns_per_step,
+    }
+}
+
+/// Result of `workbench bench train`.
+#[derive(Debug, Clone)]
+pub struct TrainBench {
+    /// Experiment name.
+    pub experiment: String,
+    /// Environments.
+    pub num_envs: usize,
+    /// Samples per rollout.
+    pub batch: usize,
+    /// Samples per minibatch.
+    pub minibatch: usize,
+    /// Epochs per update.
+    pub epochs: usize,
+    /// Iterations measured.
+    pub iterations: usize,
+    /// Environment steps measured.
+    pub steps: u64,
+    /// Wall time of the measured iterations (s).
+    pub wall_s: f64,
+    /// Of which stepping environments (s).
+    pub env_s: f64,
+    /// Of which rollout inference (s).
+    pub inference_s: f64,
+    /// Of which the update (s).
+    pub update_s: f64,
+    /// Rollout decisions.
+    pub decisions: u64,
+    /// Samples × epochs of the updates.
+    pub samples_epochs: u64,
+    /// One plain-Rust actor forward pass (normalise + MLP), batch 1.
+    pub plain_decision_ns: f64,
+}
+
+impl TrainBench {
+    /// The printed report.
+    pub fn report(&self) -> String {
+        let other = (self.wall_s - self.env_s - self.inference_s - self.update_s).max(0.0);
+        let pct = |x: f64| 100.0 * x / self.wall_s;
+        format!(
+            "experiment              {}\n\
+             schedule                {} envs, batch {}, minibatch {}, {} epochs; {} iterations measured\n\
+             env steps/s (end to end) {:.0}\n\
+             update                  {:.2} µs per sample per epoch\n\
+             rollout inference       {:.2} µs per decision (actor + critic + sampling)\n\
+             plain forward pass      {:.2} µs per decision (normalise + actor, batch 1)\n\
+             time share              env {:.1} %  inference {:.1} %  update {:.1} %  other {:.1} %",
+            self.experiment,
+            self.num_envs,
+            self.batch,
+            self.minibatch,
+            self.epochs,
+            self.iterations,
+            self.steps as f64 / self.wall_s,
+            1e6 * self.update_s / self.samples_epochs.max(1) as f64,
+            1e6 * self.inference_s / self.decisions.max(1) as f64,
+            self.plain_decision_ns / 1e3,
+            pct(self.env_s),
+            pct(self.inference_s),
+            pct(self.update_s),
+            pct(other),
+        )
+    }
+}
+
+/// Trains `iterations` PPO iterations (after one warm-up) with the experiment's schedule.
+pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBench> {
+    use crate::agents::ppo::{Timings, Trainer};
+    let mut t = Trainer::new(exp.clone(), 0);
+    t.iterate()?;
+    t.timings = Timings::default();
+    let step0 = t.global_step();
+    let t0 = Instant::now();
+    for _ in 0..iterations {
+        t.iterate()?;
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    let tm = t.timings;
+
+    // Latency of one onboard decision.
+    let mut policy = t.policy();
+    let mut env = make_env(exp, 1);
+    let mut obs = vec![0.0f32; env.observation_dim()];
+    env.reset(Some(1), &mut obs);
+    let mut action = vec![0.0f32; env.action_dim()];
+    let n = 200_000;
+    let p0 = Instant::now();
+    for k in 0..n {
+        obs[0] += (k as f32) * 1e-9; // keep the optimiser from hoisting the call
+        policy.mean_action(&obs, &mut action);
+        std::hint::black_box(&action);
+    }
+    let plain_decision_ns = p0.elapsed().as_secs_f64() * 1e9 / n as f64;
+    let cfg = t.config();
+    Ok(TrainBench {
+        experiment: exp.name.clone(),
+        num_envs: cfg.num_envs,
+        batch: cfg.batch_size(),
+        minibatch: cfg.minibatch_size(),
+        epochs: cfg.update_epochs,
+        iterations,
+        steps: t.global_step() - step0,
+        wall_s,
+        env_s: tm.env.as_secs_f64(),
+        inference_s: tm.inference.as_secs_f64(),
+        update_s: tm.update.as_secs_f64(),
+        decisions: tm.decisions,
+        samples_epochs: tm.samples_epochs,
+        plain_decision_ns,
+    })
+}

@@ -1,0 +1,462 @@
+//! Command-line interface: parse → validated experiment → run. `main` only maps the
+//! returned error to a message and an exit code.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::agents::ppo::{PpoPolicy, Trainer};
+use crate::agents::{self, Policy};
+use crate::app::recording::Recorder;
+use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
+use crate::app::{bench, figures, train};
+use crate::error::exit;
+use crate::error::{Error, Result};
+use crate::protocol;
+use crate::sim::experiment::{self, Experiment};
+
+/// UAS obstacle-avoidance workbench: the paper's cases as experiments, PPO, evaluation,
+/// recordings.
+#[derive(Debug, Parser)]
+#[command(name = "workbench", version)]
+pub struct Cli {
+    /// Folder searched for `<experiment>.toml` before the built-in cases.
+    #[arg(long, global = true, default_value = "experiments")]
+    pub(crate) experiments_dir: PathBuf,
+    /// No progress output.
+    #[arg(long, short, global = true)]
+    pub(crate) quiet: bool,
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum Command {
+    /// List the experiments with one-line summaries.
+    List,
+    /// Train PPO on an experiment, then evaluate the policy with its protocol.
+    Run(RunArgs),
+    /// Evaluate a policy with the experiment's test protocol.
+    Eval(EvalArgs),
+    /// Compare reward-coefficient variants over seeds (each variant × seed an ordinary run).
+    Compare(CompareArgs),
+    /// Regenerate the paper's figures (PNG) and animated episodes (GIF).
+    Figures(FiguresArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct CompareArgs {
+    /// Experiment (optional with --variants, whose file names it).
+    pub(crate) experiment: Option<String>,
+    /// A variant `NAME:key=value[,key=value…]` of `reward.*` / `ppo.*` fields (repeatable);
+    /// a bare `NAME` is the experiment unchanged.
+    #[arg(long = "variant", value_name = "SPEC")]
+    pub(crate) variants: Vec<String>,
+    /// A variants file (see `experiments/variants/`).
+    #[arg(long = "variants", value_name = "FILE")]
+    pub(crate) variants_file: Option<PathBuf>,
+    /// Seeds per variant (1..=K).
+    #[arg(long, default_value_t = 3)]
+    pub(crate) seeds: u64,
+    /// Training steps per run (overrides `ppo.total_timesteps`).
+    #[arg(long)]
+    pub(crate) steps: Option<u64>,
+    /// Training processes at once (default: the number of cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Output folder (default `recordings/compare/<experiment>-<variants file stem>`).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Override a field for every variant (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct FiguresArgs {
+    /// Only the figures of this experiment.
+    #[arg(long)]
+    pub(crate) experiment: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "figures")]
+    pub(crate) out: PathBuf,
+    /// Run directories (or folders holding them) to draw from; default: the shipped
+    /// reference runs in `experiments/trained/`.
+    #[arg(long, num_args = 1..)]
+    pub(crate) runs: Vec<PathBuf>,
+}
+
+/// Options shared by commands that load an experiment.
+#[derive(Debug, Args)]
+pub(crate) struct ExperimentArgs {
+    /// Experiment name (see `workbench list`) or path to a TOML file.
+    pub(crate) experiment: String,
+    /// Override a field, e.g. `--set reward.c_g=0.01` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct RunArgs {
+    #[command(flatten)]
+    pub(crate) exp: ExperimentArgs,
+    /// Total environment steps (overrides `ppo.total_timesteps`).
+    #[arg(long)]
+    pub(crate) steps: Option<u64>,
+    /// Seed of the networks, the action sampling and the training environments.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or empty.
+    #[arg(long, conflicts_with = "resume")]
+    pub(crate) out: Option<PathBuf>,
+    /// Continue the run in this directory from its checkpoint.
+    #[arg(long)]
+    pub(crate) resume: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct EvalArgs {
+    #[command(flatten)]
+    pub(crate) exp: ExperimentArgs,
+    /// A baseline (`straight`, `velocity_obstacle`), or a trained policy: a run directory or
+    /// a checkpoint file. Default: the experiment's shipped policy
+    /// (`experiments/trained/<experiment>/`).
+    #[arg(long)]
+    pub(crate) policy: Option<String>,
+    /// Output folder (default: `recordings/<experiment>/eval-<policy>`, suffixed if taken).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum BenchCommand {
+    /// Environment steps per second, single thread, straight policy, every experiment
+    /// (the experiments folder's files and the built-in cases).
+    Env {
+        /// Steps per experiment.
+        #[arg(long, default_value_t = 2_000_000)]
+        steps: u64,
+        /// Only this experiment.
+        #[arg(long)]
+        experiment: Option<String>,
+    },
+    /// PPO training throughput and where its time goes, with the experiment's schedule.
+    Train {
+        #[arg(long, default_value = "moving_stochastic")]
+        experiment: String,
+        /// Measured iterations (after one warm-up iteration).
+        #[arg(long, default_value_t = 3)]
+        iterations: usize,
+    },
+}
+
+fn load(dir: &Path, args: &ExperimentArgs) -> Result<Arc<Experiment>> {
+    experiment::load(&args.experiment, dir, &args.set).map(Arc::new)
+}
+
+/// Runs a parsed command line; returns the process exit code (`main` maps errors).
+pub fn execute(cli: Cli) -> Result<i32> {
+    match &cli.command {
+        Command::List => cmd_list(&cli),
+        Command::Run(args) => cmd_run(&cli, args),
+        Command::Eval(args) => cmd_eval(&cli, args),
+        Command::Compare(args) => cmd_compare(&cli, args),
+        Command::Figures(args) => cmd_figures(&cli, args),
+        Command::Bench(b) => cmd_bench(&cli, b),
+    }
+}
+
+fn cmd_list(cli: &Cli) -> Result<i32> {
+    for (name, summary) in experiment::list(&cli.experiments_dir) {
+        match summary {
+            Ok(s) => println!("{name:<30} {s}"),
+            Err(e) => println!("{name:<30} (invalid: {e})"),
+        }
+    }
+    Ok(exit::OK)
+}
+
+fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
+    match b {
+        BenchCommand::Train {
+            experiment,
+            iterations,
+        } => {
+            let exp = experiment::load(experiment, &cli.experiments_dir, &[]).map(Arc::new)?;
+            let b = bench::train(&exp, (*iterations).max(1))?;
+            println!("{}", b.report());
+        }
+        BenchCommand::Env { steps, experiment } => {
+            if *steps == 0 {
+                return Err(Error::Usage("--steps must be >= 1".into()));
+            }
+            let names: Vec<String> = match experiment {
+                Some(n) => vec![n.clone()],
+                None => experiment::available(&cli.experiments_dir),
+            };
+            let exps = names
+                .iter()
+                .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
+                .collect::<Result<Vec<_>>>()?;
+            println!(
+                "{:<30} {:>12} {:>14} {:>14}",
+                "experiment", "steps/s", "µs/step", "env µs/step"
+            );
+            for exp in &exps {
+                let b = bench::env(exp, *steps);
+                println!(
+                    "{:<30} {:>12.0} {:>14.3} {:>14.3}",
+                    b.experiment,
+                    1e9 / b.ns_per_step,
+                    b.ns_per_step / 1e3,
+                    b.env_ns_per_step / 1e3
+                );
+            }
+        }
+    }
+    Ok(exit::OK)
+}
+
+/// A policy named on the command line: a baseline, a run directory or a checkpoint file.
+/// Returns it with its label for folder names.
+fn resolve_policy(spec: &str, exp: &Experiment) -> Result<(Box<dyn Policy>, String)> {
+    if let Some(b) = agents::find_baseline(spec) {
+        return Ok(((b.make)(exp), b.name.to_string()));
+    }
+    let path = Path::new(spec);
+    let file = if path.is_dir() {
+        RunDir::at(path).checkpoint()
+    } else {
+        path.to_path_buf()
+    };
+    if !file.is_file() {
+        return Err(Error::Usage(format!(
+            "unknown policy `{spec}`: neither a baseline ({}) nor a checkpoint file or run directory",
+            agents::baseline_names()
+        )));
+    }
+    let mut p = PpoPolicy::load(&file, exp)?;
+    p.set_name(format!("ppo ({spec})"));
+    Ok((Box::new(p), "ppo".into()))
+}
+
+fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
+    let exp = load(&cli.experiments_dir, &args.exp)?;
+    let chosen = match &args.policy {
+        Some(p) => p.clone(),
+        None => run_dir::shipped_policy(Path::new(SHIPPED_ROOT), &exp.name)
+            .map(|d| d.path().display().to_string())
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "no shipped policy for `{}` in {SHIPPED_ROOT}/; pass --policy {}|RUN_DIR",
+                    exp.name,
+                    agents::BASELINES
+                        .iter()
+                        .map(|b| b.name)
+                        .collect::<Vec<_>>()
+                        .join("|")
+                ))
+            })?,
+    };
+    let (mut policy, label) = resolve_policy(&chosen, &exp)?;
+    let out = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
+    let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
+    println!("{}", summary.table());
+    crate::app::output::write_json(&out.eval(), &summary)?;
+    let mut recorder = Recorder::create(&out.eval_recording(), &exp, false)?;
+    recorder.log_episodes(&exp, &episodes)?;
+    recorder.finish()?;
+    if !cli.quiet {
+        println!("summary written to {}", out.eval().display());
+    }
+    Ok(exit::OK)
+}
+
+fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
+    if args.steps == Some(0) {
+        return Err(Error::Usage("--steps must be >= 1".into()));
+    }
+    let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
+    let (exp, trainer, log, dir) = match &args.resume {
+        Some(path) => {
+            if !args.exp.set.is_empty() {
+                return Err(Error::Usage(
+                    "--set cannot change a resumed run: it continues with its stored config.toml"
+                        .into(),
+                ));
+            }
+            let dir = RunDir::at(path);
+            let stored = dir.read_experiment()?;
+            let asked = experiment::locate(&args.exp.experiment, &cli.experiments_dir)
+                .ok()
+                .and_then(|src| experiment::from_source(&src, &[]).ok())
+                .map(|e| e.name)
+                .unwrap_or_else(|| args.exp.experiment.clone());
+            if asked != stored.name {
+                return Err(Error::Usage(format!(
+                    "{} holds a run of `{}`, not `{asked}`",
+                    path.display(),
+                    stored.name
+                )));
+            }
+            let src = experiment::Source {
+                origin: dir.config().display().to_string(),
+                text: stored.to_toml(),
+            };
+            let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
+            let trainer = Trainer::resume(exp.clone(), &dir.checkpoint())?;
+            let log = train::log_until(dir.read_log()?, trainer.global_step());
+            train::write_config(&dir, &exp)?;
+            (exp, trainer, log, dir)
+        }
+        None => {
+            let mut set = args.exp.set.clone();
+            set.extend(steps_override);
+            let exp = Arc::new(experiment::load(
+                &args.exp.experiment,
+                &cli.experiments_dir,
+                &set,
+            )?);
+            let dir = RunDir::create(&exp, args.seed, args.out.as_deref())?;
+            train::write_config(&dir, &exp)?;
+            let trainer = Trainer::new(exp.clone(), args.seed);
+            (exp, trainer, Vec::new(), dir)
+        }
+    };
+    if !cli.quiet {
+        println!(
+            "training {} for {} steps ({} envs × {} steps per rollout) into {}",
+            exp.name,
+            exp.ppo.total_timesteps,
+            exp.ppo.num_envs,
+            exp.ppo.num_steps,
+            dir.path().display()
+        );
+    }
+    let outcome = train::execute(exp, trainer, log, &dir, cli.quiet)?;
+    match outcome.status {
+        Status::Interrupted => {
+            eprintln!(
+                "interrupted: checkpoint and summary written to {}",
+                dir.path().display()
+            );
+            Ok(exit::INTERRUPTED)
+        }
+        _ => {
+            if let Some(eval) = &outcome.eval {
+                println!("{}", eval.table());
+            }
+            println!("run written to {}", dir.path().display());
+            Ok(exit::OK)
+        }
+    }
+}
+
+fn cmd_figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
+    let roots = if args.runs.is_empty() {
+        let shipped = PathBuf::from(SHIPPED_ROOT);
+        if shipped.is_dir() {
+            vec![shipped]
+        } else {
+            Vec::new()
+        }
+    } else {
+        args.runs.clone()
+    };
+    let t0 = std::time::Instant::now();
+    let cases = figures::discover(&roots)?;
+    let report = figures::generate(
+        &cases,
+        &cli.experiments_dir,
+        args.experiment.as_deref(),
+        &args.out,
+    )?;
+    if !cli.quiet {
+        for p in &report.written {
+            println!("wrote {}", p.display());
+        }
+        println!(
+            "{} files in {:.1} s",
+            report.written.len(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    if report.skipped.is_empty() {
+        return Ok(exit::OK);
+    }
+    for (fig, why) in &report.skipped {
+        eprintln!("not drawn: {fig}: {why}");
+    }
+    Err(Error::Runtime(format!(
+        "{} figures lack data; pass --runs with run directories of those experiments",
+        report.skipped.len()
+    )))
+}
+
+fn cmd_compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
+    use crate::app::compare::{self, ComparePlan};
+    let mut base_set = Vec::new();
+    let mut variants = Vec::new();
+    let mut label = "variants".to_string();
+    let experiment = match &args.variants_file {
+        Some(f) => {
+            let (exp, set, vs) = compare::read_variants_file(f)?;
+            if let Some(e) = &args.experiment
+                && *e != exp
+            {
+                return Err(Error::Usage(format!(
+                    "{} compares `{exp}`, not `{e}`",
+                    f.display()
+                )));
+            }
+            base_set = set;
+            variants = vs;
+            label = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or(label);
+            exp
+        }
+        None => args.experiment.clone().ok_or_else(|| {
+            Error::Usage("compare: name an experiment or pass --variants FILE".into())
+        })?,
+    };
+    base_set.extend(args.set.iter().cloned());
+    for v in &args.variants {
+        variants.push(compare::parse_variant(v)?);
+    }
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let out = args.out.clone().unwrap_or_else(|| {
+        Path::new(run_dir::OUTPUT_ROOT)
+            .join("compare")
+            .join(format!("{experiment}-{label}"))
+    });
+    let plan = ComparePlan {
+        experiment,
+        experiments_dir: cli.experiments_dir.clone(),
+        base_set,
+        variants,
+        seeds: args.seeds,
+        steps: args.steps,
+        jobs,
+        out,
+        quiet: cli.quiet,
+    };
+    let outcome = compare::compare(&plan)?;
+    println!("{}", outcome.markdown);
+    println!(
+        "{} runs trained, {} already complete (skipped); outputs in {}",
+        outcome.trained,
+        outcome.results.len() - outcome.trained,
+        plan.out.display()
+    );
+    Ok(exit::OK)
+}

@@ -1,0 +1,372 @@
+//! `workbench compare`: reward-coefficient (and PPO-schedule) variants × seeds, each an
+//! ordinary run directory trained by its own `workbench run` process, scored with the
+//! experiment's protocol — never with the training reward, which the variants change.
+//!
+//! Output folder:
+//!
+//! | path | what |
+//! | --- | --- |
+//! | `<variant>/seed<k>/` | the run directory of one variant and seed |
+//! | `<variant>/seed<k>.log` | that process's output |
+//! | `comparison.md`, `comparison.csv` | the table |
+//! | `reward_curves.png` | episode reward mean per variant, mean and min–max band over seeds |
+//! | `success_min_separation.png` | success rate per run, and the per-episode minimum separations |
+//! | `comparison.rrd` | every variant's training curves, one blueprint |
+
+mod runner;
+pub(crate) mod table;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+pub use runner::{Job, LocalRunner, Runner};
+pub use table::{Row, table};
+
+use crate::agents::ppo::log::LogRow;
+use crate::app::output::{atomic_write, prepare_dir};
+use crate::app::run_dir::RunDir;
+use crate::error::{Error, Result};
+use crate::protocol::Summary;
+use crate::sim::experiment;
+
+/// One variant: a name and `key=value` overrides of `reward.*` / `ppo.*` fields.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    /// Folder name and table label.
+    pub name: String,
+    /// `key=value` overrides.
+    pub set: Vec<String>,
+}
+
+/// Only these sections may differ between variants: everything the protocol depends on
+/// (world, dynamics, safety, evaluation) stays the same, so the comparison is fair.
+pub const VARIABLE_SECTIONS: &[&str] = &["reward.", "ppo."];
+
+/// Parses `NAME:key=value[,key=value…]` (a bare `NAME` is the unchanged experiment).
+pub fn parse_variant(spec: &str) -> Result<Variant> {
+    let bad = |m: &str| Error::Usage(format!("--variant {spec}: {m}"));
+    let (name, sets) = match spec.split_once(':') {
+        Some((n, s)) => (n.trim(), s.trim()),
+        None => (spec.trim(), ""),
+    };
+    let set = if sets.is_empty() {
+        Vec::new()
+    } else {
+        split_sets(sets).into_iter().map(str::to_string).collect()
+    };
+    let v = Variant {
+        name: name.to_string(),
+        set,
+    };
+    check_variant(&v).map_err(|m| bad(&m))?;
+    Ok(v)
+}
+
+/// Splits `a=1,b=[1, 2],c=3` at the commas outside brackets and quotes.
+fn split_sets(s: &str) -> Vec<&str> {
+    let (mut depth, mut quoted, mut start) = (0i32, false, 0usize);
+    let mut out = Vec::new();
+    for (i, ch) in s.char_indices() {
+        match ch {
+            '"' => quoted = !quoted,
+            '[' | '{' if !quoted => depth += 1,
+            ']' | '}' if !quoted => depth -= 1,
+            ',' if !quoted && depth == 0 => {
+                out.push(s[start..i].trim());
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    out.push(s[start..].trim());
+    out.into_iter().filter(|x| !x.is_empty()).collect()
+}
+
+fn check_variant(v: &Variant) -> std::result::Result<(), String> {
+    if v.name.is_empty()
+        || !v
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(format!(
+            "variant name `{}` must be non-empty letters, digits, _ or -",
+            v.name
+        ));
+    }
+    for s in &v.set {
+        let key = s
+            .split_once('=')
+            .map(|(k, _)| k.trim())
+            .ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
+        if !VARIABLE_SECTIONS.iter().any(|p| key.starts_with(p)) {
+            return Err(format!(
+                "`{key}`: variants may change only {} fields (the protocol must stay the same); use --set for all variants",
+                VARIABLE_SECTIONS
+                    .iter()
+                    .map(|p| format!("{p}*"))
+                    .collect::<Vec<_>>()
+                    .join(" and ")
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A variants file (`experiments/variants/*.toml`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantsFile {
+    /// The experiment compared.
+    pub experiment: String,
+    /// What the comparison asks.
+    pub description: String,
+    /// Overrides applied to every variant (any field).
+    #[serde(default)]
+    pub set: BTreeMap<String, toml::Value>,
+    /// The variants.
+    pub variant: Vec<VariantEntry>,
+}
+
+/// One `[[variant]]` of a variants file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantEntry {
+    /// Variant name.
+    pub name: String,
+    /// Its overrides.
+    #[serde(default)]
+    pub set: BTreeMap<String, toml::Value>,
+}
+
+fn to_sets(m: &BTreeMap<String, toml::Value>) -> Vec<String> {
+    m.iter().map(|(k, v)| format!("{k}={v}")).collect()
+}
+
+/// Reads a variants file: its experiment, its base overrides and its variants.
+pub fn read_variants_file(path: &Path) -> Result<(String, Vec<String>, Vec<Variant>)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let f: VariantsFile = toml::from_str(&text).map_err(|e| Error::Parse {
+        origin: path.display().to_string(),
+        message: e.to_string().trim().to_string(),
+    })?;
+    let variants = f
+        .variant
+        .iter()
+        .map(|v| {
+            let var = Variant {
+                name: v.name.clone(),
+                set: to_sets(&v.set),
+            };
+            check_variant(&var).map(|_| var).map_err(|m| Error::Parse {
+                origin: path.display().to_string(),
+                message: format!("variant `{}`: {m}", v.name),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((f.experiment, to_sets(&f.set), variants))
+}
+
+/// What to compare.
+pub struct ComparePlan {
+    /// Experiment name or file.
+    pub experiment: String,
+    /// Where experiment files are looked up.
+    pub experiments_dir: PathBuf,
+    /// Overrides for every variant.
+    pub base_set: Vec<String>,
+    /// The variants.
+    pub variants: Vec<Variant>,
+    /// Seeds `1..=seeds` per variant.
+    pub seeds: u64,
+    /// Training steps per run (overrides `ppo.total_timesteps`).
+    pub steps: Option<u64>,
+    /// Training processes at once.
+    pub jobs: usize,
+    /// Output folder.
+    pub out: PathBuf,
+    /// No progress output.
+    pub quiet: bool,
+}
+
+/// Validates every variant (loads the experiment with its overrides) before any training.
+pub fn validate(plan: &ComparePlan) -> Result<()> {
+    if plan.variants.is_empty() {
+        return Err(Error::Usage(
+            "compare needs at least one --variant (or --variants FILE)".into(),
+        ));
+    }
+    if plan.seeds == 0 || plan.jobs == 0 {
+        return Err(Error::Usage("--seeds and --jobs must be >= 1".into()));
+    }
+    let mut names = std::collections::HashSet::new();
+    for v in &plan.variants {
+        if !names.insert(v.name.clone()) {
+            return Err(Error::Usage(format!(
+                "variant name `{}` is used twice",
+                v.name
+            )));
+        }
+        let mut set = plan.base_set.clone();
+        set.extend(v.set.iter().cloned());
+        if let Some(n) = plan.steps {
+            set.push(format!("ppo.total_timesteps={n}"));
+        }
+        experiment::load(&plan.experiment, &plan.experiments_dir, &set).map_err(|e| match e {
+            Error::Override { spec, message } => Error::Override {
+                spec: format!("{spec} (variant `{}`)", v.name),
+                message,
+            },
+            other => other,
+        })?;
+    }
+    Ok(())
+}
+
+/// Result of one run, read back from its directory.
+pub struct RunResult {
+    /// Variant name.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// The protocol's summary.
+    pub eval: Summary,
+    /// The training log.
+    pub log: Vec<LogRow>,
+    /// Seconds of training.
+    pub wall_time_s: f64,
+}
+
+impl RunResult {
+    fn read(variant: &str, seed: u64, dir: &RunDir) -> Result<Self> {
+        Ok(RunResult {
+            variant: variant.to_string(),
+            seed,
+            eval: dir.read_eval()?,
+            log: dir.read_log()?,
+            wall_time_s: dir.read_summary()?.wall_time_s,
+        })
+    }
+}
+
+/// What [`compare`] did and produced.
+pub struct Outcome {
+    /// Every run's result, variants in plan order, seeds ascending.
+    pub results: Vec<RunResult>,
+    /// Runs trained (or resumed) by this invocation; the others were complete already.
+    pub trained: usize,
+    /// The `comparison.md` text.
+    pub markdown: String,
+}
+
+/// The run directory of `variant` × `seed` under the plan's output folder.
+pub fn run_dir(plan: &ComparePlan, variant: &Variant, seed: u64) -> RunDir {
+    RunDir::at(plan.out.join(&variant.name).join(format!("seed{seed}")))
+}
+
+/// The `workbench run` job of one variant × seed: a fresh run, or a resume of an
+/// unfinished one from its checkpoint.
+fn job(plan: &ComparePlan, v: &Variant, seed: u64) -> Result<Job> {
+    let dir = run_dir(plan, v, seed);
+    let mut args: Vec<String> = vec![
+        "--experiments-dir".into(),
+        plan.experiments_dir.display().to_string(),
+        "-q".into(),
+        "run".into(),
+        plan.experiment.clone(),
+    ];
+    if dir.has_checkpoint() {
+        args.extend(["--resume".into(), dir.path().display().to_string()]);
+    } else {
+        if dir.path().exists() {
+            std::fs::remove_dir_all(dir.path()).map_err(|e| Error::io(dir.path(), e))?;
+        }
+        args.extend([
+            "--seed".into(),
+            seed.to_string(),
+            "--out".into(),
+            dir.path().display().to_string(),
+        ]);
+        for s in plan.base_set.iter().chain(&v.set) {
+            args.extend(["--set".into(), s.clone()]);
+        }
+    }
+    if let Some(n) = plan.steps {
+        args.extend(["--steps".into(), n.to_string()]);
+    }
+    prepare_dir(&plan.out.join(&v.name))?;
+    Ok(Job {
+        label: format!("{} seed {seed}", v.name),
+        log: plan.out.join(&v.name).join(format!("seed{seed}.log")),
+        dir,
+        args,
+    })
+}
+
+/// Runs (or skips / resumes) every job with the local runner, then writes the comparison
+/// outputs.
+pub fn compare(plan: &ComparePlan) -> Result<Outcome> {
+    let exe = std::env::current_exe()
+        .map_err(|e| Error::Runtime(format!("locating the workbench binary: {e}")))?;
+    let runner = LocalRunner {
+        exe,
+        jobs: plan.jobs,
+        quiet: plan.quiet,
+    };
+    compare_with(plan, &runner)
+}
+
+/// [`compare`] with any [`Runner`].
+pub fn compare_with(plan: &ComparePlan, runner: &dyn Runner) -> Result<Outcome> {
+    validate(plan)?;
+    prepare_dir(&plan.out)?;
+    let mut jobs = Vec::new();
+    for v in &plan.variants {
+        for seed in 1..=plan.seeds {
+            if !run_dir(plan, v, seed).is_completed() {
+                jobs.push(job(plan, v, seed)?);
+            }
+        }
+    }
+    let trained = jobs.len();
+    runner.run(jobs)?;
+
+    let mut results = Vec::new();
+    for v in &plan.variants {
+        for seed in 1..=plan.seeds {
+            results.push(RunResult::read(&v.name, seed, &run_dir(plan, v, seed))?);
+        }
+    }
+    let markdown = write_outputs(plan, &results)?;
+    Ok(Outcome {
+        results,
+        trained,
+        markdown,
+    })
+}
+
+/// Writes the table (Markdown and CSV), the plots and the recording; returns the Markdown.
+fn write_outputs(plan: &ComparePlan, results: &[RunResult]) -> Result<String> {
+    let rows = table(results, &plan.variants);
+    let episodes = results.first().map(|r| r.eval.episodes).unwrap_or(0);
+    let md = table::markdown(plan, episodes, &rows);
+    atomic_write(&plan.out.join("comparison.md"), md.as_bytes())?;
+    atomic_write(
+        &plan.out.join("comparison.csv"),
+        table::csv(&rows).as_bytes(),
+    )?;
+    crate::app::figures::compare::reward_curves(
+        &plan.out.join("reward_curves.png"),
+        plan,
+        results,
+    )?;
+    crate::app::figures::compare::scores(
+        &plan.out.join("success_min_separation.png"),
+        plan,
+        results,
+    )?;
+    crate::app::recording::compare::record(&plan.out.join("comparison.rrd"), plan, results)?;
+    Ok(md)
+}

@@ -1,0 +1,166 @@
+//! The comparison table: statistics over seeds per variant, and its Markdown and CSV forms,
+//! both written from one list of columns.
+
+use crate::app::compare::{ComparePlan, RunResult, Variant};
+use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
+
+/// Mean and sample standard deviation (0 for fewer than two values).
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    (m, sd)
+}
+
+/// One table row per variant: means over its seeds.
+pub struct Row {
+    /// Variant name.
+    pub variant: String,
+    /// Its overrides, `;`-separated (`(none)` for the unchanged experiment).
+    pub overrides: String,
+    /// Seeds that ran.
+    pub seeds: usize,
+    /// Success rate on the protocol: mean and sd over seeds.
+    pub success: (f64, f64),
+    /// Episodes with a conflict.
+    pub conflict_episodes: f64,
+    /// 5th percentile of the per-episode minimum separation (m).
+    pub min_sep_p5: f64,
+    /// Mean path length over straight-line distance.
+    pub path_ratio: f64,
+    /// Mean time to goal of successful episodes (s).
+    pub time_to_goal_s: f64,
+    /// Wall time per run (s).
+    pub wall_time_s: f64,
+}
+
+/// The rows of `results`, one per variant in order.
+pub fn table(results: &[RunResult], variants: &[Variant]) -> Vec<Row> {
+    variants
+        .iter()
+        .map(|v| {
+            let rs: Vec<&RunResult> = results.iter().filter(|r| r.variant == v.name).collect();
+            let mean = |g: &dyn Fn(&RunResult) -> Option<f64>| {
+                let xs: Vec<f64> = rs.iter().filter_map(|r| g(r)).collect();
+                if xs.is_empty() {
+                    f64::NAN
+                } else {
+                    mean_sd(&xs).0
+                }
+            };
+            Row {
+                variant: v.name.clone(),
+                overrides: if v.set.is_empty() {
+                    "(none)".to_string()
+                } else {
+                    v.set.join("; ")
+                },
+                seeds: rs.len(),
+                success: mean_sd(&rs.iter().map(|r| r.eval.success_rate).collect::<Vec<_>>()),
+                conflict_episodes: mean(&|r| Some(r.eval.conflict_episodes as f64)),
+                min_sep_p5: mean(&|r| r.eval.spread(MIN_SEPARATION).map(|s| s.p5 as f64)),
+                path_ratio: mean(&|r| r.eval.spread(PATH_RATIO).map(|s| s.mean as f64)),
+                time_to_goal_s: mean(&|r| r.eval.spread(TIME_TO_GOAL).map(|s| s.mean as f64)),
+                wall_time_s: mean(&|r| Some(r.wall_time_s)),
+            }
+        })
+        .collect()
+}
+
+/// A column: Markdown header, CSV header(s) and cells.
+struct Column {
+    md: &'static str,
+    md_cell: fn(&Row) -> String,
+    csv: &'static [&'static str],
+    csv_cells: fn(&Row) -> Vec<String>,
+}
+
+const COLUMNS: &[Column] = &[
+    Column {
+        md: "variant",
+        md_cell: |r| r.variant.clone(),
+        csv: &["variant"],
+        csv_cells: |r| vec![r.variant.clone()],
+    },
+    Column {
+        md: "overrides",
+        md_cell: |r| format!("`{}`", r.overrides),
+        csv: &["overrides"],
+        csv_cells: |r| vec![r.overrides.clone()],
+    },
+    Column {
+        md: "seeds",
+        md_cell: |r| r.seeds.to_string(),
+        csv: &["seeds"],
+        csv_cells: |r| vec![r.seeds.to_string()],
+    },
+    Column {
+        md: "success (mean ± sd)",
+        md_cell: |r| format!("{:.3} ± {:.3}", r.success.0, r.success.1),
+        csv: &["success_mean", "success_sd"],
+        csv_cells: |r| vec![r.success.0.to_string(), r.success.1.to_string()],
+    },
+    Column {
+        md: "conflict episodes",
+        md_cell: |r| format!("{:.1}", r.conflict_episodes),
+        csv: &["conflict_episodes"],
+        csv_cells: |r| vec![r.conflict_episodes.to_string()],
+    },
+    Column {
+        md: "min separation p5 (m)",
+        md_cell: |r| format!("{:.1}", r.min_sep_p5),
+        csv: &["min_separation_p5_m"],
+        csv_cells: |r| vec![r.min_sep_p5.to_string()],
+    },
+    Column {
+        md: "path / straight",
+        md_cell: |r| format!("{:.3}", r.path_ratio),
+        csv: &["path_ratio"],
+        csv_cells: |r| vec![r.path_ratio.to_string()],
+    },
+    Column {
+        md: "time to goal (s)",
+        md_cell: |r| format!("{:.1}", r.time_to_goal_s),
+        csv: &["time_to_goal_s"],
+        csv_cells: |r| vec![r.time_to_goal_s.to_string()],
+    },
+    Column {
+        md: "wall time per run (s)",
+        md_cell: |r| format!("{:.0}", r.wall_time_s),
+        csv: &["wall_time_s"],
+        csv_cells: |r| vec![r.wall_time_s.to_string()],
+    },
+];
+
+/// `comparison.md`.
+pub fn markdown(plan: &ComparePlan, episodes: usize, rows: &[Row]) -> String {
+    let mut md = format!(
+        "# {}: {} variants × {} seeds\n\nScores from the protocol ({episodes} episodes, the same evaluation seeds for every run), never from the training reward.\n\n",
+        plan.experiment,
+        plan.variants.len(),
+        plan.seeds,
+    );
+    let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
+    md.push_str(&line(COLUMNS.iter().map(|c| c.md.to_string()).collect()));
+    md.push_str(&line(COLUMNS.iter().map(|_| "---".to_string()).collect()));
+    for r in rows {
+        md.push_str(&line(COLUMNS.iter().map(|c| (c.md_cell)(r)).collect()));
+    }
+    md
+}
+
+/// `comparison.csv`.
+pub fn csv(rows: &[Row]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(COLUMNS.iter().flat_map(|c| c.csv.iter().copied()))
+        .expect("in-memory CSV");
+    for r in rows {
+        w.write_record(COLUMNS.iter().flat_map(|c| (c.csv_cells)(r)))
+            .expect("in-memory CSV");
+    }
+    String::from_utf8(w.into_inner().expect("in-memory CSV")).expect("UTF-8 CSV")
+}

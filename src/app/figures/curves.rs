@@ -1,0 +1,273 @@
+//! Line figures: episode-reward-mean curves over seeds (paper Figs. 2 and 7) and the
+//! intruder reward term against distance (Fig. 6).
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::canvas::{FONT, draw_err, text};
+use crate::agents::ppo::log::LogRow;
+use crate::sim::experiment::Reward;
+
+/// Mean and band (min–max over seeds) of `episode_return_mean` on a common step grid.
+pub struct Band {
+    pub steps: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub seeds: usize,
+}
+
+/// Aligns the seeds' logs on the shortest log's steps (same schedule ⇒ same steps).
+pub fn band(logs: &[Vec<LogRow>]) -> Option<Band> {
+    let n = logs.iter().map(Vec::len).min()?;
+    if n == 0 {
+        return None;
+    }
+    let mut b = Band {
+        steps: vec![],
+        mean: vec![],
+        lo: vec![],
+        hi: vec![],
+        seeds: logs.len(),
+    };
+    for k in 0..n {
+        let vals: Vec<f64> = logs
+            .iter()
+            .map(|l| l[k].episode_return_mean)
+            .filter(|v| v.is_finite())
+            .collect();
+        if vals.is_empty() {
+            continue;
+        }
+        b.steps.push(logs[0][k].step as f64);
+        b.mean.push(vals.iter().sum::<f64>() / vals.len() as f64);
+        b.lo.push(vals.iter().cloned().fold(f64::INFINITY, f64::min));
+        b.hi.push(vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    }
+    (!b.steps.is_empty()).then_some(b)
+}
+
+fn range(lo: f64, hi: f64) -> (f64, f64) {
+    let pad = 0.05 * (hi - lo).abs().max(1e-3);
+    (lo - pad, hi + pad)
+}
+
+/// Colours of successive series.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Draws the series legend of a chart in a white box.
+pub fn legend<'a, 'b: 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font(text(16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .draw()
+        .map_err(draw_err)
+}
+
+/// Episode reward mean against environment steps: one mean line with its seeds' min–max
+/// band per `(label, band)`. A single band is labelled by its seed count.
+pub fn reward_curves(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    caption: &str,
+    bands: &[(String, Band)],
+) -> Result<(), String> {
+    let x1 = bands
+        .iter()
+        .filter_map(|(_, b)| b.steps.last().copied())
+        .fold(1.0, f64::max);
+    let lo = bands
+        .iter()
+        .flat_map(|(_, b)| b.lo.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    let hi = bands
+        .iter()
+        .flat_map(|(_, b)| b.hi.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = if lo.is_finite() {
+        range(lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, 22))
+        .margin(20)
+        .margin_left(28)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..x1 / 1e6, y0..y1)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(BLACK.mix(0.03))
+        .x_desc("environment steps (millions)")
+        .y_desc("episode reward mean")
+        .label_style(text(16))
+        .axis_desc_style(text(18))
+        .draw()
+        .map_err(draw_err)?;
+    let single = bands.len() == 1;
+    for (k, (label, b)) in bands.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        if b.seeds > 1 {
+            let mut poly: Vec<(f64, f64)> = b
+                .steps
+                .iter()
+                .zip(&b.hi)
+                .map(|(s, v)| (s / 1e6, *v))
+                .collect();
+            poly.extend(b.steps.iter().zip(&b.lo).rev().map(|(s, v)| (s / 1e6, *v)));
+            let band = chart
+                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.22).filled())))
+                .map_err(draw_err)?;
+            if single {
+                band.label(format!("min–max over {} seeds", b.seeds))
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.mix(0.22).filled())
+                    });
+            }
+        }
+        let name = match (single, b.seeds) {
+            (true, 1) => "1 seed".to_string(),
+            (true, n) => format!("mean of {n} seeds"),
+            (false, _) => label.clone(),
+        };
+        chart
+            .draw_series(LineSeries::new(
+                b.steps.iter().zip(&b.mean).map(|(s, v)| (s / 1e6, *v)),
+                c.stroke_width(2),
+            ))
+            .map_err(draw_err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
+}
+
+/// Paper Fig. 6: c_1·(atan(c_2·(d − c_3)) − π/2) against the distance d (m), one curve per
+/// `(label, reward)`.
+pub fn reward_term(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    curves: &[(String, Reward)],
+) -> Result<(), String> {
+    let d_max = 600.0;
+    let samples: Vec<Vec<(f64, f64)>> = curves
+        .iter()
+        .map(|(_, r)| {
+            (0..=600)
+                .map(|k| {
+                    (
+                        k as f64 * d_max / 600.0,
+                        r.proximity_term(k as f64 * d_max / 600.0),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let lo = samples.iter().flatten().map(|p| p.1).fold(0.0, f64::min);
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            "Intruder reward term vs distance (paper Fig. 6)",
+            (FONT, 24),
+        )
+        .margin(20)
+        .margin_left(28)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..d_max, (lo * 1.05)..(-lo * 0.05))
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(BLACK.mix(0.03))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .x_desc("distance to intruder d (m)")
+        .y_desc("c1·(atan(c2·(d − c3)) − π/2)")
+        .label_style(text(16))
+        .axis_desc_style(text(18))
+        .draw()
+        .map_err(draw_err)?;
+    let colors = [RGBColor(31, 119, 180), RGBColor(255, 127, 14)];
+    for (k, ((label, _), pts)) in curves.iter().zip(samples).enumerate() {
+        let c = colors[k % colors.len()];
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(3)))
+            .map_err(draw_err)?
+            .label(label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
+}
+
+/// Paper Figs. 9 and 11: per-episode minimum distance against the episode index, with the
+/// separation standard as an orange line.
+pub fn min_distance_scatter(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    caption: &str,
+    min_dist: &[f32],
+    separation: f64,
+    hazard: &str,
+) -> Result<(), String> {
+    let n = min_dist.len().max(1) as f64;
+    let hi = min_dist.iter().cloned().fold(separation as f32, f32::max) as f64 * 1.08;
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, 24))
+        .margin(20)
+        .margin_left(28)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(-0.5..n - 0.5, 0.0..hi)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(BLACK.mix(0.03))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .x_desc("test episode")
+        .y_desc(format!("minimum distance to {hazard} (m)"))
+        .label_style(text(16))
+        .axis_desc_style(text(18))
+        .draw()
+        .map_err(draw_err)?;
+    let blue = RGBColor(31, 119, 180);
+    let below = min_dist
+        .iter()
+        .filter(|d| (**d as f64) < separation)
+        .count();
+    chart
+        .draw_series(
+            min_dist
+                .iter()
+                .enumerate()
+                .map(|(i, d)| Circle::new((i as f64, *d as f64), 3, blue.filled())),
+        )
+        .map_err(draw_err)?
+        .label(format!(
+            "per-episode minimum ({below} of {} below {separation} m)",
+            min_dist.len()
+        ))
+        .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
+    let orange = RGBColor(255, 127, 14);
+    chart
+        .draw_series(LineSeries::new(
+            [(-0.5, separation), (n - 0.5, separation)],
+            orange.stroke_width(3),
+        ))
+        .map_err(draw_err)?
+        .label(format!("separation requirement {separation} m"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(3)));
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
+}

@@ -1,0 +1,266 @@
+//! `workbench figures`: every figure of the paper as a PNG, the generic figures of any other
+//! experiment, and one animated GIF of a test episode per experiment — all from real data:
+//! the training logs of run directories and evaluations of their trained policies with the
+//! experiments' protocols. Which figures exist is [`registry`]'s business; this module draws
+//! them.
+
+pub(crate) mod canvas;
+pub(crate) mod compare;
+pub(crate) mod curves;
+pub(crate) mod gif;
+pub(crate) mod map;
+pub mod registry;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use plotters::prelude::*;
+
+use crate::agents::ppo::PpoPolicy;
+use crate::agents::ppo::log::LogRow;
+use crate::app::output::prepare_dir;
+use crate::app::run_dir::RunDir;
+use crate::error::Result;
+use crate::protocol::{self, Episode, EpisodeSpec, Summary};
+use crate::sim::experiment::{self, ActionMode};
+use crate::sim::{Experiment, make_env};
+use canvas::save_png;
+use registry::{Figure, Kind};
+
+/// Training logs and (optionally) a trained policy of one experiment.
+pub struct Case {
+    /// The experiment, as stored in its first run directory.
+    pub exp: Arc<Experiment>,
+    /// One log per seed run.
+    pub logs: Vec<(PathBuf, Vec<LogRow>)>,
+    /// Checkpoint of the policy used for evaluation figures.
+    pub policy: Option<PathBuf>,
+}
+
+/// Collects the run directories under `roots` (see [`RunDir::find`]) and groups them by
+/// experiment.
+pub fn discover(roots: &[PathBuf]) -> Result<BTreeMap<String, Case>> {
+    let mut cases: BTreeMap<String, Case> = BTreeMap::new();
+    for d in RunDir::find(roots)? {
+        let exp = d.read_experiment()?;
+        let log = d.read_log()?;
+        let case = cases.entry(exp.name.clone()).or_insert_with(|| Case {
+            exp: Arc::new(exp),
+            logs: Vec::new(),
+            policy: None,
+        });
+        case.logs.push((d.path().to_path_buf(), log));
+        if case.policy.is_none() && d.has_checkpoint() {
+            case.policy = Some(d.checkpoint());
+        }
+    }
+    Ok(cases)
+}
+
+/// What `generate` produced.
+#[derive(Debug, Default)]
+pub struct Report {
+    /// Files written.
+    pub written: Vec<PathBuf>,
+    /// (figure, reason) for figures that need data that was not given.
+    pub skipped: Vec<(String, String)>,
+}
+
+struct Evaluated {
+    summary: Summary,
+    episodes: Vec<Episode>,
+    /// The protocol's first scenario flown with the mean action (demo and animation).
+    demo: Episode,
+}
+
+fn evaluate_policy(exp: &Arc<Experiment>, ckpt: &Path) -> Result<Evaluated> {
+    let mut policy = PpoPolicy::load(ckpt, exp)?;
+    let (summary, episodes) = protocol::evaluate(exp, &mut policy);
+    let spec: EpisodeSpec = protocol::episodes(exp)[0];
+    let mut env = make_env(exp, 0);
+    let demo = protocol::run_episode(&mut env, &mut policy, &spec, ActionMode::Mean);
+    Ok(Evaluated {
+        summary,
+        episodes,
+        demo,
+    })
+}
+
+/// Generates the figures of `only` (or of every experiment: the paper's cases and every
+/// experiment among `cases`) into `out`. Experiments without runs come from
+/// `experiments_dir` or the built-in cases.
+pub fn generate(
+    cases: &BTreeMap<String, Case>,
+    experiments_dir: &Path,
+    only: Option<&str>,
+    out: &Path,
+) -> Result<Report> {
+    let names: Vec<String> = match only {
+        Some(n) => vec![n.to_string()],
+        None => {
+            let mut names: Vec<String> = registry::paper_experiments()
+                .into_iter()
+                .map(str::to_string)
+                .collect();
+            names.extend(
+                cases
+                    .keys()
+                    .filter(|k| !names.contains(k))
+                    .cloned()
+                    .collect::<Vec<_>>(),
+            );
+            names
+        }
+    };
+    // Every experiment resolves before anything is drawn.
+    let exps = names
+        .iter()
+        .map(|n| match cases.get(n) {
+            Some(c) => Ok(c.exp.clone()),
+            None => experiment::load(n, experiments_dir, &[]).map(Arc::new),
+        })
+        .collect::<Result<Vec<_>>>()?;
+    prepare_dir(out)?;
+    let mut report = Report::default();
+    for exp in &exps {
+        let case = cases.get(&exp.name);
+        let evaluated = match case.and_then(|c| c.policy.as_ref()) {
+            Some(ckpt) => Some(evaluate_policy(exp, ckpt)?),
+            None => None,
+        };
+        for fig in registry::figures_of(exp) {
+            let path = out.join(format!("{}.{}", fig.stem, fig.kind.extension()));
+            let ctx = Context {
+                exp,
+                case,
+                ev: evaluated.as_ref(),
+                experiments_dir,
+            };
+            match draw(&fig, &ctx, &path)? {
+                Ok(()) => report.written.push(path),
+                Err(why) => report.skipped.push((fig.stem.clone(), why)),
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// What a drawer may use.
+struct Context<'a> {
+    exp: &'a Arc<Experiment>,
+    case: Option<&'a Case>,
+    ev: Option<&'a Evaluated>,
+    experiments_dir: &'a Path,
+}
+
+/// Draws one figure; `Ok(Err(reason))` when its data is missing.
+fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Result<(), String>> {
+    let exp = ctx.exp;
+    let no_policy = || format!("no trained policy of `{}` given", exp.name);
+    match fig.kind {
+        Kind::EnvMap => {
+            let b = map::view_bounds(exp, &[]);
+            let (w, h) = map::map_size(b, 800);
+            let caption = format!("{} — obstacles (blue), goal (+)", exp.name);
+            save_png(path, w, h, |root| {
+                let mut chart = map::map_chart(root, &caption, b)?;
+                map::draw_world(&mut chart, exp, false)?;
+                legend(&mut chart)
+            })?;
+        }
+        Kind::RewardTerm { other } => {
+            let other = experiment::load(other, ctx.experiments_dir, &[])?;
+            let label = |e: &Experiment| {
+                format!(
+                    "{}: c1 = {}, c2 = {}, c3 = {} px",
+                    e.name, e.reward.c_1, e.reward.c_2, e.reward.c_3
+                )
+            };
+            let curves = vec![
+                (label(exp), exp.reward.clone()),
+                (label(&other), other.reward.clone()),
+            ];
+            save_png(path, 1000, 620, |root| curves::reward_term(root, &curves))?;
+        }
+        Kind::RewardCurves => {
+            let Some(case) = ctx.case else {
+                return Ok(Err(format!("no training logs of `{}` given", exp.name)));
+            };
+            let logs: Vec<Vec<LogRow>> = case.logs.iter().map(|(_, l)| l.clone()).collect();
+            let Some(b) = curves::band(&logs) else {
+                return Ok(Err("training logs have no finished episode".into()));
+            };
+            let caption = format!("Episode reward mean — {}", exp.name);
+            let bands = [(exp.name.clone(), b)];
+            save_png(path, 1000, 620, |root| {
+                curves::reward_curves(root, &caption, &bands)
+            })?;
+        }
+        Kind::HeadingField { every } => {
+            let Some(ev) = ctx.ev else {
+                return Ok(Err(no_policy()));
+            };
+            let b = map::view_bounds(exp, &[]);
+            let (w, h) = map::map_size(b, 900);
+            let caption = format!(
+                "{} — {} / {} successful, heading every {every} steps",
+                exp.name, ev.summary.successes, ev.summary.episodes
+            );
+            save_png(path, w, h, |root| {
+                let mut chart = map::map_chart(root, &caption, b)?;
+                map::draw_world(&mut chart, exp, true)?;
+                map::heading_field(&mut chart, root, &ev.episodes, every)?;
+                legend(&mut chart)
+            })?;
+        }
+        Kind::Demo { every, label_every } => {
+            let Some(ev) = ctx.ev else {
+                return Ok(Err(no_policy()));
+            };
+            let b = map::view_bounds(exp, &[&ev.demo]);
+            let (w, h) = map::map_size(b, 900);
+            let caption = format!(
+                "{} — test scenario 0, min distance {:.0} m",
+                exp.name, ev.demo.metrics.min_separation_m
+            );
+            save_png(path, w, h, |root| {
+                let mut chart = map::map_chart(root, &caption, b)?;
+                map::demo(&mut chart, exp, &ev.demo, every, label_every)?;
+                legend(&mut chart)
+            })?;
+        }
+        Kind::MinDistance => {
+            let Some(ev) = ctx.ev else {
+                return Ok(Err(no_policy()));
+            };
+            let d: Vec<f32> = ev
+                .summary
+                .per_episode
+                .iter()
+                .map(|m| m.min_separation_m)
+                .collect();
+            let hazard = if exp.intruders.is_empty() {
+                "obstacles"
+            } else {
+                "intruders"
+            };
+            let yardstick = registry::yardstick_m(exp);
+            let caption = format!("Minimum distance per test episode — {}", exp.name);
+            save_png(path, 1000, 620, |root| {
+                curves::min_distance_scatter(root, &caption, &d, yardstick, hazard)
+            })?;
+        }
+        Kind::Animation => {
+            let Some(ev) = ctx.ev else {
+                return Ok(Err(no_policy()));
+            };
+            gif::animate(path, exp, &ev.demo)?;
+        }
+    }
+    Ok(Ok(()))
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut map::MapChart<'a, 'b>) -> std::result::Result<(), String> {
+    curves::legend(chart, SeriesLabelPosition::UpperLeft)
+}

@@ -1,0 +1,12 @@
+//! The application layer: the command line, run directories and their files, training runs,
+//! reward-variant comparisons, figures, rerun recordings and benchmarks. Everything that
+//! touches the file system or the terminal lives here.
+
+pub mod bench;
+pub mod cli;
+pub mod compare;
+pub mod figures;
+pub mod output;
+pub mod recording;
+pub mod run_dir;
+pub mod train;

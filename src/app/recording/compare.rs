@@ -1,0 +1,66 @@
+//! The comparison recording (`comparison.rrd`).
+
+use std::path::Path;
+
+use crate::agents::ppo::log;
+use crate::app::compare::{ComparePlan, RunResult};
+use crate::app::figures::curves::PALETTE;
+use crate::error::{Error, Result};
+
+/// `comparison.rrd`: every variant's training curves, one blueprint.
+pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
+    use rerun::blueprint::{Blueprint, Grid, TimeSeriesView};
+    let fail =
+        |e: &dyn std::fmt::Display| Error::Runtime(format!("recording {}: {e}", path.display()));
+    let metrics = [
+        "episode_return_mean",
+        "success_rate",
+        "entropy",
+        "approx_kl",
+    ];
+    let views: Vec<rerun::blueprint::ContainerLike> = metrics
+        .iter()
+        .map(|m| {
+            TimeSeriesView::new(*m)
+                .with_contents([format!("+ /compare/*/*/{m}")])
+                .into()
+        })
+        .collect();
+    let rec = rerun::RecordingStreamBuilder::new("uas_workbench_compare")
+        .recording_name(format!("compare {}", plan.experiment))
+        .with_blueprint(Blueprint::new(Grid::new(views)))
+        .save(path)
+        .map_err(|e| fail(&e))?;
+    for (k, v) in plan.variants.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        for r in results.iter().filter(|r| r.variant == v.name) {
+            for m in metrics {
+                rec.log_static(
+                    format!("compare/{}/seed{}/{m}", v.name, r.seed),
+                    &rerun::SeriesLines::new()
+                        .with_names([format!("{} seed {}", v.name, r.seed)])
+                        .with_colors([rerun::Color::from_rgb(c.0, c.1, c.2)]),
+                )
+                .map_err(|e| fail(&e))?;
+            }
+            for row in &r.log {
+                rec.set_time_sequence("step", row.step as i64);
+                let vals = metrics
+                    .iter()
+                    .map(|m| log::metric(m).map_or(f64::NAN, |x| (x.get)(row)));
+                for (m, val) in metrics.iter().zip(vals) {
+                    if val.is_finite() {
+                        rec.log(
+                            format!("compare/{}/seed{}/{m}", v.name, r.seed),
+                            &rerun::Scalars::single(val),
+                        )
+                        .map_err(|e| fail(&e))?;
+                    }
+                }
+            }
+        }
+    }
+    rec.flush_blocking().map_err(|e| fail(&e))?;
+    rec.disconnect();
+    Ok(())
+}

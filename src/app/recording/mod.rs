@@ -1,0 +1,403 @@
+//! Rerun recordings (`.rrd`, rerun 0.36 SDK) with a blueprint: a 2-D map of the airspace and
+//! time series of the training metrics and separations.
+//!
+//! Timelines: `step` (training, environment steps), and for evaluation `episode` (index),
+//! `sim_time` (seconds within the episode) and `eval_step` (steps across all episodes, so one
+//! can scrub through every test episode in order). Positions are metres, y up: the 2-D view
+//! draws image-style (y down), so the `map` root carries a static y-mirror transform.
+//!
+//! Entity paths (all under `map/` are spatial):
+//! - static: `map/bounds`, `map/obstacles/circles`, `map/obstacles/rectangles`,
+//!   `map/obstacles/separation` (inflated rings), `map/goal/region`, `map/goal/point`;
+//! - per evaluation step: `map/ownship` (translation), `map/ownship/body` (radius = speed,
+//!   red in conflict), `map/ownship/heading`, `map/intruders/<j>` (translation),
+//!   `eval/separation`;
+//! - per episode (at its first step): `map/paths/ownship`, `map/paths/intruders`,
+//!   `map/intruders/<j>/body` (radius = speed, label j), `map/intruders/<j>/zone` (the
+//!   separation ring; turns red while the ownship is inside); at its last step:
+//!   `eval/min_separation`, `eval/success`;
+//! - per training iteration: `train/<metric>` for every plotted column of
+//!   `agents::ppo::log::METRICS` (the metric's `plot` names its view and colour).
+
+pub(crate) mod compare;
+
+use std::path::{Path, PathBuf};
+
+use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimePanel, TimeSeriesView, Vertical};
+use rerun::{
+    Arrows2D, Boxes2D, Color, LineStrips2D, Points2D, RecordingStream, RecordingStreamBuilder,
+    Scalars, SeriesLines, Transform3D,
+};
+
+use crate::agents::ppo::log::{LogRow, METRICS, Plot};
+use crate::error::{Error, Result};
+use crate::protocol::Episode;
+use crate::sim::experiment::{Experiment, Obstacle};
+
+const BLUE: [u8; 4] = [40, 90, 200, 255];
+const OBSTACLE: [u8; 4] = [60, 110, 220, 150];
+const RED: [u8; 4] = [220, 40, 40, 255];
+const BLACK: [u8; 4] = [30, 30, 30, 255];
+const GREEN: [u8; 4] = [30, 150, 60, 255];
+const GREY: [u8; 4] = [130, 130, 130, 255];
+
+fn rgba(c: [u8; 4]) -> Color {
+    Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
+}
+
+fn rr_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Runtime(format!("recording {}: {e}", path.display()))
+}
+
+fn ring(center: [f64; 2], radius: f64) -> Vec<[f32; 2]> {
+    (0..=72)
+        .map(|k| {
+            let a = k as f64 / 72.0 * std::f64::consts::TAU;
+            [
+                (center[0] + radius * a.cos()) as f32,
+                (center[1] + radius * a.sin()) as f32,
+            ]
+        })
+        .collect()
+}
+
+fn blueprint(with_training: bool) -> Blueprint {
+    let map = Spatial2DView::new("Airspace")
+        .with_origin("/")
+        .with_contents(["+ /map/**"]);
+    let mut series: Vec<rerun::blueprint::ContainerLike> = Vec::new();
+    if with_training {
+        // One view per `Plot::Series` view name, in the order the metrics first name it.
+        let mut views: Vec<(&str, Vec<String>)> = Vec::new();
+        for m in METRICS {
+            if let Plot::Series { view, .. } = m.plot {
+                let entry = format!("+ /train/{}", m.name);
+                match views.iter_mut().find(|(v, _)| *v == view) {
+                    Some((_, e)) => e.push(entry),
+                    None => views.push((view, vec![entry])),
+                }
+            }
+        }
+        for (view, entries) in views {
+            series.push(TimeSeriesView::new(view).with_contents(entries).into());
+        }
+    }
+    series.push(
+        TimeSeriesView::new("Separation (evaluation)")
+            .with_contents(["+ /eval/separation", "+ /eval/min_separation"])
+            .into(),
+    );
+    let timeline = if with_training { "step" } else { "eval_step" };
+    Blueprint::new(
+        Horizontal::new([map.into(), Vertical::new(series).into()]).with_column_shares([3.0, 2.0]),
+    )
+    .with_time_panel(TimePanel::new().with_timeline(timeline))
+}
+
+/// An open recording.
+pub struct Recorder {
+    rec: RecordingStream,
+    path: PathBuf,
+    eval_step: i64,
+}
+
+impl Recorder {
+    /// Creates `path` with the blueprint and the static airspace of `exp`.
+    pub fn create(path: &Path, exp: &Experiment, with_training: bool) -> Result<Self> {
+        let rec = RecordingStreamBuilder::new("uas_workbench")
+            .recording_name(format!("{} ({})", exp.name, exp.summary))
+            .with_blueprint(blueprint(with_training))
+            .save(path)
+            .map_err(|e| rr_err(path, e))?;
+        let r = Recorder {
+            rec,
+            path: path.to_path_buf(),
+            eval_step: 0,
+        };
+        r.log_world(exp)?;
+        if with_training {
+            r.log_series_styles()?;
+        }
+        Ok(r)
+    }
+
+    fn check(&self, r: rerun::RecordingStreamResult<()>) -> Result<()> {
+        r.map_err(|e| rr_err(&self.path, e))
+    }
+
+    fn log_world(&self, exp: &Experiment) -> Result<()> {
+        let rec = &self.rec;
+        self.check(rec.log_static("map", &Transform3D::from_scale([1.0, -1.0, 1.0])))?;
+        let [x0, x1] = exp.map.x_m.map(|v| v as f32);
+        let [y0, y1] = exp.map.y_m.map(|v| v as f32);
+        self.check(
+            rec.log_static(
+                "map/bounds",
+                &LineStrips2D::new([[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]])
+                    .with_colors([rgba(GREY)])
+                    .with_radii([2.0]),
+            ),
+        )?;
+        let circles: Vec<(&[f64; 2], f64)> = exp
+            .obstacles
+            .iter()
+            .filter_map(|o| match o {
+                Obstacle::Circle { center_m, radius_m } => Some((center_m, *radius_m)),
+                _ => None,
+            })
+            .collect();
+        if !circles.is_empty() {
+            self.check(
+                rec.log_static(
+                    "map/obstacles/circles",
+                    &Points2D::new(circles.iter().map(|(c, _)| [c[0] as f32, c[1] as f32]))
+                        .with_radii(circles.iter().map(|(_, r)| *r as f32))
+                        .with_colors([rgba(OBSTACLE)]),
+                ),
+            )?;
+        }
+        let rects: Vec<(&[f64; 2], &[f64; 2])> = exp
+            .obstacles
+            .iter()
+            .filter_map(|o| match o {
+                Obstacle::Rectangle { x_m, y_m } => Some((x_m, y_m)),
+                _ => None,
+            })
+            .collect();
+        if !rects.is_empty() {
+            self.check(
+                rec.log_static(
+                    "map/obstacles/rectangles",
+                    &Boxes2D::from_mins_and_sizes(
+                        rects.iter().map(|(x, y)| [x[0] as f32, y[0] as f32]),
+                        rects
+                            .iter()
+                            .map(|(x, y)| [(x[1] - x[0]) as f32, (y[1] - y[0]) as f32]),
+                    )
+                    .with_colors([rgba(OBSTACLE)])
+                    .with_radii([3.0]),
+                ),
+            )?;
+        }
+        let sep = exp.safety.separation_m;
+        if sep > 0.0 && !exp.obstacles.is_empty() {
+            let rings: Vec<Vec<[f32; 2]>> = exp
+                .obstacles
+                .iter()
+                .map(|o| match o {
+                    Obstacle::Circle { center_m, radius_m } => ring(*center_m, radius_m + sep),
+                    Obstacle::Rectangle { x_m, y_m } => {
+                        let (a, b, c, d) = (x_m[0] - sep, x_m[1] + sep, y_m[0] - sep, y_m[1] + sep);
+                        [[a, c], [b, c], [b, d], [a, d], [a, c]]
+                            .map(|p| [p[0] as f32, p[1] as f32])
+                            .to_vec()
+                    }
+                })
+                .collect();
+            self.check(
+                rec.log_static(
+                    "map/obstacles/separation",
+                    &LineStrips2D::new(rings)
+                        .with_colors([rgba(RED)])
+                        .with_radii([3.0]),
+                ),
+            )?;
+        }
+        self.check(
+            rec.log_static(
+                "map/goal/region",
+                &LineStrips2D::new([ring(exp.goal.position_m, exp.goal.radius_m)])
+                    .with_colors([rgba(GREEN)])
+                    .with_radii([3.0]),
+            ),
+        )?;
+        let g = exp.goal.position_m;
+        self.check(
+            rec.log_static(
+                "map/goal/point",
+                &Points2D::new([[g[0] as f32, g[1] as f32]])
+                    .with_radii([15.0])
+                    .with_colors([rgba(GREEN)])
+                    .with_labels(["goal"]),
+            ),
+        )?;
+        Ok(())
+    }
+
+    fn log_series_styles(&self) -> Result<()> {
+        for m in METRICS {
+            if let Plot::Series {
+                color: [r, g, b], ..
+            } = m.plot
+            {
+                self.check(
+                    self.rec.log_static(
+                        format!("train/{}", m.name),
+                        &SeriesLines::new()
+                            .with_names([m.name])
+                            .with_colors([Color::from_rgb(r, g, b)]),
+                    ),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs one training-log row on the `step` timeline (the plotted metrics).
+    pub fn log_training_row(&self, row: &LogRow) -> Result<()> {
+        self.rec.reset_time();
+        self.rec.set_time_sequence("step", row.step as i64);
+        for m in METRICS.iter().filter(|m| m.plot != Plot::None) {
+            let v = (m.get)(row);
+            if v.is_finite() {
+                self.check(
+                    self.rec
+                        .log(format!("train/{}", m.name), &Scalars::single(v)),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs every evaluation episode, step by step. Aircraft are entities with a per-step
+    /// translation (`map/ownship`, `map/intruders/<j>`) carrying their body (radius = speed)
+    /// and, for intruders, the separation ring; colours change only when a conflict starts
+    /// or ends, so a 500-episode evaluation stays a few MB.
+    pub fn log_episodes(&mut self, exp: &Experiment, episodes: &[Episode]) -> Result<()> {
+        let dt = exp.dynamics.dt_s;
+        let sep = exp.safety.separation_m;
+        for ep in episodes {
+            let tr = &ep.trajectory;
+            let n_int = tr.intruder_count;
+            let mut zone_red = vec![false; n_int];
+            for (t, own) in tr.ownship.iter().enumerate() {
+                self.rec.reset_time();
+                self.rec
+                    .set_time_sequence("episode", ep.metrics.index as i64);
+                self.rec.set_duration_secs("sim_time", t as f64 * dt);
+                self.rec.set_time_sequence("eval_step", self.eval_step);
+                self.eval_step += 1;
+                let conflict = tr.conflict[t];
+                let p = [own[0], own[1]];
+                let pos = &tr.intruders[t * n_int..(t + 1) * n_int];
+                if t == 0 {
+                    let path: Vec<[f32; 2]> = tr.ownship.iter().map(|o| [o[0], o[1]]).collect();
+                    self.check(
+                        self.rec.log(
+                            "map/paths/ownship",
+                            &LineStrips2D::new([path])
+                                .with_colors([rgba(BLUE)])
+                                .with_radii([2.0]),
+                        ),
+                    )?;
+                    if n_int > 0 {
+                        let paths: Vec<Vec<[f32; 2]>> = (0..n_int)
+                            .map(|j| {
+                                tr.intruders
+                                    .iter()
+                                    .skip(j)
+                                    .step_by(n_int)
+                                    .copied()
+                                    .collect()
+                            })
+                            .collect();
+                        self.check(
+                            self.rec.log(
+                                "map/paths/intruders",
+                                &LineStrips2D::new(paths)
+                                    .with_colors([rgba(GREY)])
+                                    .with_radii([2.0]),
+                            ),
+                        )?;
+                    }
+                    for (j, spec) in exp.intruders.iter().enumerate() {
+                        self.check(
+                            self.rec.log(
+                                format!("map/intruders/{}/body", j + 1),
+                                &Points2D::new([[0.0f32, 0.0]])
+                                    .with_radii([(spec.speed_mps as f32).max(4.0)])
+                                    .with_colors([rgba(BLACK)])
+                                    .with_labels([format!("{}", j + 1)]),
+                            ),
+                        )?;
+                        if sep > 0.0 {
+                            self.check(
+                                self.rec.log(
+                                    format!("map/intruders/{}/zone", j + 1),
+                                    &LineStrips2D::new([ring([0.0, 0.0], sep)])
+                                        .with_colors([rgba(BLACK)])
+                                        .with_radii([1.5]),
+                                ),
+                            )?;
+                        }
+                        zone_red[j] = false;
+                    }
+                }
+                self.check(self.rec.log(
+                    "map/ownship",
+                    &Transform3D::from_translation([p[0], p[1], 0.0]),
+                ))?;
+                self.check(
+                    self.rec.log(
+                        "map/ownship/body",
+                        &Points2D::new([[0.0f32, 0.0]])
+                            .with_radii([own[3].max(4.0)])
+                            .with_colors([rgba(if conflict { RED } else { BLUE })]),
+                    ),
+                )?;
+                let dir = [own[2].cos() * 120.0, own[2].sin() * 120.0];
+                self.check(self.rec.log(
+                    "map/ownship/heading",
+                    &Arrows2D::from_vectors([dir]).with_colors([rgba(if conflict {
+                        RED
+                    } else {
+                        BLUE
+                    })]),
+                ))?;
+                for (j, q) in pos.iter().enumerate() {
+                    let e = format!("map/intruders/{}", j + 1);
+                    self.check(self.rec.log(
+                        e.as_str(),
+                        &Transform3D::from_translation([q[0], q[1], 0.0]),
+                    ))?;
+                    let d = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() as f64;
+                    let red = d < sep;
+                    if sep > 0.0 && red != zone_red[j] {
+                        zone_red[j] = red;
+                        self.check(
+                            self.rec.log(
+                                format!("{e}/zone"),
+                                &LineStrips2D::update_fields()
+                                    .with_colors([rgba(if red { RED } else { BLACK })])
+                                    .with_radii([if red { 4.0 } else { 1.5 }]),
+                            ),
+                        )?;
+                    }
+                }
+                if let Some(s) = tr.separation.get(t)
+                    && s.is_finite()
+                {
+                    self.check(self.rec.log("eval/separation", &Scalars::single(*s as f64)))?;
+                }
+            }
+            self.check(self.rec.log(
+                "eval/min_separation",
+                &Scalars::single(ep.metrics.min_separation_m as f64),
+            ))?;
+            self.check(self.rec.log(
+                "eval/success",
+                &Scalars::single(ep.metrics.success as u8 as f64),
+            ))?;
+        }
+        Ok(())
+    }
+
+    /// Flushes and closes the file (writes the footer).
+    pub fn finish(self) -> Result<()> {
+        self.rec
+            .flush_blocking()
+            .map_err(|e| rr_err(&self.path, e))?;
+        self.rec.disconnect();
+        Ok(())
+    }
+}

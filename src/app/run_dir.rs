@@ -1,0 +1,318 @@
+//! Run directories: the one owner of their layout. A run directory holds one training run
+//! and its evaluation; an evaluation folder (`workbench eval`) holds the evaluation files
+//! only. Everything that reads or writes these files asks [`RunDir`] for the paths.
+//!
+//! | file | written |
+//! | --- | --- |
+//! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
+//! | `train_log.csv` | after every iteration (atomically), columns = `agents::ppo::log::METRICS` |
+//! | `checkpoint.ckpt` | every `ppo.checkpoint_every` iterations and at the end |
+//! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
+//! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |
+//! | `eval.rrd` | rerun recording of an evaluation folder |
+//! | `run_summary.json` | at the end of a run, also after an interruption or a failure |
+//!
+//! Shipped reference runs are ordinary run directories (without their `.rrd`) under
+//! [`SHIPPED_ROOT`]`/<experiment>/seed<k>/`; the seed folder that holds a checkpoint is the
+//! experiment's shipped policy.
+
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::agents::ppo::log::{LogRow, from_csv};
+use crate::app::output;
+use crate::error::{Error, Result};
+use crate::protocol::Summary;
+use crate::sim::experiment::{self, Experiment};
+
+/// Default root of everything the commands write (`recordings/<experiment>/…`), relative to
+/// the working directory.
+pub const OUTPUT_ROOT: &str = "recordings";
+
+/// Folder of the shipped reference runs, relative to the repository root.
+pub const SHIPPED_ROOT: &str = "experiments/trained";
+
+/// How a run ended (`run_summary.json`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Trained to its step budget and evaluated.
+    Completed,
+    /// Stopped by Ctrl-C; resumable.
+    Interrupted,
+    /// Stopped by an error (e.g. a non-finite loss).
+    Failed,
+}
+
+/// `run_summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Experiment name.
+    pub experiment: String,
+    /// Training seed.
+    pub seed: u64,
+    /// How the run ended.
+    pub status: Status,
+    /// Environment steps trained.
+    pub steps: u64,
+    /// PPO iterations trained.
+    pub iterations: usize,
+    /// Seconds of training, all sessions together.
+    pub wall_time_s: f64,
+    /// The last training-log row.
+    pub final_log: Option<LogRow>,
+    /// What stopped a failed run.
+    pub error: Option<String>,
+    /// Successes of the final policy on the protocol (completed runs).
+    pub eval_successes: Option<usize>,
+    /// Episodes of the protocol (completed runs).
+    pub eval_episodes: Option<usize>,
+}
+
+/// A run directory (or an evaluation folder) and the paths of its files.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct RunDir {
+    path: PathBuf,
+}
+
+fn read_text(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+}
+
+fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
+    serde_json::from_str(&read_text(path)?).map_err(|e| Error::Parse {
+        origin: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+fn timestamp() -> String {
+    humantime::format_rfc3339_seconds(SystemTime::now())
+        .to_string()
+        .replace([':', '-'], "")
+        .replace('T', "-")
+        .trim_end_matches('Z')
+        .to_string()
+}
+
+impl RunDir {
+    /// The resolved experiment, written first.
+    pub const CONFIG: &'static str = "config.toml";
+    /// The training log.
+    pub const LOG: &'static str = "train_log.csv";
+    /// The trainer's checkpoint (also the trained policy).
+    pub const CHECKPOINT: &'static str = "checkpoint.ckpt";
+    /// The protocol's summary.
+    pub const EVAL: &'static str = "eval_summary.json";
+    /// How the run ended.
+    pub const SUMMARY: &'static str = "run_summary.json";
+    /// A run's recording.
+    pub const RUN_RECORDING: &'static str = "run.rrd";
+    /// An evaluation folder's recording.
+    pub const EVAL_RECORDING: &'static str = "eval.rrd";
+
+    /// The directory at `path` (nothing is checked or created).
+    pub fn at(path: impl Into<PathBuf>) -> Self {
+        RunDir { path: path.into() }
+    }
+
+    /// Chooses and creates a new run directory: `out`, which must be new or empty, or
+    /// `recordings/<experiment>/seed<S>-<time>` (suffixed `-2`, `-3`, … when taken).
+    pub fn create(exp: &Experiment, seed: u64, out: Option<&Path>) -> Result<Self> {
+        let path = match out {
+            Some(d) => {
+                if d.exists()
+                    && std::fs::read_dir(d)
+                        .map_err(|e| Error::io(d, e))?
+                        .next()
+                        .is_some()
+                {
+                    return Err(Error::Usage(format!(
+                        "{} already exists and is not empty: runs are never overwritten (use --resume {} to continue it)",
+                        d.display(),
+                        d.display()
+                    )));
+                }
+                d.to_path_buf()
+            }
+            None => output::fresh_dir(
+                &Path::new(OUTPUT_ROOT)
+                    .join(&exp.name)
+                    .join(format!("seed{seed}-{}", timestamp())),
+            ),
+        };
+        output::prepare_dir(&path)?;
+        Ok(RunDir { path })
+    }
+
+    /// Creates an evaluation folder: `out`, or `recordings/<experiment>/eval-<label>`
+    /// (suffixed when taken).
+    pub fn create_eval(experiment: &str, label: &str, out: Option<&Path>) -> Result<Self> {
+        let path = match out {
+            Some(d) => d.to_path_buf(),
+            None => output::fresh_dir(
+                &Path::new(OUTPUT_ROOT)
+                    .join(experiment)
+                    .join(format!("eval-{label}")),
+            ),
+        };
+        output::prepare_dir(&path)?;
+        Ok(RunDir { path })
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// Path of a file of the layout (one of the constants above).
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+    /// `config.toml`.
+    pub fn config(&self) -> PathBuf {
+        self.file(Self::CONFIG)
+    }
+    /// `train_log.csv`.
+    pub fn log(&self) -> PathBuf {
+        self.file(Self::LOG)
+    }
+    /// `checkpoint.ckpt`.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.file(Self::CHECKPOINT)
+    }
+    /// `eval_summary.json`.
+    pub fn eval(&self) -> PathBuf {
+        self.file(Self::EVAL)
+    }
+    /// `run_summary.json`.
+    pub fn summary(&self) -> PathBuf {
+        self.file(Self::SUMMARY)
+    }
+    /// `run.rrd`.
+    pub fn run_recording(&self) -> PathBuf {
+        self.file(Self::RUN_RECORDING)
+    }
+    /// `eval.rrd`.
+    pub fn eval_recording(&self) -> PathBuf {
+        self.file(Self::EVAL_RECORDING)
+    }
+
+    /// Whether `path` holds a run (a configuration and a training log).
+    pub fn is_run(path: &Path) -> bool {
+        path.join(Self::CONFIG).is_file() && path.join(Self::LOG).is_file()
+    }
+
+    /// Whether the run completed: its summary says so and its evaluation is there.
+    pub fn is_completed(&self) -> bool {
+        self.read_summary()
+            .is_ok_and(|s| s.status == Status::Completed)
+            && self.eval().is_file()
+    }
+
+    /// Whether a checkpoint is there.
+    pub fn has_checkpoint(&self) -> bool {
+        self.checkpoint().is_file()
+    }
+
+    /// The experiment stored in `config.toml`.
+    pub fn read_experiment(&self) -> Result<Experiment> {
+        let path = self.config();
+        if !path.is_file() {
+            return Err(Error::Usage(format!(
+                "{} is not a run directory (no {})",
+                self.path.display(),
+                Self::CONFIG
+            )));
+        }
+        let source = experiment::Source {
+            origin: path.display().to_string(),
+            text: read_text(&path)?,
+        };
+        experiment::from_source(&source, &[])
+    }
+
+    /// The training log.
+    pub fn read_log(&self) -> Result<Vec<LogRow>> {
+        let path = self.log();
+        from_csv(&read_text(&path)?).map_err(|message| Error::Parse {
+            origin: path.display().to_string(),
+            message,
+        })
+    }
+
+    /// The evaluation summary.
+    pub fn read_eval(&self) -> Result<Summary> {
+        read_json(&self.eval())
+    }
+
+    /// The run summary.
+    pub fn read_summary(&self) -> Result<RunSummary> {
+        read_json(&self.summary())
+    }
+
+    /// Run directories under `roots`: a root may itself be a run directory, or hold them up
+    /// to two levels down. Sorted within each root.
+    pub fn find(roots: &[PathBuf]) -> Result<Vec<RunDir>> {
+        let mut runs = Vec::new();
+        for root in roots {
+            if !root.is_dir() {
+                return Err(Error::Usage(format!("{} is not a folder", root.display())));
+            }
+            if Self::is_run(root) {
+                runs.push(RunDir::at(root));
+                continue;
+            }
+            let mut level = vec![root.clone()];
+            for _ in 0..2 {
+                let mut next = Vec::new();
+                for d in &level {
+                    let mut entries: Vec<PathBuf> = std::fs::read_dir(d)
+                        .map_err(|e| Error::io(d, e))?
+                        .flatten()
+                        .map(|e| e.path())
+                        .filter(|p| p.is_dir())
+                        .collect();
+                    entries.sort();
+                    for p in entries {
+                        if Self::is_run(&p) {
+                            runs.push(RunDir::at(p));
+                        } else {
+                            next.push(p);
+                        }
+                    }
+                }
+                level = next;
+            }
+        }
+        Ok(runs)
+    }
+}
+
+/// The seed run directories shipped for `experiment` under `root`, sorted.
+pub fn shipped_runs(root: &Path, experiment: &str) -> Vec<RunDir> {
+    let dir = root.join(experiment);
+    let mut runs: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|it| {
+            it.flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.is_dir()
+                        && p.file_name()
+                            .is_some_and(|n| n.to_string_lossy().starts_with("seed"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    runs.sort();
+    runs.into_iter().map(RunDir::at).collect()
+}
+
+/// The shipped policy (the seed run holding a checkpoint) of `experiment` under `root`.
+pub fn shipped_policy(root: &Path, experiment: &str) -> Option<RunDir> {
+    shipped_runs(root, experiment)
+        .into_iter()
+        .find(RunDir::has_checkpoint)
+}

@@ -1,0 +1,163 @@
+//! The episodes of a protocol (paper §4: the 160 boundary starts; 500 seeded episodes) and
+//! how one is flown and recorded.
+
+use rapier2d::math::Vector;
+
+use crate::agents::Policy;
+use crate::protocol::summary::EpisodeMetrics;
+use crate::sim::Env;
+use crate::sim::experiment::{ActionMode, Experiment, Map, Protocol};
+
+/// The paper's static test set: points every `spacing_m` along the map boundary,
+/// counter-clockwise from the lower-left corner — 160 distinct points for 100 m on the
+/// 4 km map. (The list "(0, 100i), (4000, 100i), (100i, 0), (100i, 4000), i = 0..39" names
+/// the corner (0, 0) twice and misses (4000, 4000); walking the perimeter gives 160
+/// distinct points with the same spacing.)
+pub fn boundary_starts(map: &Map, spacing_m: f64) -> Vec<[f64; 2]> {
+    let [x0, x1] = map.x_m;
+    let [y0, y1] = map.y_m;
+    let w = x1 - x0;
+    let h = y1 - y0;
+    let perimeter = 2.0 * (w + h);
+    let n = (perimeter / spacing_m).round() as usize;
+    (0..n)
+        .map(|k| {
+            let s = k as f64 * spacing_m;
+            if s < w {
+                [x0 + s, y0]
+            } else if s < w + h {
+                [x1, y0 + (s - w)]
+            } else if s < 2.0 * w + h {
+                [x1 - (s - w - h), y1]
+            } else {
+                [x0, y1 - (s - 2.0 * w - h)]
+            }
+        })
+        .collect()
+}
+
+/// One episode to run: its seed and, for boundary protocols, its fixed start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeSpec {
+    /// Position in the protocol.
+    pub index: usize,
+    /// Seed of the episode (intruders, noise, sampled actions).
+    pub seed: u64,
+    /// Fixed start (boundary protocols), else drawn from the experiment's start rule.
+    pub start: Option<[f64; 2]>,
+}
+
+/// The episodes of an experiment's protocol.
+pub fn episodes(exp: &Experiment) -> Vec<EpisodeSpec> {
+    let seed = exp.evaluation.seed;
+    match exp.evaluation.protocol {
+        Protocol::BoundaryStarts { spacing_m } => boundary_starts(&exp.map, spacing_m)
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| EpisodeSpec {
+                index: i,
+                seed: seed.wrapping_add(i as u64),
+                start: Some(p),
+            })
+            .collect(),
+        Protocol::SeededEpisodes { episodes } => (0..episodes as usize)
+            .map(|i| EpisodeSpec {
+                index: i,
+                seed: seed.wrapping_add(i as u64),
+                start: None,
+            })
+            .collect(),
+    }
+}
+
+/// The flown trajectory, one row per state (the initial one included).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trajectory {
+    /// x, y (m), heading (rad), speed (m/s).
+    pub ownship: Vec<[f32; 4]>,
+    /// Intruder positions, `intruders` entries per row.
+    pub intruders: Vec<[f32; 2]>,
+    /// Intruders per row of `intruders`.
+    pub intruder_count: usize,
+    /// Conflict flag per state.
+    pub conflict: Vec<bool>,
+    /// Distance to the nearest hazard per state (m; infinite without hazards).
+    pub separation: Vec<f32>,
+}
+
+impl Trajectory {
+    fn push(&mut self, env: &crate::sim::UasEnv) {
+        let p = env.position();
+        self.ownship.push([p.x, p.y, env.heading(), env.speed()]);
+        self.intruders
+            .extend(env.intruders().iter().map(|i| [i.position.x, i.position.y]));
+        self.conflict.push(env.info().conflict);
+        self.separation.push(env.info().separation_m);
+    }
+}
+
+/// One episode's metrics and trajectory.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    /// What the protocol measures.
+    pub metrics: EpisodeMetrics,
+    /// What was flown.
+    pub trajectory: Trajectory,
+}
+
+/// Runs one episode of `spec` with `policy`.
+pub fn run_episode<E: Env>(
+    env: &mut E,
+    policy: &mut dyn Policy,
+    spec: &EpisodeSpec,
+    mode: ActionMode,
+) -> Episode {
+    let dim = env.observation_dim();
+    let mut obs = vec![0.0f32; dim];
+    let mut action = vec![0.0f32; env.action_dim()];
+    env.unwrapped_mut()
+        .set_next_start(spec.start.map(|p| Vector::new(p[0] as f32, p[1] as f32)));
+    env.reset(Some(spec.seed), &mut obs);
+    policy.begin_episode(spec.seed, mode);
+    let mut trajectory = Trajectory {
+        intruder_count: env.unwrapped().intruders().len(),
+        ..Trajectory::default()
+    };
+    trajectory.push(env.unwrapped());
+    let mut return_ = 0.0f64;
+    let last = loop {
+        policy.act(env.unwrapped(), &obs, &mut action);
+        let t = env.step(&action, &mut obs);
+        return_ += t.reward as f64;
+        trajectory.push(env.unwrapped());
+        if t.done() {
+            break t;
+        }
+    };
+    let exp = env.unwrapped().experiment();
+    let start = env.unwrapped().start();
+    let dt = exp.dynamics.dt_s as f32;
+    let straight_line =
+        ((env.unwrapped().goal() - start).length() - exp.goal.radius_m as f32).max(1.0);
+    let info = last.info;
+    let success = info.goal_reached && info.conflict_steps == 0;
+    Episode {
+        metrics: EpisodeMetrics {
+            index: spec.index,
+            seed: spec.seed,
+            start_m: [start.x, start.y],
+            success,
+            goal_reached: info.goal_reached,
+            conflict_steps: info.conflict_steps,
+            min_separation_m: info.min_separation_m,
+            path_length_m: info.path_length_m,
+            straight_line_m: straight_line,
+            path_ratio: info.path_length_m / straight_line,
+            time_to_goal_s: success.then_some(info.steps as f32 * dt),
+            steps: info.steps,
+            truncated: last.truncated,
+            return_,
+        },
+        trajectory,
+    }
+}

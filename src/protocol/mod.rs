@@ -1,0 +1,9 @@
+//! The protocol layer: the paper's test protocols (paper §4: the 160 boundary starts of the
+//! static cases; 500 seeded episodes of the intruder cases) and their metrics, for any
+//! [`crate::agents::Policy`].
+
+pub mod episodes;
+pub mod summary;
+
+pub use episodes::{Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode};
+pub use summary::{EpisodeMetrics, Spread, Summary, evaluate, percentile};

@@ -1,0 +1,311 @@
+//! The protocol's metrics: per episode, their order statistics, and the summary of one
+//! policy on one experiment (`eval_summary.json`).
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::agents::Policy;
+use crate::protocol::episodes::{Episode, episodes, run_episode};
+use crate::sim::experiment::{ActionMode, Experiment, Protocol};
+use crate::sim::make_env;
+
+/// Serde helper: infinite separations (no hazard in the experiment) as JSON `null`.
+mod f32_non_finite_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f32(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
+    }
+}
+
+/// Metrics of one evaluation episode.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EpisodeMetrics {
+    /// Position in the protocol.
+    pub index: usize,
+    /// Seed of the episode.
+    pub seed: u64,
+    /// Where the ownship started (m).
+    pub start_m: [f32; 2],
+    /// Goal reached without any conflict step.
+    pub success: bool,
+    /// The goal region was reached (with or without conflicts).
+    pub goal_reached: bool,
+    /// Number of steps spent in conflict.
+    pub conflict_steps: u32,
+    /// Smallest distance to any hazard over the episode (obstacle boundary / intruder);
+    /// `null` in JSON when the experiment has no hazard.
+    #[serde(with = "f32_non_finite_as_null")]
+    pub min_separation_m: f32,
+    /// Distance flown (m).
+    pub path_length_m: f32,
+    /// Distance from the start to the goal region's edge.
+    pub straight_line_m: f32,
+    /// `path_length_m / straight_line_m`.
+    pub path_ratio: f32,
+    /// Seconds to reach the goal, for successful episodes.
+    pub time_to_goal_s: Option<f32>,
+    /// Steps flown.
+    pub steps: u32,
+    /// Cut by the time limit.
+    pub truncated: bool,
+    #[serde(rename = "return")]
+    /// Sum of the experiment's rewards.
+    pub return_: f64,
+}
+
+/// Order statistics of a sample.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Spread {
+    /// Smallest value.
+    pub min: f32,
+    /// 5th percentile (linear interpolation).
+    pub p5: f32,
+    /// Median.
+    pub median: f32,
+    /// Mean.
+    pub mean: f32,
+    /// Largest value.
+    pub max: f32,
+}
+
+/// Linear-interpolation percentile (numpy's default) of a sorted sample, `q` in [0, 100].
+pub fn percentile(sorted: &[f32], q: f64) -> f32 {
+    if sorted.is_empty() {
+        return f32::NAN;
+    }
+    let pos = q / 100.0 * (sorted.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = pos.ceil() as usize;
+    let w = (pos - lo as f64) as f32;
+    sorted[lo] * (1.0 - w) + sorted[hi] * w
+}
+
+impl Spread {
+    /// `None` for an empty sample.
+    pub fn of(values: impl IntoIterator<Item = f32>) -> Option<Spread> {
+        let mut v: Vec<f32> = values.into_iter().filter(|x| !x.is_nan()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f32::total_cmp);
+        let mean = (v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64) as f32;
+        Some(Spread {
+            min: v[0],
+            p5: percentile(&v, 5.0),
+            median: percentile(&v, 50.0),
+            mean,
+            max: v[v.len() - 1],
+        })
+    }
+}
+
+/// One order statistic of the summary: which episodes it covers and what it measures.
+/// Adding an evaluation metric: a field of [`EpisodeMetrics`] (filled in
+/// [`crate::protocol::run_episode`]) and, for its order statistics, one entry of [`SPREADS`]
+/// — the summary, its table and `eval_summary.json` follow.
+pub struct SpreadMetric {
+    /// Key in `eval_summary.json` and for [`Summary::spread`].
+    pub key: &'static str,
+    /// Label in the printed table.
+    pub label: &'static str,
+    /// Unit suffix in the printed table.
+    pub unit: &'static str,
+    /// The episode's value, `None` where the statistic does not cover the episode.
+    pub of: fn(&EpisodeMetrics) -> Option<f32>,
+}
+
+/// Key of the per-episode minimum separation's statistics.
+pub const MIN_SEPARATION: &str = "min_separation_m";
+/// Key of the path-ratio statistics.
+pub const PATH_RATIO: &str = "path_ratio";
+/// Key of the time-to-goal statistics.
+pub const TIME_TO_GOAL: &str = "time_to_goal_s";
+
+/// The order statistics every summary reports.
+pub const SPREADS: &[SpreadMetric] = &[
+    SpreadMetric {
+        key: MIN_SEPARATION,
+        label: "min separation",
+        unit: " m",
+        // Over every episode with a hazard (infinite when the experiment has none).
+        of: |m| m.min_separation_m.is_finite().then_some(m.min_separation_m),
+    },
+    SpreadMetric {
+        key: PATH_RATIO,
+        label: "path / straight",
+        unit: "",
+        // Over the episodes that reached the goal.
+        of: |m| m.goal_reached.then_some(m.path_ratio),
+    },
+    SpreadMetric {
+        key: TIME_TO_GOAL,
+        label: "time to goal",
+        unit: " s",
+        // Over the successful episodes.
+        of: |m| m.time_to_goal_s,
+    },
+];
+
+/// Everything the protocol measured for one policy.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    /// Experiment name.
+    pub experiment: String,
+    /// Policy name.
+    pub policy: String,
+    /// The controller's settings (classical baselines' tuning), when it has any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy_settings: Option<serde_json::Value>,
+    /// Protocol in words.
+    pub protocol: String,
+    /// Mean or sampled actions.
+    pub actions: ActionMode,
+    /// Episodes flown.
+    pub episodes: usize,
+    /// Episodes that reached the goal without any conflict step.
+    pub successes: usize,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// Episodes that reached the goal (with or without conflicts).
+    pub goal_reached: usize,
+    /// Episodes with at least one conflict step.
+    pub conflict_episodes: usize,
+    /// Conflict steps over all episodes.
+    pub conflict_steps: u64,
+    /// Episodes cut by the time limit.
+    pub truncated: usize,
+    /// Separation standard the minima are compared with.
+    pub separation_m: f64,
+    /// The [`SPREADS`] statistics by key (`None`: no episode covered).
+    #[serde(flatten)]
+    pub spreads: std::collections::BTreeMap<String, Option<Spread>>,
+    /// Mean episode return (the experiment's reward).
+    pub mean_return: f64,
+    /// With sampled actions: the protocol's first scenario flown with the mean action.
+    pub mean_action_episode: Option<EpisodeMetrics>,
+    /// Every episode's metrics.
+    pub per_episode: Vec<EpisodeMetrics>,
+}
+
+impl Summary {
+    /// The statistics of `key` (one of [`SPREADS`]), if any episode was covered.
+    pub fn spread(&self, key: &str) -> Option<Spread> {
+        self.spreads.get(key).copied().flatten()
+    }
+}
+
+/// Runs the experiment's protocol with `policy`. Returns the summary and every episode.
+pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec<Episode>) {
+    let specs = episodes(exp);
+    let mode = exp.evaluation.actions;
+    let mut env = make_env(exp, exp.evaluation.seed);
+    let runs: Vec<Episode> = specs
+        .iter()
+        .map(|s| run_episode(&mut env, policy, s, mode))
+        .collect();
+    let mean_action_episode = (mode == ActionMode::Sampled)
+        .then(|| run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics);
+    let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
+    let n = metrics.len();
+    let successes = metrics.iter().filter(|m| m.success).count();
+    let protocol = match exp.evaluation.protocol {
+        Protocol::BoundaryStarts { spacing_m } => {
+            format!("{n} boundary starts every {spacing_m} m")
+        }
+        Protocol::SeededEpisodes { episodes } => {
+            format!("{episodes} episodes, seeds {}..", exp.evaluation.seed)
+        }
+    };
+    let summary = Summary {
+        experiment: exp.name.clone(),
+        policy: policy.name(),
+        policy_settings: policy.settings(),
+        protocol,
+        actions: mode,
+        episodes: n,
+        successes,
+        success_rate: successes as f64 / n.max(1) as f64,
+        goal_reached: metrics.iter().filter(|m| m.goal_reached).count(),
+        conflict_episodes: metrics.iter().filter(|m| m.conflict_steps > 0).count(),
+        conflict_steps: metrics.iter().map(|m| m.conflict_steps as u64).sum(),
+        truncated: metrics.iter().filter(|m| m.truncated).count(),
+        separation_m: exp.safety.separation_m,
+        spreads: SPREADS
+            .iter()
+            .map(|s| {
+                (
+                    s.key.to_string(),
+                    Spread::of(metrics.iter().filter_map(s.of)),
+                )
+            })
+            .collect(),
+        mean_return: metrics.iter().map(|m| m.return_).sum::<f64>() / n.max(1) as f64,
+        mean_action_episode,
+        per_episode: metrics,
+    };
+    (summary, runs)
+}
+
+impl Summary {
+    /// The human-readable table printed by `workbench eval`.
+    pub fn table(&self) -> String {
+        let spread = |s: &Option<Spread>, unit: &str| match s {
+            Some(s) => format!(
+                "min {:.1}{unit}  p5 {:.1}{unit}  median {:.1}{unit}  mean {:.2}{unit}",
+                s.min, s.p5, s.median, s.mean
+            ),
+            None => "n/a".into(),
+        };
+        let mut out = String::new();
+        let mut line = |k: &str, v: String| out.push_str(&format!("  {k:<20} {v}\n"));
+        line("experiment", self.experiment.clone());
+        line(
+            "policy",
+            format!("{} ({:?} actions)", self.policy, self.actions).to_lowercase(),
+        );
+        line("protocol", self.protocol.clone());
+        line(
+            "success",
+            format!(
+                "{} / {} ({:.1} %)",
+                self.successes,
+                self.episodes,
+                100.0 * self.success_rate
+            ),
+        );
+        line("failures", format!("{}", self.episodes - self.successes));
+        line(
+            "conflicts",
+            format!(
+                "{} episodes, {} steps (separation {} m)",
+                self.conflict_episodes, self.conflict_steps, self.separation_m
+            ),
+        );
+        line("goal reached", format!("{}", self.goal_reached));
+        line("truncated", format!("{}", self.truncated));
+        for s in SPREADS {
+            line(s.label, spread(&self.spread(s.key), s.unit));
+        }
+        line("mean return", format!("{:.3}", self.mean_return));
+        if let Some(m) = &self.mean_action_episode {
+            line(
+                "mean-action episode",
+                format!(
+                    "success {}, min separation {:.1} m, {} conflict steps, {} steps",
+                    m.success, m.min_separation_m, m.conflict_steps, m.steps
+                ),
+            );
+        }
+        out
+    }
+}

@@ -1,0 +1,352 @@
+//! Experiment files: one TOML file per paper case, parsed into [`Experiment`], overridable
+//! field by field from the command line (`--set reward.c_g=0.01`) and validated before any work.
+//!
+//! Units in files and in the API are metres, seconds and degrees. The paper's reward
+//! coefficients assume its 10 m pixel: that is the explicit field [`Reward::length_unit_m`].
+
+mod source;
+mod validate;
+
+use serde::{Deserialize, Serialize};
+
+pub use source::{BUILTIN, Source, apply_override, available, from_source, list, load, locate};
+
+/// Everything that defines one case: world, dynamics, safety, reward, episode cap, evaluation.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// Short name, equal to the file stem.
+    pub name: String,
+    /// One line shown by `workbench list`.
+    pub summary: String,
+    #[serde(default)]
+    /// Point-mass kinematics.
+    pub dynamics: Dynamics,
+    /// The airspace rectangle.
+    pub map: Map,
+    /// Goal position and region.
+    pub goal: Goal,
+    /// Where training episodes start.
+    pub start: Start,
+    #[serde(default)]
+    /// Static no-passing areas.
+    pub obstacles: Vec<Obstacle>,
+    #[serde(default)]
+    /// Moving intruders' initial-condition distributions.
+    pub intruders: Vec<IntruderSpec>,
+    #[serde(default)]
+    /// Rejection rule for intruder origins.
+    pub spawn: Spawn,
+    /// Separation standard and what a conflict does.
+    pub safety: Safety,
+    #[serde(default)]
+    /// Position uncertainty.
+    pub uncertainty: Uncertainty,
+    /// The state representation's normalisation.
+    pub observation: Observation,
+    /// Reward coefficients.
+    pub reward: Reward,
+    /// Episode cap.
+    pub episode: EpisodeLimit,
+    /// Test protocol.
+    pub evaluation: Evaluation,
+    /// PPO schedule; absent fields take Baselines' defaults (`PpoConfig::default`).
+    #[serde(default)]
+    pub ppo: crate::agents::ppo::PpoConfig,
+    /// Tuning of the classical baselines; absent fields take their defaults.
+    #[serde(default)]
+    pub baselines: Baselines,
+}
+
+/// The `[baselines]` table: one sub-table per tunable classical baseline.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Baselines {
+    /// `[baselines.velocity_obstacle]`.
+    pub velocity_obstacle: crate::agents::VelocityObstacleConfig,
+}
+
+/// Point-mass kinematics (paper §3.2; experiments/README.md, "Shared dynamics").
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dynamics {
+    /// Integration step in seconds (the paper and the authors' code: 1 s).
+    pub dt_s: f64,
+    /// Speed at reset, and the constant speed when `speed_control` is off.
+    pub initial_speed_mps: f64,
+    /// Largest heading change per step: the action space A_h = [-30°, 30°] (paper eq. 9).
+    /// Policy outputs in [-1, 1] map linearly onto it (the paper's text; the authors'
+    /// intruder code uses 0.52 rad instead of π/6).
+    pub max_turn_deg: f64,
+    /// Whether the second action component commands the speed (deterministic-intruder case).
+    pub speed_control: bool,
+    /// Speed command range A_v = [0, 40] m/s (paper eq. 11), mapped from [-1, 1].
+    pub speed_range_mps: [f64; 2],
+}
+
+impl Default for Dynamics {
+    /// The paper's values: dt 1 s, 20 m/s, ±30° per step, no speed control, A_v = [0, 40] m/s.
+    fn default() -> Self {
+        Dynamics {
+            dt_s: 1.0,
+            initial_speed_mps: 20.0,
+            max_turn_deg: 30.0,
+            speed_control: false,
+            speed_range_mps: [0.0, 40.0],
+        }
+    }
+}
+
+/// The airspace rectangle.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Map {
+    /// x extent (m).
+    pub x_m: [f64; 2],
+    /// y extent (m).
+    pub y_m: [f64; 2],
+    /// Clamp the ownship's position to the map edges (the authors' static env does).
+    pub clamp: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+/// The goal: a point and the region around it that ends an episode.
+pub struct Goal {
+    /// Goal position (m).
+    pub position_m: [f64; 2],
+    /// Goal state: within this distance of the goal (400 m static, 200 m intruders).
+    pub radius_m: f64,
+}
+
+/// Where the ownship starts in training episodes (evaluation protocols may override it).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+pub enum Start {
+    /// A uniformly chosen map edge, a uniform point on it snapped to a grid (paper §4.1:
+    /// "an array of the integer type", i.e. the 10 m pixel grid).
+    Boundary {
+        /// Grid spacing along the edge (m).
+        grid_m: f64,
+    },
+    /// Uniform in a box; equal bounds give a fixed origin.
+    Box {
+        /// x range (m).
+        x_m: [f64; 2],
+        /// y range (m).
+        y_m: [f64; 2],
+    },
+}
+
+/// A static no-passing area (fixed rapier collider).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "shape", rename_all = "snake_case")]
+pub enum Obstacle {
+    /// A disc.
+    Circle {
+        /// Centre (m).
+        center_m: [f64; 2],
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// An axis-aligned rectangle.
+    Rectangle {
+        /// x range (m).
+        x_m: [f64; 2],
+        /// y range (m).
+        y_m: [f64; 2],
+    },
+}
+
+impl Obstacle {
+    /// Centre of the shape: the P^i of the static state representation (paper eq. 6).
+    pub fn center(&self) -> [f64; 2] {
+        match self {
+            Obstacle::Circle { center_m, .. } => *center_m,
+            Obstacle::Rectangle { x_m, y_m } => [(x_m[0] + x_m[1]) / 2.0, (y_m[0] + y_m[1]) / 2.0],
+        }
+    }
+}
+
+/// One intruder's initial-condition distribution: uniform origin box and heading range, fixed
+/// speed. Equal bounds make it deterministic. Headings are from +x, counter-clockwise.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct IntruderSpec {
+    /// Origin x range (m).
+    pub x_m: [f64; 2],
+    /// Origin y range (m).
+    pub y_m: [f64; 2],
+    /// Heading range (degrees from +x, counter-clockwise).
+    pub heading_deg: [f64; 2],
+    /// Speed (m/s).
+    pub speed_mps: f64,
+}
+
+/// Rejection rule for sampled intruder origins.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Spawn {
+    /// Resample an intruder origin closer than this to the ownship's start or to the goal
+    /// (the authors' intruder code uses 700 m). 0 disables the rule.
+    pub min_intruder_distance_m: f64,
+}
+
+impl Default for Spawn {
+    /// No rejection.
+    fn default() -> Self {
+        Spawn {
+            min_intruder_distance_m: 0.0,
+        }
+    }
+}
+
+/// Separation standard and what a conflict does.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Safety {
+    /// Minimum separation (paper §3.3): 0 m deterministic static, 75 m with uncertainty,
+    /// 150 m for intruders. Distance to an obstacle is to its boundary; to an intruder, to
+    /// its position. With 0 the conflict is being inside (or on) an obstacle.
+    pub separation_m: f64,
+    /// Static cases end the episode on a conflict; intruder cases only pay for it.
+    pub conflict_terminates: bool,
+}
+
+/// Position uncertainty (paper §4.1.3).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+pub enum Uncertainty {
+    /// Exact positions.
+    None,
+    /// With `probability` the next position is moved to a uniform point on the circle of
+    /// `radius_m` around the exact one (paper: 10 %, 75 m).
+    PositionRing {
+        /// Chance per step of a position error.
+        probability: f64,
+        /// Size of the error (m).
+        radius_m: f64,
+    },
+}
+
+impl Default for Uncertainty {
+    /// No uncertainty.
+    fn default() -> Self {
+        Uncertainty::None
+    }
+}
+
+/// The state representation's normalisation (paper §3.1: "all the parameters are normalized").
+/// The scales are the authors' code's, converted from px to metres.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Observation {
+    /// Include the goal vector (g_x, g_y) in s0 (the intruder state, paper eq. 7).
+    pub goal_vector: bool,
+    /// Divides d_g and the goal vector (static: 400·√2 px; intruders: 200·√2 px).
+    pub goal_distance_scale_m: f64,
+    /// Divides every velocity (static: 2 px/step = 20 m/s; intruders: 4 px/step = 40 m/s).
+    pub velocity_scale_mps: f64,
+    /// Divides the obstacle centre's P_y (400 px).
+    pub obstacle_position_scale_m: f64,
+    /// Divides the distance to the obstacle centre (400·√2 px).
+    pub obstacle_distance_scale_m: f64,
+    /// Divides the intruder position (200 px).
+    pub intruder_position_scale_m: f64,
+    /// Divides the intruder distance d_i (15 px).
+    pub intruder_distance_scale_m: f64,
+}
+
+/// Reward coefficients of paper eq. 13 (static) and eq. 14 (intruders). Both are
+/// `R = scale · goal` on the goal state, otherwise
+/// `R = scale · (−c_g·d_g − c_0 + Σ_i c_1·(atan(c_2·(d_i − c_3)) − π/2) − conflict·[conflict])`,
+/// with distances in units of `length_unit_m`. The equation itself lives in `reward.rs`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Reward {
+    /// The paper's pixel: its coefficients take distances in 10 m units.
+    pub length_unit_m: f64,
+    /// Paid on reaching the goal region (10 static, 1000 intruders), times `scale`.
+    pub goal: f64,
+    /// Subtracted on a conflict step (16 static, 180 intruders), times `scale`.
+    pub conflict: f64,
+    /// Goal-distance coefficient (per px).
+    pub c_g: f64,
+    /// Constant step cost.
+    pub c_0: f64,
+    /// Intruder term weight; 0 switches the arctan term off.
+    #[serde(default)]
+    pub c_1: f64,
+    #[serde(default)]
+    /// Slope of the arctan term (per px).
+    pub c_2: f64,
+    /// Distance (in `length_unit_m`) at which the arctan term is half-way.
+    #[serde(default)]
+    pub c_3: f64,
+    /// Multiplies every reward, goal included: the authors divide the intruder reward by 100.
+    pub scale: f64,
+}
+
+/// Episode cap. It is a truncation applied outside the dynamics (Gymnasium's TimeLimit).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeLimit {
+    /// Steps after which an episode is truncated.
+    pub max_steps: u32,
+}
+
+/// Test protocol (paper §4.1: 160 boundary starts; §4.2: 500 episodes).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Evaluation {
+    /// Which episodes are flown.
+    pub protocol: Protocol,
+    /// Seed of the evaluation episodes (intruder draws, position noise, sampled actions).
+    pub seed: u64,
+    /// Use the policy's mean action or a seeded sample from it.
+    pub actions: ActionMode,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+/// A test protocol.
+pub enum Protocol {
+    /// One episode from every point of the map boundary, `spacing_m` apart along it.
+    BoundaryStarts {
+        /// Distance between neighbouring starts along the boundary (m).
+        spacing_m: f64,
+    },
+    /// `episodes` episodes with seeds `seed`, `seed + 1`, ….
+    SeededEpisodes {
+        /// Number of episodes.
+        episodes: u32,
+    },
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+/// How a policy acts in evaluation.
+pub enum ActionMode {
+    /// The Gaussian policy's mean.
+    Mean,
+    /// A seeded sample from the Gaussian policy.
+    Sampled,
+}
+
+impl Experiment {
+    /// Number of action components: heading, plus speed when speed control is on.
+    pub fn action_dim(&self) -> usize {
+        if self.dynamics.speed_control { 2 } else { 1 }
+    }
+
+    /// Length of the observation vector (paper eqs. 5–8).
+    pub fn observation_dim(&self) -> usize {
+        let s0 = if self.observation.goal_vector { 5 } else { 3 };
+        s0 + 2 * self.obstacles.len() + 7 * self.intruders.len()
+    }
+
+    /// The resolved configuration as TOML text (written first into every run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("experiment serialises")
+    }
+}

@@ -1,0 +1,114 @@
+//! The state representation of paper §3.1 (eqs. 5–8) in the robot-centric frame of
+//! Chen et al. (2017): origin at the ownship, x axis pointing at the goal.
+
+use rapier2d::math::Vector;
+
+use crate::sim::experiment::Observation;
+
+/// The robot-centric frame: unit vectors `ex` (toward the goal) and `ey` (ex turned +90°).
+#[derive(Debug, Clone, Copy)]
+pub struct RobotFrame {
+    /// The ownship's position.
+    pub origin: Vector,
+    /// Unit vector toward the goal.
+    pub ex: Vector,
+    /// `ex` turned by +90°.
+    pub ey: Vector,
+}
+
+impl RobotFrame {
+    /// Frame at `origin` with x toward `goal`. At the goal itself (no direction) the frame
+    /// falls back to the heading direction `fallback_dir`.
+    pub fn new(origin: Vector, goal: Vector, fallback_dir: Vector) -> Self {
+        let to_goal = goal - origin;
+        let len = to_goal.length();
+        let ex = if len > 1e-6 {
+            to_goal / len
+        } else {
+            fallback_dir
+        };
+        RobotFrame {
+            origin,
+            ex,
+            ey: Vector::new(-ex.y, ex.x),
+        }
+    }
+
+    /// A free vector (velocity) in frame coordinates.
+    pub fn vector(&self, v: Vector) -> Vector {
+        Vector::new(v.dot(self.ex), v.dot(self.ey))
+    }
+
+    /// A world point in frame coordinates.
+    pub fn point(&self, p: Vector) -> Vector {
+        self.vector(p - self.origin)
+    }
+}
+
+/// What the observation is built from: the ownship, the goal, obstacle centres, intruders.
+pub struct ObservationInput<'a> {
+    /// Ownship position (m).
+    pub position: Vector,
+    /// Ownship velocity (m/s).
+    pub velocity: Vector,
+    /// Unit vector of the ownship's heading.
+    pub heading_dir: Vector,
+    /// Goal position (m).
+    pub goal: Vector,
+    /// Centres of the static obstacles (m).
+    pub obstacle_centers: &'a [Vector],
+    /// (position, velocity) of every intruder.
+    pub intruders: &'a [(Vector, Vector)],
+}
+
+impl Observation {
+    /// Writes `s = [s0, w^1 … w^n]` into `out` (length = `Experiment::observation_dim`):
+    /// - s0 = [d_g, v_x, v_y] (eq. 5), plus [g_x, g_y] when `goal_vector` (eq. 7);
+    /// - per obstacle w = [P_y, d] (eq. 6): centre's y in the frame, distance to the centre;
+    /// - per intruder w = [P_x, P_y, V_x, V_y, d, Vref_x, Vref_y] (eq. 8): its position and
+    ///   velocity in the frame, its distance, and the ownship's velocity relative to it.
+    ///
+    /// Each entry is divided by its scale from the experiment file.
+    pub fn write(&self, x: &ObservationInput<'_>, out: &mut [f32]) {
+        let frame = RobotFrame::new(x.position, x.goal, x.heading_dir);
+        let dg = (x.goal - x.position).length();
+        let v = frame.vector(x.velocity);
+        let gs = self.goal_distance_scale_m as f32;
+        let vs = self.velocity_scale_mps as f32;
+        let mut k = 0;
+        let mut push = |value: f32| {
+            out[k] = value;
+            k += 1;
+        };
+        push(dg / gs);
+        push(v.x / vs);
+        push(v.y / vs);
+        if self.goal_vector {
+            let g = frame.point(x.goal);
+            push(g.x / gs);
+            push(g.y / gs);
+        }
+        let ops = self.obstacle_position_scale_m as f32;
+        let ods = self.obstacle_distance_scale_m as f32;
+        for &c in x.obstacle_centers {
+            let p = frame.point(c);
+            push(p.y / ops);
+            push(p.length() / ods);
+        }
+        let ips = self.intruder_position_scale_m as f32;
+        let ids = self.intruder_distance_scale_m as f32;
+        for &(ip, iv) in x.intruders {
+            let p = frame.point(ip);
+            let vi = frame.vector(iv);
+            let vref = frame.vector(x.velocity - iv);
+            push(p.x / ips);
+            push(p.y / ips);
+            push(vi.x / vs);
+            push(vi.y / vs);
+            push(p.length() / ids);
+            push(vref.x / vs);
+            push(vref.y / vs);
+        }
+        debug_assert_eq!(k, out.len(), "observation buffer length");
+    }
+}

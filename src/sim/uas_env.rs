@@ -1,0 +1,406 @@
+//! The UAS environment of the paper: a point-mass ownship flying to its goal among the
+//! experiment's static obstacles and intruders, on a rapier2d world. The core dynamics never
+//! truncate: the episode cap is the [`crate::sim::TimeLimit`] wrapper's job, as in Gymnasium.
+
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use rapier2d::math::Vector;
+
+use crate::sim::airspace::Airspace;
+use crate::sim::env::{Env, StepInfo, Transition};
+use crate::sim::experiment::{Experiment, Start, Uncertainty};
+use crate::sim::observation::ObservationInput;
+use crate::sim::reward::RewardInput;
+
+/// An intruder's state: constant velocity within an episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intruder {
+    /// Position (m).
+    pub position: Vector,
+    /// Velocity (m/s).
+    pub velocity: Vector,
+}
+
+/// One point-mass UAS flying to its goal among the experiment's obstacles and intruders.
+#[derive(Clone)]
+pub struct UasEnv {
+    exp: Arc<Experiment>,
+    airspace: Airspace,
+    rng: Pcg64Mcg,
+    goal: Vector,
+    max_turn_rad: f32,
+    obstacle_centers: Vec<Vector>,
+    // Episode state.
+    start: Vector,
+    position: Vector,
+    heading: f32,
+    speed: f32,
+    intruders: Vec<Intruder>,
+    info: StepInfo,
+    next_start: Option<Vector>,
+    // Scratch buffers, reused every step.
+    intruder_pairs: Vec<(Vector, Vector)>,
+    intruder_distances: Vec<f64>,
+    intruders_before: Vec<Vector>,
+}
+
+/// Wraps an angle to (-π, π].
+pub fn wrap_angle(a: f32) -> f32 {
+    let mut a = a % (2.0 * PI);
+    if a <= -PI {
+        a += 2.0 * PI;
+    } else if a > PI {
+        a -= 2.0 * PI;
+    }
+    a
+}
+
+fn v2(p: [f64; 2]) -> Vector {
+    Vector::new(p[0] as f32, p[1] as f32)
+}
+
+fn uniform(rng: &mut Pcg64Mcg, range: [f64; 2]) -> f64 {
+    range[0] + (range[1] - range[0]) * rng.random::<f64>()
+}
+
+/// Tries per intruder before the spawn rule gives up and keeps the last draw.
+const SPAWN_TRIES: usize = 10_000;
+
+impl UasEnv {
+    /// A new environment seeded with `seed`; call `reset` before stepping.
+    pub fn new(exp: Arc<Experiment>, seed: u64) -> Self {
+        let airspace = Airspace::new(&exp);
+        let obstacle_centers = (0..airspace.obstacle_count())
+            .map(|i| airspace.obstacle_center(i))
+            .collect();
+        let goal = v2(exp.goal.position_m);
+        let max_turn_rad = (exp.dynamics.max_turn_deg as f32).to_radians();
+        let n = exp.intruders.len();
+        UasEnv {
+            airspace,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            goal,
+            max_turn_rad,
+            obstacle_centers,
+            start: Vector::ZERO,
+            position: Vector::ZERO,
+            heading: 0.0,
+            speed: exp.dynamics.initial_speed_mps as f32,
+            intruders: Vec::with_capacity(n),
+            info: StepInfo::default(),
+            next_start: None,
+            intruder_pairs: Vec::with_capacity(n),
+            intruder_distances: Vec::with_capacity(n),
+            intruders_before: Vec::with_capacity(n),
+            exp,
+        }
+    }
+
+    /// The experiment.
+    pub fn experiment(&self) -> &Experiment {
+        &self.exp
+    }
+    /// The rapier world.
+    pub fn airspace(&self) -> &Airspace {
+        &self.airspace
+    }
+    /// Ownship position (m).
+    pub fn position(&self) -> Vector {
+        self.position
+    }
+    /// Where the episode started (m).
+    pub fn start(&self) -> Vector {
+        self.start
+    }
+    /// Heading from +x, counter-clockwise, radians in (-π, π].
+    pub fn heading(&self) -> f32 {
+        self.heading
+    }
+    /// Ownship speed (m/s).
+    pub fn speed(&self) -> f32 {
+        self.speed
+    }
+    /// Ownship velocity (m/s).
+    pub fn velocity(&self) -> Vector {
+        self.speed * Vector::new(self.heading.cos(), self.heading.sin())
+    }
+    /// Goal position (m).
+    pub fn goal(&self) -> Vector {
+        self.goal
+    }
+    /// The intruders' current states.
+    pub fn intruders(&self) -> &[Intruder] {
+        &self.intruders
+    }
+    /// Diagnostics of the current state.
+    pub fn info(&self) -> &StepInfo {
+        &self.info
+    }
+    /// Largest heading change per step, radians.
+    pub fn max_turn_rad(&self) -> f32 {
+        self.max_turn_rad
+    }
+
+    /// The next `reset` starts the ownship here instead of drawing from `[start]`
+    /// (evaluation protocols use it for the paper's boundary starts).
+    pub fn set_next_start(&mut self, start: Option<Vector>) {
+        self.next_start = start;
+    }
+
+    /// The action component that turns by `delta_rad` (clipped to the turn limit).
+    pub fn heading_action(&self, delta_rad: f32) -> f32 {
+        (delta_rad / self.max_turn_rad).clamp(-1.0, 1.0)
+    }
+
+    /// The action component that commands `speed_mps` (clipped to the speed range).
+    pub fn speed_action(&self, speed_mps: f32) -> f32 {
+        let [lo, hi] = self.exp.dynamics.speed_range_mps;
+        (2.0 * (speed_mps - lo as f32) / (hi - lo) as f32 - 1.0).clamp(-1.0, 1.0)
+    }
+
+    fn draw_start(&mut self) -> Vector {
+        if let Some(p) = self.next_start.take() {
+            return p;
+        }
+        let map = &self.exp.map;
+        match self.exp.start {
+            Start::Boundary { grid_m } => {
+                let edge = self.rng.random_range(0..4u8);
+                let (lo, hi) = if edge < 2 {
+                    (map.x_m[0], map.x_m[1])
+                } else {
+                    (map.y_m[0], map.y_m[1])
+                };
+                let cells = ((hi - lo) / grid_m).floor() as u32;
+                let along = lo + grid_m * self.rng.random_range(0..=cells) as f64;
+                let p = match edge {
+                    0 => [along, map.y_m[0]],
+                    1 => [along, map.y_m[1]],
+                    2 => [map.x_m[0], along],
+                    _ => [map.x_m[1], along],
+                };
+                v2(p)
+            }
+            Start::Box { x_m, y_m } => {
+                let x = uniform(&mut self.rng, x_m);
+                let y = uniform(&mut self.rng, y_m);
+                v2([x, y])
+            }
+        }
+    }
+
+    fn draw_intruders(&mut self) {
+        self.intruders.clear();
+        let min_d = self.exp.spawn.min_intruder_distance_m as f32;
+        for spec in self.exp.intruders.iter() {
+            let mut position = Vector::ZERO;
+            for _ in 0..SPAWN_TRIES {
+                position = v2([
+                    uniform(&mut self.rng, spec.x_m),
+                    uniform(&mut self.rng, spec.y_m),
+                ]);
+                if min_d <= 0.0
+                    || (position.distance(self.start) >= min_d
+                        && position.distance(self.goal) >= min_d)
+                {
+                    break;
+                }
+            }
+            let heading = (uniform(&mut self.rng, spec.heading_deg) as f32).to_radians();
+            let velocity = spec.speed_mps as f32 * Vector::new(heading.cos(), heading.sin());
+            self.intruders.push(Intruder { position, velocity });
+        }
+        self.airspace
+            .set_intruder_positions(self.intruders.iter().map(|i| i.position));
+    }
+
+    /// Distances, conflict and goal flags after a step flown along `before → flown` (the
+    /// commanded motion; the intruders from `intruders_before`) that ended at
+    /// `self.position` (= `flown` unless position noise moved it). Conflicts and the minimum
+    /// separation are taken over the whole flown segment and at the final position — a noise
+    /// jump is a position error, not a flight through what lies between; the reward's
+    /// distances are those of the final state. At reset nothing has moved.
+    fn assess(
+        &mut self,
+        before: Vector,
+        flown: Vector,
+        intruders_before: &[Vector],
+    ) -> (bool, bool) {
+        let p = self.position;
+        let sep = self.exp.safety.separation_m as f32;
+        let step_len = (flown - before).length();
+        let jumped = flown != p;
+        let mut nearest_now = f32::INFINITY;
+        let mut path_min = f32::INFINITY;
+        let mut conflict = false;
+        for i in 0..self.airspace.obstacle_count() {
+            let d = self.airspace.obstacle_distance(i, p);
+            nearest_now = nearest_now.min(d);
+            let d_flown = if jumped {
+                self.airspace.obstacle_distance(i, flown)
+            } else {
+                d
+            };
+            // Every point of the segment is within `step_len` of its end: the exact swept
+            // query is needed only when the segment might dip below the standard or the minimum.
+            let bound = sep.max(self.info.min_separation_m.min(path_min));
+            let swept = if d_flown - step_len < bound || (sep == 0.0 && d_flown - step_len <= 0.0) {
+                self.airspace.obstacle_path_distance(i, before, flown)
+            } else {
+                d_flown
+            };
+            let closest = swept.min(d);
+            path_min = path_min.min(closest);
+            // With a zero standard the conflict is touching or entering the obstacle.
+            conflict |= if sep > 0.0 {
+                closest < sep
+            } else {
+                closest <= 0.0
+            };
+        }
+        self.intruder_distances.clear();
+        for (j, &was) in intruders_before.iter().enumerate() {
+            let d = (self.airspace.intruder_position(j) - p).length();
+            nearest_now = nearest_now.min(d);
+            self.intruder_distances.push(d as f64);
+            let closest = self
+                .airspace
+                .intruder_path_distance(j, before, flown, was)
+                .min(d);
+            path_min = path_min.min(closest);
+            conflict |= closest < self.airspace.zone_radius();
+        }
+        let dg = (self.goal - p).length();
+        let goal = dg <= self.exp.goal.radius_m as f32;
+        let info = &mut self.info;
+        info.goal_distance_m = dg;
+        info.separation_m = nearest_now;
+        info.min_separation_m = info.min_separation_m.min(path_min);
+        info.conflict = conflict;
+        info.conflict_steps += conflict as u32;
+        info.goal_reached = goal;
+        (conflict, goal)
+    }
+
+    fn observe(&mut self, obs: &mut [f32]) {
+        self.intruder_pairs.clear();
+        self.intruder_pairs
+            .extend(self.intruders.iter().map(|i| (i.position, i.velocity)));
+        let input = ObservationInput {
+            position: self.position,
+            velocity: self.velocity(),
+            heading_dir: Vector::new(self.heading.cos(), self.heading.sin()),
+            goal: self.goal,
+            obstacle_centers: &self.obstacle_centers,
+            intruders: &self.intruder_pairs,
+        };
+        self.exp.observation.write(&input, obs);
+    }
+}
+
+impl Env for UasEnv {
+    fn observation_dim(&self) -> usize {
+        self.exp.observation_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.exp.action_dim()
+    }
+
+    fn unwrapped(&self) -> &UasEnv {
+        self
+    }
+
+    fn unwrapped_mut(&mut self) -> &mut UasEnv {
+        self
+    }
+
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> StepInfo {
+        if let Some(s) = seed {
+            self.rng = Pcg64Mcg::seed_from_u64(s);
+        }
+        self.start = self.draw_start();
+        self.position = self.start;
+        // Initial heading: pointing at the goal (experiments/README.md, "Shared dynamics").
+        let to_goal = self.goal - self.position;
+        self.heading = to_goal.y.atan2(to_goal.x);
+        self.speed = self.exp.dynamics.initial_speed_mps as f32;
+        self.draw_intruders();
+        self.info = StepInfo::default();
+        let start = self.start;
+        let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
+        self.assess(start, start, &here);
+        // The initial state is not a step: a start inside a zone is reported by
+        // `min_separation_m`, not counted as a conflict step.
+        self.info.conflict_steps = 0;
+        self.observe(obs);
+        self.info
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition {
+        let d = &self.exp.dynamics;
+        let dt = d.dt_s as f32;
+        // Paper eq. (10): ψ(t+1) = ψ(t) + a_h, a_h ∈ [-30°, 30°].
+        let a_h = action[0].clamp(-1.0, 1.0) * self.max_turn_rad;
+        self.heading = wrap_angle(self.heading + a_h);
+        // Paper eq. (12): v(t+1) = a_v, a_v ∈ [0, 40] m/s, held for the step.
+        if d.speed_control {
+            let [lo, hi] = d.speed_range_mps;
+            let u = (action[1].clamp(-1.0, 1.0) + 1.0) * 0.5;
+            self.speed = (lo + (hi - lo) * u as f64) as f32;
+        }
+        let before = self.position;
+        let map = &self.exp.map;
+        let clamp = |mut q: Vector| {
+            if map.clamp {
+                q.x = q.x.clamp(map.x_m[0] as f32, map.x_m[1] as f32);
+                q.y = q.y.clamp(map.y_m[0] as f32, map.y_m[1] as f32);
+            }
+            q
+        };
+        let flown = clamp(before + self.velocity() * dt);
+        let mut next = flown;
+        // Paper §4.1.3: with probability p the next position is a uniform point on the ring.
+        if let Uncertainty::PositionRing {
+            probability,
+            radius_m,
+        } = self.exp.uncertainty
+            && self.rng.random::<f64>() < probability
+        {
+            let theta = self.rng.random::<f32>() * 2.0 * PI;
+            next = clamp(flown + radius_m as f32 * Vector::new(theta.cos(), theta.sin()));
+        }
+        self.position = next;
+        self.info.path_length_m += (next - before).length();
+        self.info.steps += 1;
+
+        self.intruders_before.clear();
+        for i in self.intruders.iter_mut() {
+            self.intruders_before.push(i.position);
+            i.position += i.velocity * dt;
+        }
+        self.airspace
+            .set_intruder_positions(self.intruders.iter().map(|i| i.position));
+
+        let intruders_before = std::mem::take(&mut self.intruders_before);
+        let (conflict, goal) = self.assess(before, flown, &intruders_before);
+        self.intruders_before = intruders_before;
+        let reward = self.exp.reward.step(RewardInput {
+            goal_distance_m: self.info.goal_distance_m as f64,
+            intruder_distances_m: &self.intruder_distances,
+            conflict,
+            goal,
+        });
+        let terminated = goal || (conflict && self.exp.safety.conflict_terminates);
+        self.observe(obs);
+        Transition {
+            reward: reward as f32,
+            terminated,
+            truncated: false,
+            info: self.info,
+        }
+    }
+}
