@@ -19,6 +19,10 @@ fn slow_ppo_beats_straight_on_static_circle() {
     }
     let (ppo, _) = evaluate(&exp, &mut trainer.policy());
     let (straight, _) = evaluate(&exp, &mut Straight);
+    eprintln!(
+        "ppo {} / 160 after 1 M steps, straight {} / 160",
+        ppo.successes, straight.successes
+    );
     assert_eq!(straight.successes, 106);
     assert!(
         ppo.successes >= 130 && ppo.successes >= straight.successes + 20,

@@ -2,13 +2,13 @@
 
 mod common;
 
-use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use workbench::agents::Policy;
 use workbench::agents::ppo::gae::{GaeInput, gae};
 use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
 use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
+use workbench::agents::ppo::team::with_team;
 use workbench::agents::ppo::update::{Minibatch, clip_global_norm, losses};
 use workbench::agents::ppo::{PpoConfig, PpoPolicy, Trainer};
 use workbench::sim::{Env, UasEnv};
@@ -206,40 +206,60 @@ fn clipped_objective_on_crafted_ratios() {
 
 #[test]
 fn global_norm_clipping_scales_all_gradients_together() {
-    let device = Device::flex().autodiff();
-    let m = tiny_model(4, 2, &device);
-    // loss = Σ every parameter ⇒ every gradient entry is 1; the global norm is √(#params).
-    let s = |t: Tensor<2>| t.sum();
-    let lin = |l: &burn::nn::Linear| s(l.weight.val()) + l.bias.as_ref().unwrap().val().sum();
-    let loss = lin(&m.actor.l1)
-        + lin(&m.actor.l2)
-        + lin(&m.actor.l3)
-        + lin(&m.critic.l1)
-        + lin(&m.critic.l2)
-        + lin(&m.critic.l3)
-        + m.log_std.val().sum();
-    let mut grads = GradientsParams::from_grads(loss.backward(), &m);
-    let n = m.num_params() as f64;
-    let norm = clip_global_norm(&m, &mut grads, 0.5);
+    use workbench::agents::ppo::fused::{LossGrads, MlpParams};
+    // Every gradient entry is 1: the global norm is √(#params).
+    let ones = |dims: [usize; 4]| {
+        let mut p = MlpParams::zeros(dims);
+        p.values_mut().for_each(|g| *g = 1.0);
+        p
+    };
+    let grads = |log_std: Vec<f32>, fill: bool| LossGrads {
+        policy_loss: 0.0,
+        value_loss: 0.0,
+        entropy: 0.0,
+        total: 0.0,
+        approx_kl: 0.0,
+        clip_fraction: 0.0,
+        actor: if fill {
+            ones([4, 64, 64, 2])
+        } else {
+            MlpParams::zeros([4, 64, 64, 2])
+        },
+        critic: if fill {
+            ones([4, 64, 64, 1])
+        } else {
+            MlpParams::zeros([4, 64, 64, 1])
+        },
+        log_std,
+        forward: std::time::Duration::ZERO,
+        backward: std::time::Duration::ZERO,
+    };
+    let mut g = grads(vec![1.0, 1.0], true);
+    let n = (g.actor.values().count() + g.critic.values().count() + 2) as f64;
+    let norm = clip_global_norm(&mut g, 0.5);
     assert!(close(norm, n.sqrt(), 1e-3), "{norm} vs {}", n.sqrt());
     // Every entry is now 0.5/√n: the clipped global norm is 0.5.
-    let g = grads.get::<2>(m.actor.l2.weight.id).unwrap();
-    let v: Vec<f32> = g.into_data().try_into_vec().unwrap();
-    assert!(v.iter().all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6)));
-    let g = grads.get::<1>(m.log_std.id).unwrap();
-    let v: Vec<f32> = g.into_data().try_into_vec().unwrap();
-    assert!(v.iter().all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6)));
+    assert!(
+        g.actor.w[1]
+            .iter()
+            .all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6))
+    );
+    assert!(
+        g.critic.b[0]
+            .iter()
+            .all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6))
+    );
+    assert!(
+        g.log_std
+            .iter()
+            .all(|x| close(*x as f64, 0.5 / n.sqrt(), 1e-6))
+    );
+    assert!(close(g.norm(), 0.5, 1e-4));
     // Below the limit nothing changes.
-    let mut grads = GradientsParams::from_grads((m.log_std.val().sum() * 0.1).backward(), &m);
-    let norm = clip_global_norm(&m, &mut grads, 0.5);
+    let mut g = grads(vec![0.1, 0.1], false);
+    let norm = clip_global_norm(&mut g, 0.5);
     assert!(close(norm, 0.1 * 2f64.sqrt(), 1e-6));
-    let v: Vec<f32> = grads
-        .get::<1>(m.log_std.id)
-        .unwrap()
-        .into_data()
-        .try_into_vec()
-        .unwrap();
-    assert!(v.iter().all(|x| close(*x as f64, 0.1, 1e-7)));
+    assert!(g.log_std.iter().all(|x| close(*x as f64, 0.1, 1e-7)));
 }
 
 #[test]
@@ -381,4 +401,219 @@ fn a_training_log_lacking_newer_columns_still_reads_by_name() {
     let rows = from_csv(&shipped).unwrap();
     assert!(rows.len() > 100 && rows.iter().all(|r| r.grad_norm.is_nan()));
     assert!(rows.last().unwrap().success_rate > 0.5);
+}
+
+/// A random minibatch for `model`: ratios spread around 1 (some clipped), values off their
+/// returns, some value updates beyond the clip.
+/// (observations, actions, old log-probabilities, advantages, returns, old values).
+type Rows = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+    let mut plain = PlainActorCritic::from_module(model);
+    let (d, a) = (plain.obs_dim(), plain.act_dim());
+    let mut n = || StandardNormal.sample(&mut rng);
+    let obs: Vec<f32> = (0..m * d).map(|_| n()).collect();
+    let mut actions = vec![0.0f32; m * a];
+    let mut old_lp = Vec::new();
+    let mut old_v = Vec::new();
+    let mut mean = vec![0.0f32; a];
+    for i in 0..m {
+        plain.mean(&obs[i * d..(i + 1) * d], &mut mean);
+        for k in 0..a {
+            let noise: f32 = StandardNormal.sample(&mut rng);
+            actions[i * a + k] = mean[k] + plain.log_std[k].exp() * noise;
+        }
+        let lp = gaussian::log_prob(&actions[i * a..(i + 1) * a], &mean, &plain.log_std);
+        old_lp.push(lp as f32 + rng.random_range(-0.4..0.4));
+        old_v.push(plain.value(&obs[i * d..(i + 1) * d]) + rng.random_range(-0.5..0.5));
+    }
+    let adv: Vec<f32> = (0..m)
+        .map(|_| {
+            let x: f32 = StandardNormal.sample(&mut rng);
+            2.0 * x + 0.3
+        })
+        .collect();
+    let ret: Vec<f32> = (0..m).map(|_| StandardNormal.sample(&mut rng)).collect();
+    (obs, actions, old_lp, adv, ret, old_v)
+}
+
+#[test]
+fn hand_derived_gradient_matches_burn_autodiff() {
+    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    use workbench::agents::ppo::update::normalize_advantages;
+    for (obs_dim, act_dim, clip_vloss, norm_adv, seed) in [
+        (26, 1, true, true, 1u64),
+        (26, 2, true, true, 2),
+        (11, 2, false, false, 3),
+    ] {
+        let device = Device::flex().autodiff();
+        let model = ActorCritic::new(obs_dim, act_dim, 64, -0.3, seed, &device);
+        let m = 200;
+        let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, seed + 10);
+        let cfg = PpoConfig {
+            clip_vloss,
+            norm_adv,
+            ent_coef: 0.01,
+            ..PpoConfig::default()
+        };
+        // burn: the objective in tensor ops, differentiated by autodiff.
+        let t1 = |v: &Vec<f32>| Tensor::<1>::from_data(TensorData::new(v.clone(), [m]), &device);
+        let mb = Minibatch {
+            obs: Tensor::<2>::from_data(TensorData::new(obs.clone(), [m, obs_dim]), &device),
+            actions: Tensor::<2>::from_data(
+                TensorData::new(actions.clone(), [m, act_dim]),
+                &device,
+            ),
+            old_log_probs: t1(&old_lp),
+            advantages: t1(&adv),
+            returns: t1(&ret),
+            old_values: t1(&old_v),
+        };
+        let l = losses(&model, &mb, &cfg);
+        let burn_total = l.total.clone().into_scalar::<f32>() as f64;
+        let burn_policy = l.policy.clone().into_scalar::<f32>() as f64;
+        let burn_clip = l.clip_fraction.clone().into_scalar::<f32>() as f64;
+        let grads = GradientsParams::from_grads(l.total.backward(), &model);
+        // The hand-derived pass on the same rows.
+        let mut adv_n = adv.clone();
+        if norm_adv {
+            normalize_advantages(&mut adv_n);
+        }
+        let log_std: Vec<f32> = model.log_std.val().into_data().try_into_vec().unwrap();
+        let data = MinibatchData {
+            obs_dim,
+            act_dim,
+            obs: &obs,
+            actions: &actions,
+            old_log_probs: &old_lp,
+            advantages: &adv_n,
+            returns: &ret,
+            old_values: &old_v,
+            clip_coef: 0.2,
+            clip_vloss,
+            ent_coef: 0.01,
+            vf_coef: 0.5,
+        };
+        let actor = MlpParams::from_module(&model.actor);
+        let critic = MlpParams::from_module(&model.critic);
+        let g = with_team(1, |team| {
+            fused::loss_and_grads(&actor, &critic, &log_std, &data, team)
+        });
+        assert!(
+            close(g.total, burn_total, 1e-5),
+            "total {} vs {burn_total}",
+            g.total
+        );
+        assert!(close(g.policy_loss, burn_policy, 1e-5));
+        // A ratio within float rounding of 1 ± ε may fall on either side: one row at most.
+        assert!(
+            (g.clip_fraction - burn_clip).abs() <= 1.0 / m as f64 + 1e-9,
+            "clip fraction {} vs {burn_clip}",
+            g.clip_fraction
+        );
+        assert!(
+            g.clip_fraction > 0.05 && g.clip_fraction < 0.95,
+            "{}",
+            g.clip_fraction
+        );
+        // Every parameter's gradient, as a whole tensor, to 1e-5 relative.
+        let rel = |ours: &[f32], theirs: Vec<f32>, what: &str| {
+            let diff: f64 = ours
+                .iter()
+                .zip(&theirs)
+                .map(|(a, b)| ((a - b) as f64).powi(2))
+                .sum();
+            let norm: f64 = theirs.iter().map(|b| (*b as f64).powi(2)).sum();
+            assert_eq!(ours.len(), theirs.len(), "{what}");
+            assert!(norm > 0.0, "{what}: zero gradient");
+            assert!(
+                (diff / norm).sqrt() < 1e-5,
+                "{what}: relative error {}",
+                (diff / norm).sqrt()
+            );
+        };
+        for (net, ours, name) in [
+            (&model.actor, &g.actor, "actor"),
+            (&model.critic, &g.critic, "critic"),
+        ] {
+            for (k, l) in [&net.l1, &net.l2, &net.l3].into_iter().enumerate() {
+                let w = grads
+                    .get::<2>(l.weight.id)
+                    .unwrap()
+                    .into_data()
+                    .try_into_vec()
+                    .unwrap();
+                rel(&ours.w[k], w, &format!("{name} W{}", k + 1));
+                let b = grads
+                    .get::<1>(l.bias.as_ref().unwrap().id)
+                    .unwrap()
+                    .into_data()
+                    .try_into_vec()
+                    .unwrap();
+                rel(&ours.b[k], b, &format!("{name} b{}", k + 1));
+            }
+        }
+        let ls = grads
+            .get::<1>(model.log_std.id)
+            .unwrap()
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        rel(&g.log_std, ls, "log_std");
+    }
+}
+
+#[test]
+fn the_gradient_does_not_depend_on_the_thread_count() {
+    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    let device = Device::flex().autodiff();
+    let model = ActorCritic::new(26, 1, 64, 0.0, 9, &device);
+    let m = 1000;
+    let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, 77);
+    let data = MinibatchData {
+        obs_dim: 26,
+        act_dim: 1,
+        obs: &obs,
+        actions: &actions,
+        old_log_probs: &old_lp,
+        advantages: &adv,
+        returns: &ret,
+        old_values: &old_v,
+        clip_coef: 0.2,
+        clip_vloss: true,
+        ent_coef: 0.0,
+        vf_coef: 0.5,
+    };
+    let actor = MlpParams::from_module(&model.actor);
+    let critic = MlpParams::from_module(&model.critic);
+    let bits = |g: &fused::LossGrads| {
+        g.actor
+            .values()
+            .chain(g.critic.values())
+            .chain(g.log_std.iter())
+            .map(|x| x.to_bits())
+            .chain([g.total.to_bits() as u32])
+            .collect::<Vec<u32>>()
+    };
+    let grads = |threads: usize| {
+        with_team(threads, |team| {
+            fused::loss_and_grads(&actor, &critic, &[0.0], &data, team)
+        })
+    };
+    let one = grads(1);
+    for threads in [2, 3, 4, 6] {
+        assert_eq!(bits(&one), bits(&grads(threads)), "{threads} threads");
+    }
+    // And a whole training: the same log with one thread and with two.
+    let run = |threads: &str| {
+        let exp = common::short_exp("static_circle", &[threads]);
+        let mut t = Trainer::new(exp, 3);
+        (0..2)
+            .map(|_| t.iterate().unwrap().without_wall_clock().bits())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run("ppo.threads=1"), run("ppo.threads=2"));
 }

@@ -85,6 +85,10 @@ pub struct TrainBench {
     pub decisions: u64,
     /// Samples × epochs of the updates.
     pub samples_epochs: u64,
+    /// Threads of the update.
+    pub threads: usize,
+    /// The update's phases.
+    pub phases: crate::agents::ppo::update::UpdateTimings,
     /// One plain-Rust actor forward pass (normalise + MLP), batch 1.
     pub plain_decision_ns: f64,
 }
@@ -94,7 +98,20 @@ impl TrainBench {
     pub fn report(&self) -> String {
         let other = (self.wall_s - self.env_s - self.inference_s - self.update_s).max(0.0);
         let pct = |x: f64| 100.0 * x / self.wall_s;
-        format!(
+        let per =
+            |d: std::time::Duration| 1e6 * d.as_secs_f64() / self.samples_epochs.max(1) as f64;
+        let p = &self.phases;
+        let phases = format!(
+            "\nupdate phases           gather {:.3}  gradient {:.3} (forward {:.3} + backward {:.3} thread-µs)  clip {:.3}  optimizer {:.3}  µs per sample per epoch",
+            per(p.gather),
+            per(p.gradient),
+            per(p.forward),
+            per(p.backward),
+            per(p.clip),
+            per(p.optimizer),
+        );
+        let threads = format!("\nupdate threads          {}", self.threads);
+        let report = format!(
             "experiment              {}\n\
              schedule                {} envs, batch {}, minibatch {}, {} epochs; {} iterations measured\n\
              env steps/s (end to end) {:.0}\n\
@@ -116,7 +133,8 @@ impl TrainBench {
             pct(self.inference_s),
             pct(self.update_s),
             pct(other),
-        )
+        );
+        report + &threads + &phases
     }
 }
 
@@ -163,6 +181,8 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         update_s: tm.update.as_secs_f64(),
         decisions: tm.decisions,
         samples_epochs: tm.samples_epochs,
+        threads: cfg.update_threads(),
+        phases: tm.phases,
         plain_decision_ns,
     })
 }

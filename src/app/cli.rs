@@ -146,11 +146,15 @@ pub(crate) enum BenchCommand {
     },
     /// PPO training throughput and where its time goes, with the experiment's schedule.
     Train {
+        /// Experiment whose `[ppo]` schedule is measured.
         #[arg(long, default_value = "moving_stochastic")]
         experiment: String,
         /// Measured iterations (after one warm-up iteration).
         #[arg(long, default_value_t = 3)]
         iterations: usize,
+        /// Override a field, e.g. `--set ppo.threads=1` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
 }
 
@@ -185,8 +189,9 @@ fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
         BenchCommand::Train {
             experiment,
             iterations,
+            set,
         } => {
-            let exp = experiment::load(experiment, &cli.experiments_dir, &[]).map(Arc::new)?;
+            let exp = experiment::load(experiment, &cli.experiments_dir, set).map(Arc::new)?;
             let b = bench::train(&exp, (*iterations).max(1))?;
             println!("{}", b.report());
         }

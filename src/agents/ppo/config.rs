@@ -56,13 +56,17 @@ pub struct PpoConfig {
     pub reward_clip: f64,
     /// Write a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
+    /// Threads of the update (absent: the machine's cores). The result does not depend on
+    /// it: every minibatch is split into the same row chunks whatever the thread count.
+    /// `compare --jobs` trainings side by side want 1 each.
+    pub threads: Option<usize>,
 }
 
 impl Default for PpoConfig {
     /// Baselines ppo2 `mujoco()` defaults: 1 M steps, 1 env, nsteps 2048, 32 minibatches,
     /// 10 epochs, lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped
     /// too), ent 0, vf 0.5, max grad norm 0.5, 2×64 tanh, log-std 0, VecNormalize on with
-    /// clip 10; checkpoints every 10 iterations.
+    /// clip 10; checkpoints every 10 iterations; the update on every core.
     fn default() -> Self {
         PpoConfig {
             total_timesteps: 1_000_000,
@@ -89,6 +93,7 @@ impl Default for PpoConfig {
             obs_clip: 10.0,
             reward_clip: 10.0,
             checkpoint_every: 10,
+            threads: None,
         }
     }
 }
@@ -102,6 +107,15 @@ impl PpoConfig {
     pub fn minibatch_size(&self) -> usize {
         self.batch_size() / self.num_minibatches.max(1)
     }
+    /// Threads the update runs on: `threads`, or the machine's cores.
+    pub fn update_threads(&self) -> usize {
+        self.threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+    }
+
     /// Iterations needed for `total_timesteps` (rounded up).
     pub fn num_iterations(&self) -> usize {
         (self.total_timesteps as usize).div_ceil(self.batch_size().max(1))
@@ -130,6 +144,11 @@ impl PpoConfig {
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every", "must be >= 1");
+        }
+        if let Some(t) = self.threads
+            && !(1..=1024).contains(&t)
+        {
+            return bad("threads", "must be within 1..=1024");
         }
         for (f, v, lo, hi) in [
             ("learning_rate", self.learning_rate, 0.0, f64::INFINITY),

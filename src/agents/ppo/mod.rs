@@ -5,12 +5,14 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod fused;
 pub mod gae;
 pub mod gaussian;
 pub mod log;
 pub mod network;
 pub mod normalizer;
 pub mod policy;
+pub mod team;
 pub mod trainer;
 pub mod update;
 

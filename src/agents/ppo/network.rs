@@ -5,6 +5,7 @@
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::prelude::*;
+use multiversion::multiversion;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
@@ -199,16 +200,29 @@ impl Dense {
     /// units so that it vectorises.
     #[inline]
     fn forward(&self, x: &[f32], out: &mut [f32], tanh: bool) {
-        out.copy_from_slice(&self.b);
-        for (i, &xi) in x.iter().enumerate() {
-            let row = &self.w[i * self.d_out..(i + 1) * self.d_out];
-            for (o, &w) in out.iter_mut().zip(row) {
-                *o += xi * w;
-            }
+        dense_forward(&self.w, &self.b, x, out, tanh);
+    }
+}
+
+/// [`Dense::forward`] on the CPU's widest SIMD (runtime dispatch). The same operations in
+/// the same order on every target (no fused multiply-add contraction), so the result is
+/// bit for bit that of the scalar loop.
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl",
+    "x86_64+avx2+fma",
+    "x86_64+sse4.1"
+))]
+fn dense_forward(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32], tanh: bool) {
+    let d_out = b.len();
+    out.copy_from_slice(b);
+    for (i, &xi) in x.iter().enumerate() {
+        let row = &w[i * d_out..(i + 1) * d_out];
+        for (o, &w) in out.iter_mut().zip(row) {
+            *o += xi * w;
         }
-        if tanh {
-            out.iter_mut().for_each(|o| *o = fast_tanh(*o));
-        }
+    }
+    if tanh {
+        out.iter_mut().for_each(|o| *o = fast_tanh(*o));
     }
 }
 

@@ -15,12 +15,13 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
+use crate::agents::ppo::fused::{self, MlpParams};
 use crate::agents::ppo::gae::{GaeInput, gae};
 use crate::agents::ppo::gaussian;
 use crate::agents::ppo::log::LogRow;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
-use crate::agents::ppo::update::{self, Batch};
+use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::error::{Error, Result};
 use crate::sim::experiment::Experiment;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
@@ -29,6 +30,8 @@ use crate::sim::{MadeEnv, make_env};
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Timings {
+    /// The update's phases.
+    pub phases: UpdateTimings,
     /// Stepping the environments.
     pub env: Duration,
     /// Policy and value passes of the rollout, action sampling, bookkeeping.
@@ -274,14 +277,21 @@ impl Trainer {
         let mut truncated = Vec::with_capacity(total);
         let mut final_values = vec![0.0f32; total];
         let mut actions = vec![0.0f32; n * a];
-        let mut mean = vec![0.0f32; a];
         let std: Vec<f32> = self.plain.log_std.iter().map(|l| l.exp()).collect();
+        let (actor, critic) = (
+            MlpParams::from_module(&self.model.actor),
+            MlpParams::from_module(&self.model.critic),
+        );
         for step in 0..t_len {
             let t0 = Instant::now();
             batch.obs.extend_from_slice(&self.next_obs);
+            // One batched policy and value pass over the environments.
+            let means = fused::forward_rows(&actor, &self.next_obs, n);
+            batch
+                .values
+                .extend(fused::forward_rows(&critic, &self.next_obs, n));
             for i in 0..n {
-                let o = &self.next_obs[i * d..(i + 1) * d];
-                self.plain.mean(o, &mut mean);
+                let mean = &means[i * a..(i + 1) * a];
                 let act = &mut actions[i * a..(i + 1) * a];
                 for k in 0..a {
                     let eps: f32 = StandardNormal.sample(&mut self.rng);
@@ -289,8 +299,7 @@ impl Trainer {
                 }
                 batch
                     .log_probs
-                    .push(gaussian::log_prob(act, &mean, &self.plain.log_std) as f32);
-                batch.values.push(self.plain.value(o));
+                    .push(gaussian::log_prob(act, mean, &self.plain.log_std) as f32);
             }
             batch.actions.extend_from_slice(&actions);
             let t1 = Instant::now();
@@ -326,9 +335,7 @@ impl Trainer {
         }
         self.timings.decisions += total as u64;
         self.global_step += total as u64;
-        let last_values: Vec<f32> = (0..n)
-            .map(|i| self.plain.value(&self.next_obs[i * d..(i + 1) * d]))
-            .collect();
+        let last_values = fused::forward_rows(&critic, &self.next_obs, n);
 
         // --- Advantages ---------------------------------------------------------------------
         let (adv, ret) = gae(&GaeInput {
@@ -349,7 +356,18 @@ impl Trainer {
         // --- Update -------------------------------------------------------------------------
         let t_up = Instant::now();
         let model = self.model.clone();
-        let (model, stats) = update::update(model, &mut self.optim, &batch, cfg, lr, &mut self.rng, &self.device)
+        let updated = update::update(
+            model,
+            &mut self.optim,
+            &batch,
+            cfg,
+            lr,
+            &mut self.rng,
+            &self.device,
+            cfg.update_threads(),
+            &mut self.timings.phases,
+        );
+        let (model, stats) = updated
             .map_err(|nf| {
                 Error::Runtime(format!(
                     "non-finite loss at iteration {} (epoch {}, minibatch {}); the last good checkpoint is kept",

@@ -1,16 +1,23 @@
 //! The PPO update (paper §3.5, eqs. 15–18; CleanRL's loop): epochs over shuffled
 //! minibatches of the clipped surrogate, the (optionally clipped) value loss and the entropy
 //! bonus, one Adam step per minibatch after global gradient-norm clipping.
+//!
+//! The gradient comes from [`fused::loss_and_grads`], derived by hand for this network;
+//! [`losses`] is the same objective in burn's tensor ops, the reference it is tested against.
+//! The parameters stay burn `Param`s and the optimizer is burn's Adam.
 
-use burn::module::{ModuleVisitor, Param};
+use std::time::{Duration, Instant};
+
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
 use crate::agents::ppo::config::PpoConfig;
+use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, MlpParams};
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
-use crate::agents::ppo::network::ActorCritic;
+use crate::agents::ppo::network::{ActorCritic, Mlp};
+use crate::agents::ppo::team::{self, Team};
 
 /// A rollout flattened for the update, all rows in the same order.
 #[derive(Debug, Clone, Default)]
@@ -70,68 +77,6 @@ pub struct NonFinite {
     pub epoch: usize,
     /// Minibatch within the epoch (from 0).
     pub minibatch: usize,
-}
-
-/// Sums the squared gradients of every parameter.
-struct SquaredNorm<'a> {
-    grads: &'a GradientsParams,
-    total: Option<Tensor<1>>,
-}
-
-impl ModuleVisitor for SquaredNorm<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
-            let sq = g.square().sum();
-            self.total = Some(match self.total.take() {
-                Some(t) => t + sq,
-                None => sq,
-            });
-        }
-    }
-}
-
-/// Multiplies every gradient by `factor`.
-struct ScaleGrads<'a> {
-    grads: &'a mut GradientsParams,
-    factor: f32,
-}
-
-impl ModuleVisitor for ScaleGrads<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.remove::<D>(param.id) {
-            self.grads
-                .register::<D>(param.id, g.mul_scalar(self.factor));
-        }
-    }
-}
-
-/// Clips the gradients to a global L2 norm of `max_norm` over all parameters together
-/// (PyTorch's `clip_grad_norm_`; burn's built-in clipping is per tensor). Returns the norm
-/// before clipping.
-pub fn clip_global_norm(model: &ActorCritic, grads: &mut GradientsParams, max_norm: f64) -> f64 {
-    let mut v = SquaredNorm { grads, total: None };
-    model.visit(&mut v);
-    let norm = v
-        .total
-        .map(|t| (t.into_scalar::<f32>() as f64).sqrt())
-        .unwrap_or(0.0);
-    let factor = max_norm / (norm + 1e-6);
-    if factor < 1.0 {
-        let mut s = ScaleGrads {
-            grads,
-            factor: factor as f32,
-        };
-        model.visit(&mut s);
-    }
-    norm
-}
-
-fn gather(src: &[f32], width: usize, idx: &[usize]) -> Vec<f32> {
-    let mut out = Vec::with_capacity(idx.len() * width);
-    for &i in idx {
-        out.extend_from_slice(&src[i * width..(i + 1) * width]);
-    }
-    out
 }
 
 /// The per-minibatch PPO loss terms.
@@ -233,8 +178,60 @@ pub fn losses(model: &ActorCritic, mb: &Minibatch, cfg: &PpoConfig) -> Losses {
     }
 }
 
-/// Runs the epochs of one PPO update and returns the updated model.
+/// Where an update's time goes.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct UpdateTimings {
+    /// Gathering minibatch rows, normalising advantages, reading the weights.
+    pub gather: Duration,
+    /// The loss gradient (forward, loss terms, backward), wall clock.
+    pub gradient: Duration,
+    /// Of which forward passes and loss terms, summed over the threads.
+    pub forward: Duration,
+    /// Of which backward passes, summed over the threads.
+    pub backward: Duration,
+    /// The global gradient-norm clip.
+    pub clip: Duration,
+    /// Adam (burn's optimizer) and handing it the gradients.
+    pub optimizer: Duration,
+}
+
+fn register_mlp(grads: &mut GradientsParams, m: &Mlp, g: MlpParams, device: &Device) {
+    let layers = [&m.l1, &m.l2, &m.l3];
+    for (k, (w, b)) in g.w.into_iter().zip(g.b).enumerate() {
+        let (d_in, d_out) = (g.dims[k], g.dims[k + 1]);
+        grads.register::<2>(
+            layers[k].weight.id,
+            Tensor::from_data(TensorData::new(w, [d_in, d_out]), device),
+        );
+        grads.register::<1>(
+            layers[k].bias.as_ref().expect("biased layers").id,
+            Tensor::from_data(TensorData::new(b, [d_out]), device),
+        );
+    }
+}
+
+/// Runs the epochs of one PPO update and returns the updated model: per minibatch, the
+/// hand-derived loss gradient ([`fused::loss_and_grads`], on `threads` threads), the
+/// global-norm clip, and one step of burn's Adam on the burn parameters.
+#[allow(clippy::too_many_arguments)]
 pub fn update(
+    model: ActorCritic,
+    optim: &mut ModuleOptimizer,
+    batch: &Batch,
+    cfg: &PpoConfig,
+    lr: f64,
+    rng: &mut Pcg64Mcg,
+    device: &Device,
+    threads: usize,
+    timings: &mut UpdateTimings,
+) -> Result<(ActorCritic, UpdateStats), NonFinite> {
+    team::with_team(threads, |team| {
+        update_with(model, optim, batch, cfg, lr, rng, device, team, timings)
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn update_with(
     mut model: ActorCritic,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
@@ -242,49 +239,102 @@ pub fn update(
     lr: f64,
     rng: &mut Pcg64Mcg,
     device: &Device,
+    team: &Team,
+    timings: &mut UpdateTimings,
 ) -> Result<(ActorCritic, UpdateStats), NonFinite> {
     let n = batch.len();
     let mb_size = cfg.minibatch_size().max(1);
     let (d, a) = (batch.obs_dim, batch.act_dim);
+    let grad_device = device.clone().inner();
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats::default();
     let mut grad_norm_sum = 0.0;
     let mut steps = 0usize;
+    // Minibatch buffers, reused.
+    let mut obs = Vec::with_capacity(mb_size * d);
+    let mut actions = Vec::with_capacity(mb_size * a);
+    let (mut old_lp, mut adv, mut ret, mut old_v) = (
+        Vec::with_capacity(mb_size),
+        Vec::with_capacity(mb_size),
+        Vec::with_capacity(mb_size),
+        Vec::with_capacity(mb_size),
+    );
     for epoch in 0..cfg.update_epochs {
         order.shuffle(rng);
         let mut sums = [0.0f64; 5];
         let mut count = 0usize;
         for (k, idx) in order.chunks(mb_size).enumerate() {
-            let m = idx.len();
-            let t2 =
-                |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [m, w]), device);
-            let t1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), device);
-            let pick = |src: &[f32]| idx.iter().map(|&i| src[i]).collect::<Vec<f32>>();
-            let mb = Minibatch {
-                obs: t2(gather(&batch.obs, d, idx), d),
-                actions: t2(gather(&batch.actions, a, idx), a),
-                old_log_probs: t1(pick(&batch.log_probs)),
-                advantages: t1(pick(&batch.advantages)),
-                returns: t1(pick(&batch.returns)),
-                old_values: t1(pick(&batch.values)),
+            let t0 = Instant::now();
+            obs.clear();
+            actions.clear();
+            old_lp.clear();
+            adv.clear();
+            ret.clear();
+            old_v.clear();
+            for &i in idx {
+                obs.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
+                actions.extend_from_slice(&batch.actions[i * a..(i + 1) * a]);
+                old_lp.push(batch.log_probs[i]);
+                adv.push(batch.advantages[i]);
+                ret.push(batch.returns[i]);
+                old_v.push(batch.values[i]);
+            }
+            if cfg.norm_adv {
+                normalize_advantages(&mut adv);
+            }
+            let actor = MlpParams::from_module(&model.actor);
+            let critic = MlpParams::from_module(&model.critic);
+            let log_std: Vec<f32> = model
+                .log_std
+                .val()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("f32 log-std");
+            let mb = MinibatchData {
+                obs_dim: d,
+                act_dim: a,
+                obs: &obs,
+                actions: &actions,
+                old_log_probs: &old_lp,
+                advantages: &adv,
+                returns: &ret,
+                old_values: &old_v,
+                clip_coef: cfg.clip_coef as f32,
+                clip_vloss: cfg.clip_vloss,
+                ent_coef: cfg.ent_coef as f32,
+                vf_coef: cfg.vf_coef as f32,
             };
-            let l = losses(&model, &mb, cfg);
-            let total = l.total.clone().into_scalar::<f32>();
-            if !total.is_finite() {
+            let tg = Instant::now();
+            timings.gather += tg - t0;
+            let mut g = fused::loss_and_grads(&actor, &critic, &log_std, &mb, team);
+            timings.gradient += tg.elapsed();
+            timings.forward += g.forward;
+            timings.backward += g.backward;
+            if !g.total.is_finite() {
                 return Err(NonFinite {
                     epoch,
                     minibatch: k,
                 });
             }
-            let mut grads = GradientsParams::from_grads(l.total.backward(), &model);
-            grad_norm_sum += clip_global_norm(&model, &mut grads, cfg.max_grad_norm);
+            let t1 = Instant::now();
+            grad_norm_sum += clip_global_norm(&mut g, cfg.max_grad_norm);
             steps += 1;
+            let t2 = Instant::now();
+            timings.clip += t2 - t1;
+            let mut grads = GradientsParams::new();
+            register_mlp(&mut grads, &model.actor, g.actor, &grad_device);
+            register_mlp(&mut grads, &model.critic, g.critic, &grad_device);
+            grads.register::<1>(
+                model.log_std.id,
+                Tensor::from_data(TensorData::new(g.log_std, [a]), &grad_device),
+            );
             model = optim.step(lr, model, grads);
-            sums[0] += l.policy.into_scalar::<f32>() as f64;
-            sums[1] += l.value.into_scalar::<f32>() as f64;
-            sums[2] += l.entropy.into_scalar::<f32>() as f64;
-            sums[3] += l.approx_kl.into_scalar::<f32>() as f64;
-            sums[4] += l.clip_fraction.into_scalar::<f32>() as f64;
+            timings.optimizer += t2.elapsed();
+            sums[0] += g.policy_loss;
+            sums[1] += g.value_loss;
+            sums[2] += g.entropy;
+            sums[3] += g.approx_kl;
+            sums[4] += g.clip_fraction;
             count += 1;
         }
         let c = count.max(1) as f64;
@@ -305,4 +355,30 @@ pub fn update(
     }
     stats.grad_norm = grad_norm_sum / steps.max(1) as f64;
     Ok((model, stats))
+}
+
+/// Per-minibatch advantage normalisation: `(A − mean) / (sd + 1e-8)` with the sample
+/// standard deviation (CleanRL; a single row is left as it is).
+pub fn normalize_advantages(adv: &mut [f32]) {
+    let m = adv.len();
+    if m < 2 {
+        return;
+    }
+    let mean = adv.iter().map(|&x| x as f64).sum::<f64>() / m as f64;
+    let var = adv.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+    let sd = var.sqrt() + 1e-8;
+    adv.iter_mut()
+        .for_each(|x| *x = ((*x as f64 - mean) / sd) as f32);
+}
+
+/// Clips the gradients to a global L2 norm of `max_norm` over all parameters together
+/// (PyTorch's `clip_grad_norm_`; burn's built-in clipping is per tensor). Returns the norm
+/// before clipping.
+pub fn clip_global_norm(g: &mut LossGrads, max_norm: f64) -> f64 {
+    let norm = g.norm();
+    let factor = max_norm / (norm + 1e-6);
+    if factor < 1.0 {
+        g.scale(factor as f32);
+    }
+    norm
 }

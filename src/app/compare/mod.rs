@@ -292,6 +292,18 @@ fn job(plan: &ComparePlan, v: &Variant, seed: u64) -> Result<Job> {
         for s in plan.base_set.iter().chain(&v.set) {
             args.extend(["--set".into(), s.clone()]);
         }
+        // Trainings side by side share the cores: each gets its share for its update
+        // (results do not depend on it), unless the plan sets it.
+        if !plan
+            .base_set
+            .iter()
+            .chain(&v.set)
+            .any(|s| s.trim_start().starts_with("ppo.threads"))
+        {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let share = (cores / plan.jobs.max(1)).max(1);
+            args.extend(["--set".into(), format!("ppo.threads={share}")]);
+        }
     }
     if let Some(n) = plan.steps {
         args.extend(["--steps".into(), n.to_string()]);
