@@ -2,23 +2,17 @@
 //! trainer can run one batched policy forward pass per step. Generic over the [`Env`] trait
 //! (monomorphised: no dynamic dispatch in the hot path), so wrappers slot in.
 
-use crate::sim::env::{Env, StepInfo};
+use crate::sim::env::Env;
 
 /// A finished episode, as seen by the trainer's statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeStats {
-    /// Which environment finished it.
-    pub env_index: usize,
     /// Sum of the raw (unscaled) rewards.
     pub return_: f64,
     /// Steps.
     pub length: u32,
     /// Goal reached without any conflict step.
     pub success: bool,
-    /// Cut by the time limit.
-    pub truncated: bool,
-    /// The last step's diagnostics.
-    pub info: StepInfo,
 }
 
 /// `n` environments. Environment `i` is seeded with `seed + i` at [`VecEnv::reset`];
@@ -116,12 +110,9 @@ impl<E: Env> VecEnv<E> {
             if t.done() {
                 self.final_obs[i * d..(i + 1) * d].copy_from_slice(obs);
                 self.finished.push(EpisodeStats {
-                    env_index: i,
                     return_: self.returns[i],
                     length: t.info.steps,
                     success: t.info.goal_reached && t.info.conflict_steps == 0,
-                    truncated: t.truncated,
-                    info: t.info,
                 });
                 self.returns[i] = 0.0;
                 env.reset(None, obs);
