@@ -172,10 +172,65 @@ struct ChunkOut {
     backward: Duration,
 }
 
-/// `c = a · b (+ c when `acc`)`, row-major: `a` is `m × k`, `b` is `k × n`.
-fn mm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], acc: bool) {
-    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
-    // SAFETY: the slices hold the matrices with the given row-major strides.
+/// A row-major matrix (`rows × cols` as stored), read as it is or transposed.
+#[derive(Clone, Copy)]
+struct View<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+    transposed: bool,
+}
+
+impl<'a> View<'a> {
+    /// `data` as a `rows × cols` matrix.
+    fn n(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        View {
+            data,
+            rows,
+            cols,
+            transposed: false,
+        }
+    }
+    /// The transpose of `data` stored as `rows × cols`.
+    fn t(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        View {
+            data,
+            rows,
+            cols,
+            transposed: true,
+        }
+    }
+    /// (rows, columns) as read.
+    fn shape(&self) -> (usize, usize) {
+        if self.transposed {
+            (self.cols, self.rows)
+        } else {
+            (self.rows, self.cols)
+        }
+    }
+    /// (column stride, row stride) as read, in elements.
+    fn strides(&self) -> (isize, isize) {
+        if self.transposed {
+            (self.cols as isize, 1)
+        } else {
+            (1, self.cols as isize)
+        }
+    }
+}
+
+/// `c = a · b`, or `c += a · b` when `acc`; `c` is row-major `m × n`.
+fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
+    let ((m, k), (k2, n)) = (a.shape(), b.shape());
+    assert!(
+        k == k2
+            && a.data.len() >= a.rows * a.cols
+            && b.data.len() >= b.rows * b.cols
+            && c.len() >= m * n,
+        "matrix shapes"
+    );
+    let ((a_cs, a_rs), (b_cs, b_rs)) = (a.strides(), b.strides());
+    // SAFETY: the assertion above keeps every element gemm reads or writes inside the
+    // slices, at the strides `View` gives.
     unsafe {
         gemm::gemm(
             m,
@@ -185,71 +240,12 @@ fn mm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], acc: bo
             1,
             n as isize,
             acc,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// `c = aᵀ · b`: `a` is `r × k`, `b` is `r × n`, `c` is `k × n` (a weight gradient).
-fn mm_tn(r: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    debug_assert!(a.len() >= r * k && b.len() >= r * n && c.len() >= k * n);
-    // SAFETY: `aᵀ` is `a` read with swapped strides.
-    unsafe {
-        gemm::gemm(
-            k,
-            n,
-            r,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            k as isize,
-            1,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// `c = a · bᵀ`: `a` is `r × n`, `b` is `k × n`, `c` is `r × k` (the gradient of a layer's
-/// input).
-fn mm_nt(r: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    debug_assert!(a.len() >= r * n && b.len() >= k * n && c.len() >= r * k);
-    // SAFETY: `bᵀ` is `b` read with swapped strides.
-    unsafe {
-        gemm::gemm(
-            r,
-            k,
-            n,
-            c.as_mut_ptr(),
-            1,
-            k as isize,
-            false,
-            a.as_ptr(),
-            1,
-            n as isize,
-            b.as_ptr(),
-            n as isize,
-            1,
+            a.data.as_ptr(),
+            a_cs,
+            a_rs,
+            b.data.as_ptr(),
+            b_cs,
+            b_rs,
             1.0,
             1.0,
             false,
@@ -317,13 +313,23 @@ struct Activations {
 fn forward(p: &MlpParams, x: &[f32], rows: usize) -> Activations {
     let [d, h, h2d, o] = p.dims;
     let mut h1 = bias_rows(&p.b[0], rows);
-    mm(rows, d, h, x, &p.w[0], &mut h1, true);
+    matmul(View::n(x, rows, d), View::n(&p.w[0], d, h), &mut h1, true);
     tanh_in_place(&mut h1);
     let mut h2 = bias_rows(&p.b[1], rows);
-    mm(rows, h, h2d, &h1, &p.w[1], &mut h2, true);
+    matmul(
+        View::n(&h1, rows, h),
+        View::n(&p.w[1], h, h2d),
+        &mut h2,
+        true,
+    );
     tanh_in_place(&mut h2);
     let mut out = bias_rows(&p.b[2], rows);
-    mm(rows, h2d, o, &h2, &p.w[2], &mut out, true);
+    matmul(
+        View::n(&h2, rows, h2d),
+        View::n(&p.w[2], h2d, o),
+        &mut out,
+        true,
+    );
     Activations { h1, h2, out }
 }
 
@@ -337,17 +343,42 @@ pub fn forward_rows(p: &MlpParams, x: &[f32], rows: usize) -> Vec<f32> {
 fn backward(p: &MlpParams, x: &[f32], rows: usize, act: &Activations, g_out: &[f32]) -> MlpParams {
     let [d, h, h2d, o] = p.dims;
     let mut g = MlpParams::zeros(p.dims);
-    mm_tn(rows, h2d, o, &act.h2, g_out, &mut g.w[2]);
+    matmul(
+        View::t(&act.h2, rows, h2d),
+        View::n(g_out, rows, o),
+        &mut g.w[2],
+        false,
+    );
     col_sums(g_out, o, &mut g.b[2]);
     let mut g_h2 = vec![0.0; rows * h2d];
-    mm_nt(rows, o, h2d, g_out, &p.w[2], &mut g_h2);
+    matmul(
+        View::n(g_out, rows, o),
+        View::t(&p.w[2], h2d, o),
+        &mut g_h2,
+        false,
+    );
     tanh_backward(&mut g_h2, &act.h2);
-    mm_tn(rows, h, h2d, &act.h1, &g_h2, &mut g.w[1]);
+    matmul(
+        View::t(&act.h1, rows, h),
+        View::n(&g_h2, rows, h2d),
+        &mut g.w[1],
+        false,
+    );
     col_sums(&g_h2, h2d, &mut g.b[1]);
     let mut g_h1 = vec![0.0; rows * h];
-    mm_nt(rows, h2d, h, &g_h2, &p.w[1], &mut g_h1);
+    matmul(
+        View::n(&g_h2, rows, h2d),
+        View::t(&p.w[1], h, h2d),
+        &mut g_h1,
+        false,
+    );
     tanh_backward(&mut g_h1, &act.h1);
-    mm_tn(rows, d, h, x, &g_h1, &mut g.w[0]);
+    matmul(
+        View::t(x, rows, d),
+        View::n(&g_h1, rows, h),
+        &mut g.w[0],
+        false,
+    );
     col_sums(&g_h1, h, &mut g.b[0]);
     g
 }
