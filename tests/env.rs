@@ -168,10 +168,11 @@ fn intruder_conflict_is_paid_but_does_not_end_the_episode() {
             after_conflict = true;
         }
     }
-    assert!(
-        (10..=12).contains(&conflicts) && after_conflict,
-        "{conflicts}"
-    );
+    // Closed form: inside the zone while |dy| < √(150² − 100²) = 111.8 m; the intruder is
+    // 500 − 20k m north after step k, so steps k = 20..=30 end inside: 11 conflict steps.
+    // Step 31 starts inside and ends outside (the ownship's zone exit): not counted again.
+    assert!(after_conflict);
+    assert_eq!(conflicts, 11);
     assert!((env.info().min_separation_m - 100.0).abs() < 0.01);
     assert_eq!(env.info().conflict_steps, conflicts);
     assert_eq!(
@@ -277,4 +278,73 @@ fn straight_fails_exactly_where_the_segment_to_the_goal_region_crosses_an_obstac
         let r = summary.spread("path_ratio").unwrap();
         assert!(r.min >= 0.999 && r.max < 1.0 + 20.0 / 1000.0, "{r:?}");
     }
+}
+
+#[test]
+fn a_pass_through_a_zone_between_two_samples_is_one_conflict_step() {
+    // A fast intruder 100 m west of the hovering ownship crosses its 150 m zone within one
+    // step: both sampled positions are √(100² + 499²) ≈ 508.9 m away, the flown segment
+    // comes within 100 m.
+    let exp = common::exp(
+        "moving_deterministic",
+        &[
+            "intruders.0.y_m=[2599.0, 2599.0]",
+            "intruders.0.speed_mps=998.0",
+        ],
+    );
+    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut obs = vec![0.0; env.observation_dim()];
+    env.reset(Some(0), &mut obs);
+    let t = env.step(&[0.0, -1.0], &mut obs);
+    assert!(t.info.conflict, "the step passed through the zone");
+    assert!(
+        (t.info.separation_m - 100f32.hypot(499.0)).abs() < 0.05,
+        "{}",
+        t.info.separation_m
+    );
+    assert!((t.info.min_separation_m - 100.0).abs() < 0.01);
+    let t = env.step(&[0.0, -1.0], &mut obs);
+    assert!(!t.info.conflict);
+    assert_eq!(t.info.conflict_steps, 1);
+}
+
+#[test]
+fn every_intruder_origin_obeys_the_spawn_rule() {
+    // The box of intruder 2 (200–650 m) leaves no point 700 m from some starts; those starts
+    // are drawn again instead of keeping a draw that breaks the rule.
+    let exp = common::exp("moving_stochastic", &[]);
+    let min_d = exp.spawn.min_intruder_distance_m as f32;
+    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut obs = vec![0.0; env.observation_dim()];
+    for seed in 0..3000 {
+        env.reset(Some(seed), &mut obs);
+        for (j, i) in env.intruders().iter().enumerate() {
+            let (ds, dg) = (
+                i.position.distance(env.start()),
+                i.position.distance(env.goal()),
+            );
+            assert!(
+                ds >= min_d && dg >= min_d,
+                "seed {seed}, intruder {j}: {ds} / {dg} m"
+            );
+        }
+        assert!(
+            env.info().min_separation_m >= 150.0,
+            "seed {seed}: starts in conflict"
+        );
+    }
+    // A rule no configuration can meet is refused when the experiment loads.
+    let e = workbench::sim::experiment::load(
+        "moving_stochastic",
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("experiments")
+            .as_path(),
+        &["spawn.min_intruder_distance_m=3000".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("spawn.min_intruder_distance_m") && e.contains("cannot be met"),
+        "{e}"
+    );
 }

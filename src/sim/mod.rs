@@ -8,6 +8,7 @@ pub mod env;
 pub mod experiment;
 pub mod observation;
 pub mod reward;
+pub mod spawn;
 pub mod time_limit;
 pub mod uas_env;
 pub mod vec_env;

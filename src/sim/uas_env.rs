@@ -14,6 +14,7 @@ use crate::sim::env::{Env, StepInfo, Transition};
 use crate::sim::experiment::{Experiment, Start, Uncertainty};
 use crate::sim::observation::ObservationInput;
 use crate::sim::reward::RewardInput;
+use crate::sim::spawn;
 
 /// An intruder's state: constant velocity within an episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,13 +62,6 @@ pub fn wrap_angle(a: f32) -> f32 {
 fn v2(p: [f64; 2]) -> Vector {
     Vector::new(p[0] as f32, p[1] as f32)
 }
-
-fn uniform(rng: &mut Pcg64Mcg, range: [f64; 2]) -> f64 {
-    range[0] + (range[1] - range[0]) * rng.random::<f64>()
-}
-
-/// Tries per intruder before the spawn rule gives up and keeps the last draw.
-const SPAWN_TRIES: usize = 10_000;
 
 impl UasEnv {
     /// A new environment seeded with `seed`; call `reset` before stepping.
@@ -162,9 +156,6 @@ impl UasEnv {
     }
 
     fn draw_start(&mut self) -> Vector {
-        if let Some(p) = self.next_start.take() {
-            return p;
-        }
         let map = &self.exp.map;
         match self.exp.start {
             Start::Boundary { grid_m } => {
@@ -185,33 +176,48 @@ impl UasEnv {
                 v2(p)
             }
             Start::Box { x_m, y_m } => {
-                let x = uniform(&mut self.rng, x_m);
-                let y = uniform(&mut self.rng, y_m);
+                let x = spawn::uniform(&mut self.rng, x_m);
+                let y = spawn::uniform(&mut self.rng, y_m);
                 v2([x, y])
             }
         }
     }
 
-    fn draw_intruders(&mut self) {
+    /// Draws the intruders for the current start under the spawn rule
+    /// ([`crate::sim::spawn`]); `false` when some intruder's box admits no origin for it.
+    fn draw_intruders(&mut self) -> bool {
         self.intruders.clear();
         let min_d = self.exp.spawn.min_intruder_distance_m as f32;
         for spec in self.exp.intruders.iter() {
-            let mut position = Vector::ZERO;
-            for _ in 0..SPAWN_TRIES {
-                position = v2([
-                    uniform(&mut self.rng, spec.x_m),
-                    uniform(&mut self.rng, spec.y_m),
-                ]);
-                if min_d <= 0.0
-                    || (position.distance(self.start) >= min_d
-                        && position.distance(self.goal) >= min_d)
-                {
-                    break;
-                }
-            }
-            let heading = (uniform(&mut self.rng, spec.heading_deg) as f32).to_radians();
+            let Some(position) = spawn::origin(
+                &mut self.rng,
+                spec,
+                self.start,
+                self.goal,
+                min_d,
+                spawn::ORIGIN_TRIES,
+            ) else {
+                return false;
+            };
+            let heading = (spawn::uniform(&mut self.rng, spec.heading_deg) as f32).to_radians();
             let velocity = spec.speed_mps as f32 * Vector::new(heading.cos(), heading.sin());
             self.intruders.push(Intruder { position, velocity });
+        }
+        true
+    }
+
+    /// The episode's start and intruders: only configurations that obey the spawn rule (the
+    /// start is drawn again while an intruder cannot be placed; a fixed start cannot be).
+    fn draw_episode(&mut self) {
+        let fixed = self.next_start.take();
+        for _ in 0..spawn::START_REDRAWS {
+            self.start = match fixed {
+                Some(p) => p,
+                None => self.draw_start(),
+            };
+            if self.draw_intruders() || fixed.is_some() {
+                break;
+            }
         }
         self.airspace
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
@@ -262,6 +268,7 @@ impl UasEnv {
             };
         }
         self.intruder_distances.clear();
+        let zone = self.airspace.zone_radius();
         for (j, &was) in intruders_before.iter().enumerate() {
             let d = (self.airspace.intruder_position(j) - p).length();
             nearest_now = nearest_now.min(d);
@@ -271,7 +278,11 @@ impl UasEnv {
                 .intruder_path_distance(j, before, flown, was)
                 .min(d);
             path_min = path_min.min(closest);
-            conflict |= closest < self.airspace.zone_radius();
+            // A conflict step ends inside the zone, or passes through it between the samples
+            // (entering and leaving within the step). A step that starts inside and ends
+            // outside — the ownship leaving — is the visit the previous step already counted.
+            let started_inside = (was - before).length() < zone;
+            conflict |= d < zone || (!started_inside && closest < zone);
         }
         let dg = (self.goal - p).length();
         let goal = dg <= self.exp.goal.radius_m as f32;
@@ -322,13 +333,12 @@ impl Env for UasEnv {
         if let Some(s) = seed {
             self.rng = Pcg64Mcg::seed_from_u64(s);
         }
-        self.start = self.draw_start();
+        self.draw_episode();
         self.position = self.start;
         // Initial heading: pointing at the goal (experiments/README.md, "Shared dynamics").
         let to_goal = self.goal - self.position;
         self.heading = to_goal.y.atan2(to_goal.x);
         self.speed = self.exp.dynamics.initial_speed_mps as f32;
-        self.draw_intruders();
         self.info = StepInfo::default();
         let start = self.start;
         let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();

@@ -132,6 +132,7 @@ impl Experiment {
             "spawn.min_intruder_distance_m",
             self.spawn.min_intruder_distance_m,
         )?;
+        crate::sim::spawn::check(self).map_err(|m| c.fail("spawn.min_intruder_distance_m", m))?;
 
         c.non_negative("safety.separation_m", self.safety.separation_m)?;
 
