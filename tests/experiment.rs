@@ -84,3 +84,29 @@ fn resolved_config_round_trips_through_toml() {
     let back: experiment::Experiment = toml::from_str(&text).unwrap();
     assert_eq!(*e, back);
 }
+
+#[test]
+fn wilson_intervals_match_hand_computed_values() {
+    use workbench::protocol::wilson_interval;
+    // 160 / 160: the lower end (n / (n + z²)) = 160 / 163.84 = 0.97656.
+    let [lo, hi] = wilson_interval(160, 160);
+    assert!((lo - 0.976_56).abs() < 1e-4 && hi == 1.0, "{lo} {hi}");
+    // 0 / 160 mirrors it.
+    let [lo, hi] = wilson_interval(0, 160);
+    assert!(lo == 0.0 && (hi - 0.023_44).abs() < 1e-4, "{lo} {hi}");
+    // 499 / 500: centre (499 + 1.9208) / 503.8415, half-width 1.96 / 503.8415 · √(0.998 + 0.9604).
+    let [lo, hi] = wilson_interval(499, 500);
+    let c = (499.0 + 1.920_729) / 503.841_459;
+    let h = 1.959_964 / 503.841_459 * (499.0 * 1.0 / 500.0 + 0.960_365f64).sqrt();
+    assert!(
+        (lo - (c - h)).abs() < 1e-6 && (hi - (c + h).min(1.0)).abs() < 1e-6,
+        "{lo} {hi}"
+    );
+    assert!((lo - 0.9888).abs() < 1e-3, "{lo}");
+    // Half of 100: symmetric around 0.5.
+    let [lo, hi] = wilson_interval(50, 100);
+    assert!(
+        (lo + hi - 1.0).abs() < 1e-12 && (lo - 0.4038).abs() < 1e-3,
+        "{lo} {hi}"
+    );
+}

@@ -6,4 +6,4 @@ pub mod episodes;
 pub mod summary;
 
 pub use episodes::{Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode};
-pub use summary::{EpisodeMetrics, Spread, Summary, evaluate, percentile};
+pub use summary::{EpisodeMetrics, Spread, Summary, evaluate, percentile, wilson_interval};

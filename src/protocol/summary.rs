@@ -176,6 +176,10 @@ pub struct Summary {
     pub successes: usize,
     /// `successes / episodes`.
     pub success_rate: f64,
+    /// Wilson 95 % interval of the success rate ([`wilson_interval`]); absent in summaries
+    /// written before it was reported.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_interval: Option<[f64; 2]>,
     /// Episodes that reached the goal (with or without conflicts).
     pub goal_reached: usize,
     /// Episodes with at least one conflict step.
@@ -197,7 +201,26 @@ pub struct Summary {
     pub per_episode: Vec<EpisodeMetrics>,
 }
 
+/// Wilson score interval (95 %, z = 1.96) of a success rate of `k` in `n`: it stays inside
+/// [0, 1] and is honest at 0 and `n` successes (160 / 160 gives [0.977, 1]).
+pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.959_963_984_540_054_f64);
+    let z2 = z * z;
+    let center = (k + z2 / 2.0) / (n + z2);
+    let half = z / (n + z2) * (k * (n - k) / n + z2 / 4.0).sqrt();
+    [(center - half).max(0.0), (center + half).min(1.0)]
+}
+
 impl Summary {
+    /// The success rate's Wilson 95 % interval (computed for summaries that lack it).
+    pub fn interval(&self) -> [f64; 2] {
+        self.success_interval
+            .unwrap_or_else(|| wilson_interval(self.successes, self.episodes))
+    }
+
     /// The statistics of `key` (one of [`SPREADS`]), if any episode was covered.
     pub fn spread(&self, key: &str) -> Option<Spread> {
         self.spreads.get(key).copied().flatten()
@@ -235,6 +258,7 @@ pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec
         episodes: n,
         successes,
         success_rate: successes as f64 / n.max(1) as f64,
+        success_interval: Some(wilson_interval(successes, n)),
         goal_reached: metrics.iter().filter(|m| m.goal_reached).count(),
         conflict_episodes: metrics.iter().filter(|m| m.conflict_steps > 0).count(),
         conflict_steps: metrics.iter().map(|m| m.conflict_steps as u64).sum(),
@@ -277,10 +301,12 @@ impl Summary {
         line(
             "success",
             format!(
-                "{} / {} ({:.1} %)",
+                "{} / {} ({:.1} %, 95 % interval {:.1}–{:.1} %)",
                 self.successes,
                 self.episodes,
-                100.0 * self.success_rate
+                100.0 * self.success_rate,
+                100.0 * self.interval()[0],
+                100.0 * self.interval()[1]
             ),
         );
         line("failures", format!("{}", self.episodes - self.successes));

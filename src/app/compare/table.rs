@@ -3,6 +3,7 @@
 
 use crate::app::compare::{ComparePlan, RunResult, Variant};
 use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
+use crate::protocol::wilson_interval;
 
 /// Mean and sample standard deviation (0 for fewer than two values).
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
@@ -26,6 +27,10 @@ pub struct Row {
     pub seeds: usize,
     /// Success rate on the protocol: mean and sd over seeds.
     pub success: (f64, f64),
+    /// Lowest and highest success rate of a seed.
+    pub success_range: (f64, f64),
+    /// Wilson 95 % interval of the success rate of all seeds' episodes pooled.
+    pub success_interval: [f64; 2],
     /// Episodes with a conflict.
     pub conflict_episodes: f64,
     /// 5th percentile of the per-episode minimum separation (m).
@@ -36,6 +41,10 @@ pub struct Row {
     pub time_to_goal_s: f64,
     /// Wall time per run (s).
     pub wall_time_s: f64,
+}
+
+fn rates(rs: &[&RunResult]) -> Vec<f64> {
+    rs.iter().map(|r| r.eval.success_rate).collect()
 }
 
 /// The rows of `results`, one per variant in order.
@@ -60,7 +69,16 @@ pub fn table(results: &[RunResult], variants: &[Variant]) -> Vec<Row> {
                     v.set.join("; ")
                 },
                 seeds: rs.len(),
-                success: mean_sd(&rs.iter().map(|r| r.eval.success_rate).collect::<Vec<_>>()),
+                success: mean_sd(&rates(&rs)),
+                success_range: rates(&rs)
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                        (lo.min(x), hi.max(x))
+                    }),
+                success_interval: wilson_interval(
+                    rs.iter().map(|r| r.eval.successes).sum(),
+                    rs.iter().map(|r| r.eval.episodes).sum(),
+                ),
                 conflict_episodes: mean(&|r| Some(r.eval.conflict_episodes as f64)),
                 min_sep_p5: mean(&|r| r.eval.spread(MIN_SEPARATION).map(|s| s.p5 as f64)),
                 path_ratio: mean(&|r| r.eval.spread(PATH_RATIO).map(|s| s.mean as f64)),
@@ -103,6 +121,28 @@ const COLUMNS: &[Column] = &[
         md_cell: |r| format!("{:.3} ± {:.3}", r.success.0, r.success.1),
         csv: &["success_mean", "success_sd"],
         csv_cells: |r| vec![r.success.0.to_string(), r.success.1.to_string()],
+    },
+    Column {
+        md: "success min–max",
+        md_cell: |r| format!("{:.3}–{:.3}", r.success_range.0, r.success_range.1),
+        csv: &["success_min", "success_max"],
+        csv_cells: |r| vec![r.success_range.0.to_string(), r.success_range.1.to_string()],
+    },
+    Column {
+        md: "pooled success, Wilson 95 %",
+        md_cell: |r| {
+            format!(
+                "[{:.3}, {:.3}]",
+                r.success_interval[0], r.success_interval[1]
+            )
+        },
+        csv: &["success_pooled_lo", "success_pooled_hi"],
+        csv_cells: |r| {
+            vec![
+                r.success_interval[0].to_string(),
+                r.success_interval[1].to_string(),
+            ]
+        },
     },
     Column {
         md: "conflict episodes",
