@@ -180,10 +180,45 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
     let o = workbench(&run_args(
         "static_circle",
         out.to_str().unwrap(),
-        &["--steps", "2048", "--seed", "3"],
+        &[
+            "--steps",
+            "2048",
+            "--seed",
+            "3",
+            "--set",
+            "ppo.eval_every=1024",
+            "--set",
+            "ppo.eval_episodes=8",
+            "--test-curve",
+        ],
     ));
     assert!(o.status.success(), "{}", stderr(&o));
     common::assert_complete_run(&out);
+    // Validation every 1024 steps: two rows, each with the test protocol's count beside it;
+    // the best validation policy is kept and scored on the test protocol.
+    let run = workbench::app::run_dir::RunDir::at(&out);
+    let evals = run.read_eval_log().unwrap();
+    assert_eq!(
+        evals.iter().map(|e| e.step).collect::<Vec<_>>(),
+        [1024, 2048]
+    );
+    assert!(
+        evals
+            .iter()
+            .all(|e| e.episodes == 8 && e.test_episodes == Some(160))
+    );
+    let best = workbench::app::eval_log::best(&evals).unwrap();
+    let done = run.read_summary().unwrap();
+    assert_eq!(done.best_step, Some(best.step));
+    assert!(run.best_checkpoint().is_file());
+    let best_eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.eval_best()).unwrap()).unwrap();
+    assert_eq!(best_eval["episodes"], 160);
+    assert_eq!(
+        done.best_eval_successes,
+        best_eval["successes"].as_u64().map(|k| k as usize)
+    );
+    assert!(done.eval_time_s.unwrap() > 0.0);
     let log = std::fs::read_to_string(out.join("train_log.csv")).unwrap();
     let rows = workbench::agents::ppo::log::from_csv(&log).unwrap();
     assert_eq!(rows.len(), 4, "2048 steps / 512 per iteration");

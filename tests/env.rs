@@ -348,3 +348,31 @@ fn every_intruder_origin_obeys_the_spawn_rule() {
         "{e}"
     );
 }
+
+#[test]
+fn validation_episodes_never_coincide_with_the_test_protocol() {
+    // Intruder case: seeds far from the 500 test seeds.
+    let exp = common::exp("moving_stochastic", &[]);
+    let test: Vec<u64> = protocol::episodes(&exp).iter().map(|e| e.seed).collect();
+    let val = protocol::validation_episodes(&exp, 300);
+    assert_eq!(val.len(), 300);
+    assert!(
+        val.iter()
+            .all(|v| !test.contains(&v.seed) && v.start.is_none())
+    );
+    // Static case: boundary points on the 10 m start grid that are not test starts.
+    let exp = common::exp("static_circle", &[]);
+    let test = boundary_starts(&exp.map, 100.0);
+    let val = protocol::validation_episodes(&exp, 400);
+    let mut distinct = std::collections::HashSet::new();
+    for v in &val {
+        let [x, y] = v.start.unwrap();
+        let on_edge = x == 0.0 || x == 4000.0 || y == 0.0 || y == 4000.0;
+        assert!(on_edge && x % 10.0 == 0.0 && y % 10.0 == 0.0, "({x}, {y})");
+        assert!(!test.contains(&[x, y]), "({x}, {y}) is a test start");
+        distinct.insert((x as i64, y as i64));
+    }
+    assert!(distinct.len() > 300, "{} distinct starts", distinct.len());
+    // Seeded: the same list every time.
+    assert_eq!(val, protocol::validation_episodes(&exp, 400));
+}

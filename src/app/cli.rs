@@ -116,6 +116,10 @@ pub(crate) struct RunArgs {
     /// Continue the run in this directory from its checkpoint.
     #[arg(long)]
     pub(crate) resume: Option<PathBuf>,
+    /// Also run the test protocol at every validation point and log its count in
+    /// `eval_log.csv` (learning curves of the test protocol; never used for selection).
+    #[arg(long)]
+    pub(crate) test_curve: bool,
 }
 
 #[derive(Debug, Args)]
@@ -286,7 +290,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
         return Err(Error::Usage("--steps must be >= 1".into()));
     }
     let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
-    let (exp, trainer, log, dir) = match &args.resume {
+    let (exp, trainer, history, dir) = match &args.resume {
         Some(path) => {
             if !args.exp.set.is_empty() {
                 return Err(Error::Usage(
@@ -314,9 +318,13 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             };
             let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
             let trainer = Trainer::resume(exp.clone(), &dir.checkpoint())?;
-            let log = train::log_until(dir.read_log()?, trainer.global_step());
+            let history = train::History {
+                log: dir.read_log()?,
+                evals: dir.read_eval_log()?,
+            }
+            .until(trainer.global_step());
             train::write_config(&dir, &exp)?;
-            (exp, trainer, log, dir)
+            (exp, trainer, history, dir)
         }
         None => {
             let mut set = args.exp.set.clone();
@@ -329,7 +337,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             let dir = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
             let trainer = Trainer::new(exp.clone(), args.seed);
-            (exp, trainer, Vec::new(), dir)
+            (exp, trainer, train::History::default(), dir)
         }
     };
     if !cli.quiet {
@@ -342,7 +350,11 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             dir.path().display()
         );
     }
-    let outcome = train::execute(exp, trainer, log, &dir, cli.quiet)?;
+    let opts = train::TrainOptions {
+        quiet: cli.quiet,
+        test_curve: args.test_curve,
+    };
+    let outcome = train::execute(exp, trainer, history, &dir, opts)?;
     match outcome.status {
         Status::Interrupted => {
             eprintln!(

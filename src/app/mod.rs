@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod cli;
 pub mod compare;
+pub mod eval_log;
 pub mod figures;
 pub mod output;
 pub mod recording;

@@ -10,6 +10,9 @@
 //! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
 //! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |
 //! | `eval.rrd` | rerun recording of an evaluation folder |
+//! | `eval_log.csv` | after every validation evaluation during training (`ppo.eval_every`) |
+//! | `best.ckpt` | the policy with the best validation score so far (successes, then p5 separation) |
+//! | `eval_best_summary.json` | after training: the test protocol's summary of `best.ckpt` |
 //! | `run_summary.json` | at the end of a run, also after an interruption or a failure |
 //!
 //! Shipped reference runs are ordinary run directories (without their `.rrd`) under
@@ -23,6 +26,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::ppo::log::{LogRow, from_csv};
+use crate::app::eval_log::{self, EvalRow};
 use crate::app::output;
 use crate::error::{Error, Result};
 use crate::protocol::Summary;
@@ -70,6 +74,15 @@ pub struct RunSummary {
     pub eval_successes: Option<usize>,
     /// Episodes of the protocol (completed runs).
     pub eval_episodes: Option<usize>,
+    /// Step of the policy kept as `best.ckpt` (chosen on validation only).
+    #[serde(default)]
+    pub best_step: Option<u64>,
+    /// Test-protocol successes of `best.ckpt` (completed runs).
+    #[serde(default)]
+    pub best_eval_successes: Option<usize>,
+    /// Seconds spent in validation (and `--test-curve`) evaluations during training.
+    #[serde(default)]
+    pub eval_time_s: Option<f64>,
 }
 
 /// A run directory (or an evaluation folder) and the paths of its files.
@@ -113,6 +126,12 @@ impl RunDir {
     pub const RUN_RECORDING: &'static str = "run.rrd";
     /// An evaluation folder's recording.
     pub const EVAL_RECORDING: &'static str = "eval.rrd";
+    /// The validation log.
+    pub const EVAL_LOG: &'static str = "eval_log.csv";
+    /// The best validation policy.
+    pub const BEST_CHECKPOINT: &'static str = "best.ckpt";
+    /// The test protocol's summary of the best validation policy.
+    pub const EVAL_BEST: &'static str = "eval_best_summary.json";
 
     /// The directory at `path` (nothing is checked or created).
     pub fn at(path: impl Into<PathBuf>) -> Self {
@@ -198,6 +217,31 @@ impl RunDir {
     /// `eval.rrd`.
     pub fn eval_recording(&self) -> PathBuf {
         self.file(Self::EVAL_RECORDING)
+    }
+
+    /// `eval_log.csv`.
+    pub fn eval_log(&self) -> PathBuf {
+        self.file(Self::EVAL_LOG)
+    }
+    /// `best.ckpt`.
+    pub fn best_checkpoint(&self) -> PathBuf {
+        self.file(Self::BEST_CHECKPOINT)
+    }
+    /// `eval_best_summary.json`.
+    pub fn eval_best(&self) -> PathBuf {
+        self.file(Self::EVAL_BEST)
+    }
+
+    /// The validation log (empty when the run has none yet).
+    pub fn read_eval_log(&self) -> Result<Vec<EvalRow>> {
+        let path = self.eval_log();
+        if !path.exists() {
+            return Ok(Vec::new());
+        }
+        eval_log::from_csv(&read_text(&path)?).map_err(|message| Error::Parse {
+            origin: path.display().to_string(),
+            message,
+        })
     }
 
     /// Whether `path` holds a run (a configuration and a training log).

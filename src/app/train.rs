@@ -6,8 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::agents::ppo::Trainer;
 use crate::agents::ppo::log::{LogRow, to_csv};
+use crate::agents::ppo::{PpoPolicy, Trainer};
+use crate::app::eval_log::{self, EvalRow};
 use crate::app::output::{atomic_write, write_json};
 use crate::app::recording::Recorder;
 use crate::app::run_dir::{RunDir, RunSummary, Status};
@@ -37,22 +38,62 @@ pub struct RunOutcome {
     pub eval: Option<Summary>,
 }
 
-/// Trains (fresh or resumed: `trainer` decides which, `log` holds the rows trained so far),
-/// then evaluates, writing every file of `dir`.
+/// What a run has logged so far: empty for a fresh run, read back (up to the checkpoint)
+/// for a resumed one.
+#[derive(Debug, Clone, Default)]
+pub struct History {
+    /// Training-log rows.
+    pub log: Vec<LogRow>,
+    /// Validation rows.
+    pub evals: Vec<EvalRow>,
+}
+
+impl History {
+    /// The rows of a resumed run that its checkpoint at `global_step` covers (the logs are
+    /// written every iteration or evaluation, the checkpoint every few: later rows are
+    /// trained again).
+    pub fn until(mut self, global_step: u64) -> Self {
+        self.log.retain(|r| r.step <= global_step);
+        self.evals.retain(|r| r.step <= global_step);
+        self
+    }
+}
+
+/// How to run.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrainOptions {
+    /// No progress bar.
+    pub quiet: bool,
+    /// Also run the test protocol at every validation point and log its count (for
+    /// measuring learning curves; never used to choose a policy).
+    pub test_curve: bool,
+}
+
+/// Trains (fresh or resumed: `trainer` decides which, `history` holds what was logged so
+/// far), evaluating on the validation protocol every `ppo.eval_every` steps and keeping the
+/// best policy, then scores the final and the best policy on the test protocol, writing every
+/// file of `dir`.
 pub fn execute(
     exp: Arc<Experiment>,
     mut trainer: Trainer,
-    mut log: Vec<LogRow>,
+    history: History,
     dir: &RunDir,
-    quiet: bool,
+    opts: TrainOptions,
 ) -> Result<RunOutcome> {
     install_interrupt_handler();
     let ckpt = dir.checkpoint();
+    let History { mut log, mut evals } = history;
+    let mut best = eval_log::best(&evals).copied();
+    let mut eval_time = std::time::Duration::ZERO;
     // One recording per run; a resumed run rewrites it with the rows logged so far.
     let mut recorder = Recorder::create(&dir.run_recording(), &exp, true)?;
     for row in &log {
         recorder.log_training_row(row)?;
     }
+    for row in &evals {
+        recorder.log_eval_row(row)?;
+    }
+    let quiet = opts.quiet;
     let total = trainer.config().total_timesteps;
     let bar = if quiet {
         ProgressBar::hidden()
@@ -83,6 +124,9 @@ pub fn execute(
         error,
         eval_successes: eval.map(|s| s.successes),
         eval_episodes: eval.map(|s| s.episodes),
+        best_step: None,
+        best_eval_successes: None,
+        eval_time_s: None,
     };
     while !trainer.done() {
         let row = match trainer.iterate() {
@@ -97,9 +141,29 @@ pub fn execute(
                 return Err(e);
             }
         };
+        let before = log.last().map_or(0, |r| r.step);
         log.push(row);
         atomic_write(&dir.log(), to_csv(&log).as_bytes())?;
         recorder.log_training_row(&row)?;
+        let every = trainer.config().eval_every;
+        if every > 0 && before / every < row.step / every {
+            let t0 = std::time::Instant::now();
+            let v = protocol::validate(&exp, &mut trainer.policy(), trainer.config().eval_episodes);
+            let test = opts
+                .test_curve
+                .then(|| protocol::evaluate(&exp, &mut trainer.policy()).0);
+            eval_time += t0.elapsed();
+            let e = EvalRow::new(row.step, trainer.wall_time_s(), &v, test.as_ref());
+            evals.push(e);
+            atomic_write(&dir.eval_log(), eval_log::to_csv(&evals).as_bytes())?;
+            recorder.log_eval_row(&e)?;
+            if best.is_none_or(|b| e.beats(&b)) {
+                best = Some(e);
+                trainer.save(&dir.best_checkpoint())?;
+                // The checkpoint never lags the best policy, so a resume keeps its row.
+                trainer.save(&ckpt)?;
+            }
+        }
         bar.set_position(trainer.global_step());
         bar.set_message(format!(
             "return {:.2}  success {:.0} %",
@@ -131,12 +195,23 @@ pub fn execute(
     let mut policy = trainer.policy();
     let (eval, episodes) = protocol::evaluate(&exp, &mut policy);
     write_json(&dir.eval(), &eval)?;
+    let best_eval = match best {
+        Some(_) if dir.best_checkpoint().is_file() => {
+            let mut p = PpoPolicy::load(&dir.best_checkpoint(), &exp)?;
+            p.set_name(format!("ppo best validation ({})", dir.path().display()));
+            let (s, _) = protocol::evaluate(&exp, &mut p);
+            write_json(&dir.eval_best(), &s)?;
+            Some(s)
+        }
+        _ => None,
+    };
     recorder.log_episodes(&exp, &episodes)?;
     recorder.finish()?;
-    write_json(
-        &dir.summary(),
-        &summary(&trainer, &log, Status::Completed, None, Some(&eval)),
-    )?;
+    let mut done = summary(&trainer, &log, Status::Completed, None, Some(&eval));
+    done.best_step = best.map(|b| b.step);
+    done.best_eval_successes = best_eval.as_ref().map(|s| s.successes);
+    done.eval_time_s = Some(eval_time.as_secs_f64());
+    write_json(&dir.summary(), &done)?;
     Ok(RunOutcome {
         status: Status::Completed,
         eval: Some(eval),
@@ -146,11 +221,4 @@ pub fn execute(
 /// Writes the resolved configuration (the first file of a run directory).
 pub fn write_config(dir: &RunDir, exp: &Experiment) -> Result<()> {
     atomic_write(&dir.config(), exp.to_toml().as_bytes())
-}
-
-/// The rows of a resumed run's log that its checkpoint covers (the log is written every
-/// iteration, the checkpoint every few: rows after the checkpoint are trained again).
-pub fn log_until(mut log: Vec<LogRow>, global_step: u64) -> Vec<LogRow> {
-    log.retain(|r| r.step <= global_step);
-    log
 }

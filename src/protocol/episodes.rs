@@ -14,26 +14,80 @@ use crate::sim::experiment::{ActionMode, Experiment, Map, Protocol};
 /// the corner (0, 0) twice and misses (4000, 4000); walking the perimeter gives 160
 /// distinct points with the same spacing.)
 pub fn boundary_starts(map: &Map, spacing_m: f64) -> Vec<[f64; 2]> {
+    let n = (perimeter(map) / spacing_m).round() as usize;
+    (0..n)
+        .map(|k| perimeter_point(map, k as f64 * spacing_m))
+        .collect()
+}
+
+fn perimeter(map: &Map) -> f64 {
+    2.0 * (map.x_m[1] - map.x_m[0] + map.y_m[1] - map.y_m[0])
+}
+
+/// The point `s` metres along the map boundary, counter-clockwise from the lower-left corner.
+fn perimeter_point(map: &Map, s: f64) -> [f64; 2] {
     let [x0, x1] = map.x_m;
     let [y0, y1] = map.y_m;
-    let w = x1 - x0;
-    let h = y1 - y0;
-    let perimeter = 2.0 * (w + h);
-    let n = (perimeter / spacing_m).round() as usize;
-    (0..n)
-        .map(|k| {
-            let s = k as f64 * spacing_m;
-            if s < w {
-                [x0 + s, y0]
-            } else if s < w + h {
-                [x1, y0 + (s - w)]
-            } else if s < 2.0 * w + h {
-                [x1 - (s - w - h), y1]
-            } else {
-                [x0, y1 - (s - 2.0 * w - h)]
-            }
-        })
-        .collect()
+    let (w, h) = (x1 - x0, y1 - y0);
+    if s < w {
+        [x0 + s, y0]
+    } else if s < w + h {
+        [x1, y0 + (s - w)]
+    } else if s < 2.0 * w + h {
+        [x1 - (s - w - h), y1]
+    } else {
+        [x0, y1 - (s - 2.0 * w - h)]
+    }
+}
+
+/// Added to the evaluation seed for validation episodes: far from every test seed
+/// (`evaluation.seed + i`, i below the protocol's episode count).
+pub const VALIDATION_SEED_OFFSET: u64 = 1 << 62;
+
+/// The validation protocol: `n` episodes like the test protocol's that never coincide with
+/// them — for seeded protocols, seeds `evaluation.seed + 2⁶² + i`; for boundary protocols,
+/// starts drawn (seeded) from the points of the boundary on the start grid (10 m for the
+/// paper cases) that are not test starts. Used to choose a policy during training without
+/// looking at the test protocol.
+pub fn validation_episodes(exp: &Experiment, n: usize) -> Vec<EpisodeSpec> {
+    use rand::{Rng, SeedableRng};
+    let seed = exp.evaluation.seed.wrapping_add(VALIDATION_SEED_OFFSET);
+    match exp.evaluation.protocol {
+        Protocol::BoundaryStarts { spacing_m } => {
+            let grid = match exp.start {
+                crate::sim::experiment::Start::Boundary { grid_m } => grid_m,
+                crate::sim::experiment::Start::Box { .. } => spacing_m / 10.0,
+            };
+            let cells = (perimeter(&exp.map) / grid).floor() as u64;
+            let test = |s: f64| {
+                let k = (s / spacing_m).round();
+                (s - k * spacing_m).abs() < 1e-6 * spacing_m.max(1.0)
+            };
+            let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+            (0..n)
+                .map(|i| {
+                    let s = loop {
+                        let s = rng.random_range(0..cells.max(1)) as f64 * grid;
+                        if !test(s) {
+                            break s;
+                        }
+                    };
+                    EpisodeSpec {
+                        index: i,
+                        seed: seed.wrapping_add(i as u64),
+                        start: Some(perimeter_point(&exp.map, s)),
+                    }
+                })
+                .collect()
+        }
+        Protocol::SeededEpisodes { .. } => (0..n)
+            .map(|i| EpisodeSpec {
+                index: i,
+                seed: seed.wrapping_add(i as u64),
+                start: None,
+            })
+            .collect(),
+    }
 }
 
 /// One episode to run: its seed and, for boundary protocols, its fixed start.

@@ -5,5 +5,10 @@
 pub mod episodes;
 pub mod summary;
 
-pub use episodes::{Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode};
-pub use summary::{EpisodeMetrics, Spread, Summary, evaluate, percentile, wilson_interval};
+pub use episodes::{
+    Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode, validation_episodes,
+};
+pub use summary::{
+    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, percentile, validate,
+    wilson_interval,
+};

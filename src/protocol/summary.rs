@@ -6,7 +6,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
-use crate::protocol::episodes::{Episode, episodes, run_episode};
+use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
 use crate::sim::experiment::{ActionMode, Experiment, Protocol};
 use crate::sim::make_env;
 
@@ -230,6 +230,33 @@ impl Summary {
 /// Runs the experiment's protocol with `policy`. Returns the summary and every episode.
 pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec<Episode>) {
     let specs = episodes(exp);
+    let n = specs.len();
+    let protocol = match exp.evaluation.protocol {
+        Protocol::BoundaryStarts { spacing_m } => {
+            format!("{n} boundary starts every {spacing_m} m")
+        }
+        Protocol::SeededEpisodes { episodes } => {
+            format!("{episodes} episodes, seeds {}..", exp.evaluation.seed)
+        }
+    };
+    evaluate_episodes(exp, policy, &specs, protocol)
+}
+
+/// The validation protocol's summary ([`crate::protocol::episodes::validation_episodes`]):
+/// what training may choose a policy by.
+pub fn validate(exp: &Arc<Experiment>, policy: &mut dyn Policy, n: usize) -> Summary {
+    let specs = crate::protocol::episodes::validation_episodes(exp, n);
+    let label = format!("validation: {n} episodes disjoint from the test protocol");
+    evaluate_episodes(exp, policy, &specs, label).0
+}
+
+/// Flies `specs` with `policy` (the experiment's action mode) and summarises them.
+pub fn evaluate_episodes(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    specs: &[EpisodeSpec],
+    protocol: String,
+) -> (Summary, Vec<Episode>) {
     let mode = exp.evaluation.actions;
     let mut env = make_env(exp, exp.evaluation.seed);
     let runs: Vec<Episode> = specs
@@ -241,14 +268,6 @@ pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec
     let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
     let n = metrics.len();
     let successes = metrics.iter().filter(|m| m.success).count();
-    let protocol = match exp.evaluation.protocol {
-        Protocol::BoundaryStarts { spacing_m } => {
-            format!("{n} boundary starts every {spacing_m} m")
-        }
-        Protocol::SeededEpisodes { episodes } => {
-            format!("{episodes} episodes, seeds {}..", exp.evaluation.seed)
-        }
-    };
     let summary = Summary {
         experiment: exp.name.clone(),
         policy: policy.name(),

@@ -56,6 +56,11 @@ pub struct PpoConfig {
     pub reward_clip: f64,
     /// Write a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
+    /// Evaluate the policy on the validation protocol every this many environment steps
+    /// (0: never). The run keeps the best validation policy as `best.ckpt`.
+    pub eval_every: u64,
+    /// Episodes of each validation evaluation.
+    pub eval_episodes: usize,
     /// Threads of the update (absent: the machine's cores). The result does not depend on
     /// it: every minibatch is split into the same row chunks whatever the thread count.
     /// `compare --jobs` trainings side by side want 1 each.
@@ -66,7 +71,8 @@ impl Default for PpoConfig {
     /// Baselines ppo2 `mujoco()` defaults: 1 M steps, 1 env, nsteps 2048, 32 minibatches,
     /// 10 epochs, lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped
     /// too), ent 0, vf 0.5, max grad norm 0.5, 2×64 tanh, log-std 0, VecNormalize on with
-    /// clip 10; checkpoints every 10 iterations; the update on every core.
+    /// clip 10; checkpoints every 10 iterations; the update on every core; a 100-episode
+    /// validation every 100,000 steps (not Baselines': the workbench's model selection).
     fn default() -> Self {
         PpoConfig {
             total_timesteps: 1_000_000,
@@ -93,6 +99,8 @@ impl Default for PpoConfig {
             obs_clip: 10.0,
             reward_clip: 10.0,
             checkpoint_every: 10,
+            eval_every: 100_000,
+            eval_episodes: 100,
             threads: None,
         }
     }
@@ -144,6 +152,9 @@ impl PpoConfig {
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every", "must be >= 1");
+        }
+        if self.eval_every > 0 && !(1..=100_000).contains(&self.eval_episodes) {
+            return bad("eval_episodes", "must be within 1..=100000");
         }
         if let Some(t) = self.threads
             && !(1..=1024).contains(&t)

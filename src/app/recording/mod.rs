@@ -30,6 +30,7 @@ use rerun::{
 };
 
 use crate::agents::ppo::log::{LogRow, METRICS, Plot};
+use crate::app::eval_log::EvalRow;
 use crate::error::{Error, Result};
 use crate::protocol::Episode;
 use crate::sim::experiment::{Experiment, Obstacle};
@@ -81,6 +82,11 @@ fn blueprint(with_training: bool) -> Blueprint {
         for (view, entries) in views {
             series.push(TimeSeriesView::new(view).with_contents(entries).into());
         }
+        series.push(
+            TimeSeriesView::new("Validation success (during training)")
+                .with_contents(["+ /validation/success_rate", "+ /test/success_rate"])
+                .into(),
+        );
     }
     series.push(
         TimeSeriesView::new("Separation (evaluation)")
@@ -238,6 +244,31 @@ impl Recorder {
                             .with_colors([Color::from_rgb(r, g, b)]),
                     ),
                 )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs one validation evaluation on the `step` timeline: `validation/<column>`, and
+    /// `test/success_rate` when the row has the test protocol's count.
+    pub fn log_eval_row(&self, row: &EvalRow) -> Result<()> {
+        self.rec.reset_time();
+        self.rec.set_time_sequence("step", row.step as i64);
+        let values = [
+            ("validation/success_rate", Some(row.success_rate)),
+            ("validation/min_separation_p5_m", row.min_separation_p5_m),
+            ("validation/path_ratio", row.path_ratio),
+            ("validation/mean_return", Some(row.mean_return)),
+            (
+                "test/success_rate",
+                row.test_successes
+                    .zip(row.test_episodes)
+                    .map(|(k, n)| k as f64 / n.max(1) as f64),
+            ),
+        ];
+        for (entity, v) in values {
+            if let Some(v) = v.filter(|v| v.is_finite()) {
+                self.check(self.rec.log(entity, &Scalars::single(v)))?;
             }
         }
         Ok(())
