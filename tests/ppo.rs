@@ -617,3 +617,52 @@ fn the_gradient_does_not_depend_on_the_thread_count() {
     };
     assert_eq!(run("ppo.threads=1"), run("ppo.threads=2"));
 }
+
+#[test]
+fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
+    use workbench::app::eval_log::EvalRow;
+    use workbench::app::run_dir::RunDir;
+    use workbench::app::train::{History, reconcile_best};
+    let exp = common::short_exp("static_circle", &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let run = RunDir::at(dir.path());
+    let mut t = Trainer::new(exp.clone(), 4);
+    t.iterate().unwrap();
+    t.save(&run.best_checkpoint()).unwrap(); // the best so far, one iteration in
+    t.iterate().unwrap();
+    t.save(&run.checkpoint()).unwrap(); // a new best was checkpointed, then the kill
+    let row = |step: u64, successes: usize| EvalRow {
+        step,
+        wall_time_s: 0.0,
+        episodes: 10,
+        successes,
+        success_rate: successes as f64 / 10.0,
+        conflict_episodes: 0,
+        min_separation_p5_m: Some(50.0),
+        path_ratio: Some(1.1),
+        mean_return: 0.0,
+        test_successes: None,
+        test_episodes: None,
+    };
+    let b = common::SHORT_BATCH;
+    let history = History {
+        log: Vec::new(),
+        evals: vec![row(b, 5), row(2 * b, 7)],
+    };
+    reconcile_best(&run, &exp, &history).unwrap();
+    assert_eq!(
+        std::fs::read(run.best_checkpoint()).unwrap(),
+        std::fs::read(run.checkpoint()).unwrap(),
+        "best.ckpt now holds the best row's policy"
+    );
+    // When the checkpoint is not at the best row's step there is nothing to repair from:
+    // best.ckpt is left as it is.
+    let history = History {
+        log: Vec::new(),
+        evals: vec![row(b, 9), row(2 * b, 7)],
+    };
+    t.save(&run.checkpoint()).unwrap();
+    let before = std::fs::read(run.best_checkpoint()).unwrap();
+    reconcile_best(&run, &exp, &history).unwrap();
+    assert_eq!(std::fs::read(run.best_checkpoint()).unwrap(), before);
+}

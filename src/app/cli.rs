@@ -323,6 +323,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 evals: dir.read_eval_log()?,
             }
             .until(trainer.global_step());
+            train::reconcile_best(&dir, &exp, &history)?;
             train::write_config(&dir, &exp)?;
             (exp, trainer, history, dir)
         }

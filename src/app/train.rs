@@ -12,7 +12,7 @@ use crate::app::eval_log::{self, EvalRow};
 use crate::app::output::{atomic_write, write_json};
 use crate::app::recording::Recorder;
 use crate::app::run_dir::{RunDir, RunSummary, Status};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::protocol::{self, Summary};
 use crate::sim::Experiment;
 
@@ -159,9 +159,10 @@ pub fn execute(
             recorder.log_eval_row(&e)?;
             if best.is_none_or(|b| e.beats(&b)) {
                 best = Some(e);
-                trainer.save(&dir.best_checkpoint())?;
-                // The checkpoint never lags the best policy, so a resume keeps its row.
+                // The checkpoint first: it never lags the best policy, so a resume keeps the
+                // best row, and `reconcile_best` repairs a kill between the two writes.
                 trainer.save(&ckpt)?;
+                trainer.save(&dir.best_checkpoint())?;
             }
         }
         bar.set_position(trainer.global_step());
@@ -221,4 +222,28 @@ pub fn execute(
 /// Writes the resolved configuration (the first file of a run directory).
 pub fn write_config(dir: &RunDir, exp: &Experiment) -> Result<()> {
     atomic_write(&dir.config(), exp.to_toml().as_bytes())
+}
+
+/// Makes `best.ckpt` agree with the best row of a resumed run's validation log: the best
+/// policy is always checkpointed first, so when `best.ckpt` is missing or holds another step
+/// (a kill between the two writes), the checkpoint at the best row's step is that policy.
+pub fn reconcile_best(dir: &RunDir, exp: &Experiment, history: &History) -> Result<()> {
+    use crate::agents::ppo::checkpoint;
+    let Some(best) = eval_log::best(&history.evals) else {
+        return Ok(());
+    };
+    let device = burn::prelude::Device::flex();
+    let step_of = |p: &std::path::Path| -> Option<u64> {
+        p.is_file()
+            .then(|| checkpoint::load(p, exp, &device).ok())
+            .flatten()
+            .map(|c| c.state.global_step)
+    };
+    if step_of(&dir.best_checkpoint()) != Some(best.step)
+        && step_of(&dir.checkpoint()) == Some(best.step)
+    {
+        let bytes = std::fs::read(dir.checkpoint()).map_err(|e| Error::io(dir.checkpoint(), e))?;
+        atomic_write(&dir.best_checkpoint(), &bytes)?;
+    }
+    Ok(())
 }
