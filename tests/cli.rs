@@ -392,3 +392,45 @@ fn a_non_finite_loss_stops_training_with_an_error_naming_the_iteration() {
     assert_eq!(summary["status"], "failed");
     assert!(!out.join("eval_summary.json").exists());
 }
+
+#[test]
+fn sigterm_stops_a_training_like_ctrl_c() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let args = run_args(
+        "moving_stochastic",
+        out.to_str().unwrap(),
+        &["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"],
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(&args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = out.join("train_log.csv");
+    let t0 = std::time::Instant::now();
+    while !log.exists() {
+        assert!(t0.elapsed().as_secs() < 60, "no iteration logged");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "graceful stop, not death by signal"
+    );
+    let run = workbench::app::run_dir::RunDir::at(&out);
+    let summary = run.read_summary().unwrap();
+    assert_eq!(summary.status, workbench::app::run_dir::Status::Interrupted);
+    assert!(summary.steps > 0 && summary.steps < 1_000_000);
+    // The checkpoint holds every logged iteration: nothing trained is lost.
+    let rows = run.read_log().unwrap();
+    assert_eq!(rows.last().unwrap().step, summary.steps);
+    assert!(run.has_checkpoint());
+}

@@ -16,14 +16,15 @@ use crate::error::{Error, Result};
 use crate::protocol::{self, Summary};
 use crate::sim::Experiment;
 
-/// Set by the Ctrl-C handler; the trainer stops after the current iteration.
+/// Set by the Ctrl-C / SIGTERM handler; the trainer stops after the current iteration.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Installs the Ctrl-C handler (once per process).
 pub fn install_interrupt_handler() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        // Failing to install it (e.g. another handler exists) only loses graceful Ctrl-C.
+        // SIGINT and SIGTERM (the `termination` feature) alike. Failing to install it (e.g.
+        // another handler exists) only loses the graceful stop.
         if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
             eprintln!("warning: Ctrl-C handler not installed: {e}");
         }
