@@ -394,26 +394,43 @@ fn a_non_finite_loss_stops_training_with_an_error_naming_the_iteration() {
 }
 
 #[test]
-fn sigterm_stops_a_training_like_ctrl_c() {
+fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let args = run_args(
-        "moving_stochastic",
-        out.to_str().unwrap(),
-        &["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"],
-    );
+    // Not quiet: progress is wanted, and standard error is a pipe.
+    let mut args = vec!["run", "moving_stochastic", "--out", out.to_str().unwrap()];
+    args.extend(short_set_args());
+    args.extend(["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"]);
     let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
         .args(&args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let log = out.join("train_log.csv");
-    let t0 = std::time::Instant::now();
-    while !log.exists() {
-        assert!(t0.elapsed().as_secs() < 60, "no iteration logged");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    // Standard error is a pipe, not a terminal: a plain progress line every 10 s.
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send(line);
+        }
+    });
+    let line = loop {
+        let l = rx
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .expect("a progress line within a minute");
+        if l.starts_with("step ") {
+            break l;
+        }
+    };
+    assert!(
+        line.contains("/1000000") && line.contains("success") && line.contains("steps/s"),
+        "{line}"
+    );
     let kill = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

@@ -1,6 +1,7 @@
 //! `workbench run`: train with PPO, evaluate the final policy with the experiment's protocol,
 //! and keep everything in one run directory ([`RunDir`] owns its layout).
 
+use std::io::IsTerminal;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -15,6 +16,9 @@ use crate::app::run_dir::{RunDir, RunSummary, Status};
 use crate::error::{Error, Result};
 use crate::protocol::{self, Summary};
 use crate::sim::Experiment;
+
+/// Interval of the progress lines printed when standard error is not a terminal.
+const PROGRESS_LINE_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Set by the Ctrl-C / SIGTERM handler; the trainer stops after the current iteration.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -96,6 +100,7 @@ pub fn execute(
     }
     let quiet = opts.quiet;
     let total = trainer.config().total_timesteps;
+    let mut lines = (!quiet && !std::io::stderr().is_terminal()).then(std::time::Instant::now);
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -167,11 +172,26 @@ pub fn execute(
             }
         }
         bar.set_position(trainer.global_step());
-        bar.set_message(format!(
-            "return {:.2}  success {:.0} %",
+        let status = format!(
+            "return {:.2}  success {:.0} %{}",
             row.episode_return_mean,
-            100.0 * row.success_rate
-        ));
+            100.0 * row.success_rate,
+            evals
+                .last()
+                .map(|e| format!("  validation {} / {}", e.successes, e.episodes))
+                .unwrap_or_default()
+        );
+        if let Some(t) = &mut lines
+            && t.elapsed() >= PROGRESS_LINE_EVERY
+        {
+            // Not a terminal (a file, a pipe, a cluster log): a plain line now and then.
+            eprintln!(
+                "step {}/{total}  {status}  {:.0} steps/s",
+                row.step, row.steps_per_second
+            );
+            *t = std::time::Instant::now();
+        }
+        bar.set_message(status);
         if trainer
             .iteration()
             .is_multiple_of(trainer.config().checkpoint_every)
