@@ -225,7 +225,8 @@ pub fn update(
     threads: usize,
     timings: &mut UpdateTimings,
 ) -> Result<(ActorCritic, UpdateStats), NonFinite> {
-    team::with_team(threads, |team| {
+    // More threads than row chunks would only spin.
+    team::with_team(threads.clamp(1, fused::CHUNKS), |team| {
         update_with(model, optim, batch, cfg, lr, rng, device, team, timings)
     })
 }
