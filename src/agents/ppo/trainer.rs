@@ -53,13 +53,8 @@ pub struct Trainer {
     optim: ModuleOptimizer,
     plain: PlainActorCritic,
     envs: VecEnv<MadeEnv>,
-    obs_norm: ObsNormalizer,
-    reward_scaler: RewardScaler,
-    rng: Pcg64Mcg,
-    seed: u64,
-    iteration: usize,
-    global_step: u64,
-    wall_before: f64,
+    /// Normalisers, generator and counters: what a checkpoint carries besides tensors.
+    p: Progress,
     started: Instant,
     recent: VecDeque<EpisodeStats>,
     /// Normalised current observations, `num_envs × obs_dim`.
@@ -176,18 +171,11 @@ impl Trainer {
         optim: ModuleOptimizer,
         progress: Progress,
     ) -> Self {
-        let Progress {
-            obs_norm,
-            reward_scaler,
-            rng,
-            seed,
-            iteration,
-            global_step,
-            wall_before,
-        } = progress;
-        let envs = VecEnv::new(cfg.num_envs, env_seed(seed, iteration), |s| {
-            make_env(&exp, s)
-        });
+        let envs = VecEnv::new(
+            cfg.num_envs,
+            env_seed(progress.seed, progress.iteration),
+            |s| make_env(&exp, s),
+        );
         let plain = PlainActorCritic::from_module(&model);
         let mut t = Trainer {
             next_obs: envs.obs.clone(),
@@ -198,34 +186,28 @@ impl Trainer {
             optim,
             plain,
             envs,
-            obs_norm,
-            reward_scaler,
-            rng,
-            seed,
-            iteration,
-            global_step,
-            wall_before,
+            p: progress,
             started: Instant::now(),
             recent: VecDeque::with_capacity(RECENT_EPISODES),
             timings: Timings::default(),
         };
         let mut obs = std::mem::take(&mut t.next_obs);
-        t.obs_norm.update_and_apply(&mut obs);
+        t.p.obs_norm.update_and_apply(&mut obs);
         t.next_obs = obs;
         t
     }
 
     /// Training seed.
     pub fn seed(&self) -> u64 {
-        self.seed
+        self.p.seed
     }
     /// Iterations done.
     pub fn iteration(&self) -> usize {
-        self.iteration
+        self.p.iteration
     }
     /// Environment steps done.
     pub fn global_step(&self) -> u64 {
-        self.global_step
+        self.p.global_step
     }
     /// The PPO schedule.
     pub fn config(&self) -> &PpoConfig {
@@ -233,16 +215,16 @@ impl Trainer {
     }
     /// Whether the step budget is spent.
     pub fn done(&self) -> bool {
-        self.global_step >= self.cfg.total_timesteps
+        self.p.global_step >= self.cfg.total_timesteps
     }
     /// Seconds of training, earlier sessions included.
     pub fn wall_time_s(&self) -> f64 {
-        self.wall_before + self.started.elapsed().as_secs_f64()
+        self.p.wall_before + self.started.elapsed().as_secs_f64()
     }
 
     /// The trained policy (plain forward pass + observation normaliser).
     pub fn policy(&self) -> crate::agents::ppo::PpoPolicy {
-        crate::agents::ppo::PpoPolicy::new(self.plain.clone(), self.obs_norm.clone())
+        crate::agents::ppo::PpoPolicy::new(self.plain.clone(), self.p.obs_norm.clone())
     }
 
     /// Runs one iteration: rollout, GAE, update. Returns its log row.
@@ -255,7 +237,7 @@ impl Trainer {
 
         // Learning-rate annealing: linear from lr to 0 over the run.
         let lr = if cfg.anneal_lr {
-            let frac = 1.0 - self.iteration as f64 / cfg.num_iterations().max(1) as f64;
+            let frac = 1.0 - self.p.iteration as f64 / cfg.num_iterations().max(1) as f64;
             cfg.learning_rate * frac.max(0.0)
         } else {
             cfg.learning_rate
@@ -294,7 +276,7 @@ impl Trainer {
                 let mean = &means[i * a..(i + 1) * a];
                 let act = &mut actions[i * a..(i + 1) * a];
                 for k in 0..a {
-                    let eps: f32 = StandardNormal.sample(&mut self.rng);
+                    let eps: f32 = StandardNormal.sample(&mut self.p.rng);
                     act[k] = mean[k] + std[k] * eps;
                 }
                 batch
@@ -309,7 +291,7 @@ impl Trainer {
 
             let mut r = self.envs.rewards.clone();
             let (term, trunc) = (&self.envs.terminated, &self.envs.truncated);
-            self.reward_scaler.scale(&mut r, |i| term[i] || trunc[i]);
+            self.p.reward_scaler.scale(&mut r, |i| term[i] || trunc[i]);
             rewards.extend_from_slice(&r);
             terminated.extend_from_slice(term);
             truncated.extend_from_slice(trunc);
@@ -317,13 +299,13 @@ impl Trainer {
             for i in 0..n {
                 if self.envs.truncated[i] && !self.envs.terminated[i] {
                     let mut fo = self.envs.final_obs[i * d..(i + 1) * d].to_vec();
-                    self.obs_norm.apply(&mut fo);
+                    self.p.obs_norm.apply(&mut fo);
                     final_values[step * n + i] = self.plain.value(&fo);
                 }
             }
             self.next_obs.copy_from_slice(&self.envs.obs);
             let mut obs = std::mem::take(&mut self.next_obs);
-            self.obs_norm.update_and_apply(&mut obs);
+            self.p.obs_norm.update_and_apply(&mut obs);
             self.next_obs = obs;
             for e in self.envs.drain_finished() {
                 if self.recent.len() == RECENT_EPISODES {
@@ -334,7 +316,7 @@ impl Trainer {
             self.timings.inference += (t1 - t0) + t2.elapsed();
         }
         self.timings.decisions += total as u64;
-        self.global_step += total as u64;
+        self.p.global_step += total as u64;
         let last_values = fused::forward_rows(&critic, &self.next_obs, n);
 
         // --- Advantages ---------------------------------------------------------------------
@@ -362,7 +344,7 @@ impl Trainer {
             &batch,
             cfg,
             lr,
-            &mut self.rng,
+            &mut self.p.rng,
             &self.device,
             cfg.update_threads(),
             &mut self.timings.phases,
@@ -371,7 +353,7 @@ impl Trainer {
             .map_err(|nf| {
                 Error::Runtime(format!(
                     "non-finite loss at iteration {} (epoch {}, minibatch {}); the last good checkpoint is kept",
-                    self.iteration + 1,
+                    self.p.iteration + 1,
                     nf.epoch + 1,
                     nf.minibatch + 1
                 ))
@@ -380,12 +362,12 @@ impl Trainer {
         self.plain = PlainActorCritic::from_module(&self.model);
         self.timings.update += t_up.elapsed();
         self.timings.samples_epochs += (total * stats.epochs) as u64;
-        self.iteration += 1;
+        self.p.iteration += 1;
 
         let k = self.recent.len().max(1) as f64;
         let nan_if_empty = |v: f64| if self.recent.is_empty() { f64::NAN } else { v };
         let row = LogRow {
-            step: self.global_step,
+            step: self.p.global_step,
             wall_time_s: self.wall_time_s(),
             episode_return_mean: nan_if_empty(
                 self.recent.iter().map(|e| e.return_).sum::<f64>() / k,
@@ -424,13 +406,13 @@ impl Trainer {
             obs_dim: self.exp.observation_dim(),
             act_dim: self.exp.action_dim(),
             hidden_units: self.cfg.hidden_units,
-            seed: self.seed,
-            iteration: self.iteration,
-            global_step: self.global_step,
+            seed: self.p.seed,
+            iteration: self.p.iteration,
+            global_step: self.p.global_step,
             wall_time_s: self.wall_time_s(),
-            obs_norm: self.obs_norm.clone(),
-            reward_scaler: self.reward_scaler.clone(),
-            rng: self.rng.clone(),
+            obs_norm: self.p.obs_norm.clone(),
+            reward_scaler: self.p.reward_scaler.clone(),
+            rng: self.p.rng.clone(),
         };
         checkpoint::save(path, &state, &self.model, &self.optim)
     }
