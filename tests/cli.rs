@@ -271,6 +271,25 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
     );
 }
 
+/// Starts the binary in the repository root with standard error piped.
+fn spawn_workbench(args: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Sends `sig` (e.g. `-INT`) to `child`.
+fn signal(child: &std::process::Child, sig: &str) {
+    let kill = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+}
+
 #[test]
 fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
     let dir = tempfile::tempdir().unwrap();
@@ -280,12 +299,7 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         out.to_str().unwrap(),
         &["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"],
     );
-    let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(&args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_workbench(&args);
     // Wait for the first logged iteration, then press Ctrl-C.
     let log = out.join("train_log.csv");
     let t0 = std::time::Instant::now();
@@ -293,11 +307,7 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         assert!(t0.elapsed().as_secs() < 60, "no iteration logged");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    signal(&child, "-INT");
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130));
     let summary: serde_json::Value =
@@ -401,12 +411,7 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
     let mut args = vec!["run", "moving_stochastic", "--out", out.to_str().unwrap()];
     args.extend(short_set_args());
     args.extend(["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"]);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(&args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_workbench(&args);
     // Standard error is a pipe, not a terminal: a plain progress line every 10 s.
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
@@ -431,11 +436,7 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
         line.contains("/1000000") && line.contains("success") && line.contains("steps/s"),
         "{line}"
     );
-    let kill = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    signal(&child, "-TERM");
     let status = child.wait().unwrap();
     assert_eq!(
         status.code(),
