@@ -643,6 +643,7 @@ fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
         mean_return: 0.0,
         test_successes: None,
         test_episodes: None,
+        test_time_s: None,
     };
     let b = common::SHORT_BATCH;
     let history = History {

@@ -35,11 +35,16 @@ pub struct EvalRow {
     /// Test-protocol episodes (`--test-curve` only).
     #[serde(default)]
     pub test_episodes: Option<usize>,
+    /// Seconds this row's test-protocol run took (`--test-curve` only). `wall_time_s`
+    /// includes it and every earlier one: the run's own time at this row is `wall_time_s`
+    /// minus the sum of `test_time_s` up to and including it.
+    #[serde(default)]
+    pub test_time_s: Option<f64>,
 }
 
 impl EvalRow {
     /// The row of a validation summary at `step`.
-    pub fn new(step: u64, wall_time_s: f64, v: &Summary, test: Option<&Summary>) -> Self {
+    pub fn new(step: u64, wall_time_s: f64, v: &Summary, test: Option<(&Summary, f64)>) -> Self {
         EvalRow {
             step,
             wall_time_s,
@@ -50,8 +55,9 @@ impl EvalRow {
             min_separation_p5_m: v.spread(MIN_SEPARATION).map(|s| s.p5 as f64),
             path_ratio: v.spread(PATH_RATIO).map(|s| s.mean as f64),
             mean_return: v.mean_return,
-            test_successes: test.map(|t| t.successes),
-            test_episodes: test.map(|t| t.episodes),
+            test_successes: test.map(|(t, _)| t.successes),
+            test_episodes: test.map(|(t, _)| t.episodes),
+            test_time_s: test.map(|(_, s)| s),
         }
     }
 

@@ -155,11 +155,14 @@ pub fn execute(
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();
             let v = protocol::validate(&exp, &mut trainer.policy(), trainer.config().eval_episodes);
-            let test = opts
-                .test_curve
-                .then(|| protocol::evaluate(&exp, &mut trainer.policy()).0);
+            let test = opts.test_curve.then(|| {
+                let t = std::time::Instant::now();
+                let s = protocol::evaluate(&exp, &mut trainer.policy()).0;
+                (s, t.elapsed().as_secs_f64())
+            });
             eval_time += t0.elapsed();
-            let e = EvalRow::new(row.step, trainer.wall_time_s(), &v, test.as_ref());
+            let test = test.as_ref().map(|(s, t)| (s, *t));
+            let e = EvalRow::new(row.step, trainer.wall_time_s(), &v, test);
             evals.push(e);
             atomic_write(&dir.eval_log(), eval_log::to_csv(&evals).as_bytes())?;
             recorder.log_eval_row(&e)?;
