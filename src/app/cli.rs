@@ -10,7 +10,7 @@ use crate::agents::ppo::{PpoPolicy, Trainer};
 use crate::agents::{self, Policy};
 use crate::app::recording::Recorder;
 use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
-use crate::app::{bench, figures, train};
+use crate::app::{bench, figures, results, train};
 use crate::error::exit;
 use crate::error::{Error, Result};
 use crate::protocol;
@@ -43,6 +43,9 @@ pub(crate) enum Command {
     Compare(CompareArgs),
     /// Regenerate the paper's figures (PNG) and animated episodes (GIF).
     Figures(FiguresArgs),
+    /// The results table of the shipped runs (every seed, final and best-validation policy,
+    /// baselines flown now), as Markdown.
+    Results(ResultsArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -88,6 +91,20 @@ pub(crate) struct FiguresArgs {
     /// reference runs in `experiments/trained/`.
     #[arg(long, num_args = 1..)]
     pub(crate) runs: Vec<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct ResultsArgs {
+    /// Only these experiments (default: the six paper cases).
+    #[arg(long = "experiment", value_name = "NAME")]
+    pub(crate) experiments: Vec<String>,
+    /// Folder of the runs, `<root>/<experiment>/seed<k>/`.
+    #[arg(long, default_value = SHIPPED_ROOT)]
+    pub(crate) root: PathBuf,
+    /// Replace the table between the results markers of this Markdown file (the README)
+    /// instead of printing it.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) update: Option<PathBuf>,
 }
 
 /// Options shared by commands that load an experiment.
@@ -174,8 +191,51 @@ pub fn execute(cli: Cli) -> Result<i32> {
         Command::Eval(args) => cmd_eval(&cli, args),
         Command::Compare(args) => cmd_compare(&cli, args),
         Command::Figures(args) => cmd_figures(&cli, args),
+        Command::Results(args) => cmd_results(&cli, args),
         Command::Bench(b) => cmd_bench(&cli, b),
     }
+}
+
+fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
+    let names: Vec<String> = if args.experiments.is_empty() {
+        experiment::BUILTIN
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect()
+    } else {
+        args.experiments.clone()
+    };
+    let exps = names
+        .iter()
+        .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
+        .collect::<Result<Vec<_>>>()?;
+    let old = match &args.update {
+        Some(f) => {
+            let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+            if results::update(&text, "").is_none() {
+                return Err(Error::Usage(format!(
+                    "{} lacks the results markers `{}` … `{}`",
+                    f.display(),
+                    results::MARKERS[0],
+                    results::MARKERS[1]
+                )));
+            }
+            Some((f, text))
+        }
+        None => None,
+    };
+    let table = results::markdown(&exps, &args.root)?;
+    match old {
+        Some((f, text)) => {
+            let new = results::update(&text, &table).expect("markers checked");
+            crate::app::output::atomic_write(f, new.as_bytes())?;
+            if !cli.quiet {
+                println!("results table written into {}", f.display());
+            }
+        }
+        None => print!("{table}"),
+    }
+    Ok(exit::OK)
 }
 
 fn cmd_list(cli: &Cli) -> Result<i32> {

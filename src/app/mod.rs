@@ -9,5 +9,6 @@ pub mod eval_log;
 pub mod figures;
 pub mod output;
 pub mod recording;
+pub mod results;
 pub mod run_dir;
 pub mod train;

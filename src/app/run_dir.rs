@@ -292,6 +292,15 @@ impl RunDir {
         read_json(&self.eval())
     }
 
+    /// The test protocol's summary of `best.ckpt` (`None` when the run has none).
+    pub fn read_eval_best(&self) -> Result<Option<Summary>> {
+        let path = self.eval_best();
+        if !path.is_file() {
+            return Ok(None);
+        }
+        read_json(&path).map(Some)
+    }
+
     /// The run summary.
     pub fn read_summary(&self) -> Result<RunSummary> {
         read_json(&self.summary())

@@ -14,14 +14,9 @@ use crate::sim::experiment::{ActionMode, Experiment, Map, Protocol};
 /// the corner (0, 0) twice and misses (4000, 4000); walking the perimeter gives 160
 /// distinct points with the same spacing.)
 pub fn boundary_starts(map: &Map, spacing_m: f64) -> Vec<[f64; 2]> {
-    let n = (perimeter(map) / spacing_m).round() as usize;
-    (0..n)
+    (0..map.boundary_points(spacing_m))
         .map(|k| perimeter_point(map, k as f64 * spacing_m))
         .collect()
-}
-
-fn perimeter(map: &Map) -> f64 {
-    2.0 * (map.x_m[1] - map.x_m[0] + map.y_m[1] - map.y_m[0])
 }
 
 /// The point `s` metres along the map boundary, counter-clockwise from the lower-left corner.
@@ -58,7 +53,7 @@ pub fn validation_episodes(exp: &Experiment, n: usize) -> Vec<EpisodeSpec> {
                 crate::sim::experiment::Start::Boundary { grid_m } => grid_m,
                 crate::sim::experiment::Start::Box { .. } => spacing_m / 10.0,
             };
-            let cells = (perimeter(&exp.map) / grid).floor() as u64;
+            let cells = (exp.map.perimeter_m() / grid).floor() as u64;
             let test = |s: f64| {
                 let k = (s / spacing_m).round();
                 (s - k * spacing_m).abs() < 1e-6 * spacing_m.max(1.0)

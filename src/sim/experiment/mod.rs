@@ -109,6 +109,18 @@ pub struct Map {
     pub clamp: bool,
 }
 
+impl Map {
+    /// Length of the map's boundary (m).
+    pub fn perimeter_m(&self) -> f64 {
+        2.0 * (self.x_m[1] - self.x_m[0] + self.y_m[1] - self.y_m[0])
+    }
+
+    /// Points `spacing_m` apart along the boundary: the boundary protocol's episode count.
+    pub fn boundary_points(&self, spacing_m: f64) -> usize {
+        (self.perimeter_m() / spacing_m).round() as usize
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 /// The goal: a point and the region around it that ends an episode.
@@ -305,6 +317,10 @@ pub struct Evaluation {
     pub seed: u64,
     /// Use the policy's mean action or a seeded sample from it.
     pub actions: ActionMode,
+    /// The successes the paper reports on this protocol: the level a reproduction must
+    /// reach (`workbench results`, `--test-curve`'s time to it). Absent for new scenarios.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper_successes: Option<u32>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -334,6 +350,14 @@ pub enum ActionMode {
 }
 
 impl Experiment {
+    /// Episodes of the test protocol (160 for the paper's boundary starts).
+    pub fn protocol_episodes(&self) -> usize {
+        match self.evaluation.protocol {
+            Protocol::BoundaryStarts { spacing_m } => self.map.boundary_points(spacing_m),
+            Protocol::SeededEpisodes { episodes } => episodes as usize,
+        }
+    }
+
     /// Number of action components: heading, plus speed when speed control is on.
     pub fn action_dim(&self) -> usize {
         if self.dynamics.speed_control { 2 } else { 1 }

@@ -201,8 +201,7 @@ impl Experiment {
         match self.evaluation.protocol {
             Protocol::BoundaryStarts { spacing_m } => {
                 c.positive("evaluation.protocol.spacing_m", spacing_m)?;
-                let perimeter =
-                    2.0 * (self.map.x_m[1] - self.map.x_m[0] + self.map.y_m[1] - self.map.y_m[0]);
+                let perimeter = self.map.perimeter_m();
                 if spacing_m > perimeter / 2.0 {
                     return Err(c.fail(
                         "evaluation.protocol.spacing_m",
@@ -216,6 +215,15 @@ impl Experiment {
                 if episodes == 0 {
                     return Err(c.fail("evaluation.protocol.episodes", "must be >= 1"));
                 }
+            }
+        }
+        if let Some(k) = self.evaluation.paper_successes {
+            let n = self.protocol_episodes();
+            if k as usize > n {
+                return Err(c.fail(
+                    "evaluation.paper_successes",
+                    format!("{k} is more than the protocol's {n} episodes"),
+                ));
             }
         }
         Ok(())

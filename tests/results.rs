@@ -1,0 +1,63 @@
+//! `workbench results`: the time to the paper's level read from a test curve, and the README
+//! block the table replaces.
+
+use workbench::app::eval_log::EvalRow;
+use workbench::app::results::{MARKERS, time_to_paper, update};
+
+fn row(step: u64, wall: f64, test: Option<(usize, f64)>) -> EvalRow {
+    EvalRow {
+        step,
+        wall_time_s: wall,
+        episodes: 100,
+        successes: 90,
+        success_rate: 0.9,
+        conflict_episodes: 10,
+        min_separation_p5_m: None,
+        path_ratio: None,
+        mean_return: 0.0,
+        test_successes: test.map(|t| t.0),
+        test_episodes: test.map(|_| 160),
+        test_time_s: test.map(|t| t.1),
+    }
+}
+
+#[test]
+fn the_paper_level_is_the_first_test_point_at_its_count_in_the_runs_own_time() {
+    let rows = [
+        row(100_000, 10.0, Some((150, 1.0))),
+        row(200_000, 21.0, Some((159, 2.0))),
+        row(300_000, 33.0, Some((160, 3.0))),
+        row(400_000, 40.0, Some((158, 1.0))),
+        row(500_000, 50.0, Some((160, 1.0))),
+    ];
+    // Reached at the third point; 33 s of wall clock, of which 1 + 2 + 3 s were test runs.
+    assert_eq!(time_to_paper(&rows, 160), Ok(Some((300_000, Some(27.0)))));
+    assert_eq!(time_to_paper(&rows, 159), Ok(Some((200_000, Some(18.0)))));
+    assert_eq!(time_to_paper(&rows, 161), Ok(None));
+}
+
+#[test]
+fn a_log_without_a_test_curve_has_no_time_to_the_paper_level() {
+    let rows = [row(100_000, 10.0, None), row(200_000, 20.0, None)];
+    assert_eq!(time_to_paper(&rows, 160), Err(()));
+    assert_eq!(time_to_paper(&[], 160), Err(()));
+}
+
+#[test]
+fn a_test_curve_without_its_times_reports_the_step_only() {
+    let mut rows = [row(100_000, 10.0, Some((160, 1.0)))];
+    rows[0].test_time_s = None;
+    assert_eq!(time_to_paper(&rows, 160), Ok(Some((100_000, None))));
+}
+
+#[test]
+fn the_table_replaces_only_the_text_between_the_markers() {
+    let readme = format!("intro\n{}\nold table\n{}\noutro\n", MARKERS[0], MARKERS[1]);
+    let new = update(&readme, "| a |\n").unwrap();
+    assert_eq!(
+        new,
+        format!("intro\n{}\n| a |\n{}\noutro\n", MARKERS[0], MARKERS[1])
+    );
+    assert_eq!(update(&new, "| a |\n").unwrap(), new, "idempotent");
+    assert!(update("no markers here", "| a |\n").is_none());
+}
