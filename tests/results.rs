@@ -2,7 +2,7 @@
 //! block the table replaces.
 
 use workbench::app::eval_log::EvalRow;
-use workbench::app::results::{MARKERS, time_to_paper, update};
+use workbench::app::results::{MARKERS, ToPaper, time_to_paper, update};
 
 fn row(step: u64, wall: f64, test: Option<(usize, f64)>) -> EvalRow {
     EvalRow {
@@ -31,23 +31,33 @@ fn the_paper_level_is_the_first_test_point_at_its_count_in_the_runs_own_time() {
         row(500_000, 50.0, Some((160, 1.0))),
     ];
     // Reached at the third point; 33 s of wall clock, of which 1 + 2 + 3 s were test runs.
-    assert_eq!(time_to_paper(&rows, 160), Ok(Some((300_000, Some(27.0)))));
-    assert_eq!(time_to_paper(&rows, 159), Ok(Some((200_000, Some(18.0)))));
-    assert_eq!(time_to_paper(&rows, 161), Ok(None));
+    let at = |step, s| ToPaper::At {
+        step,
+        training_s: Some(s),
+    };
+    assert_eq!(time_to_paper(&rows, 160), at(300_000, 27.0));
+    assert_eq!(time_to_paper(&rows, 159), at(200_000, 18.0));
+    assert_eq!(time_to_paper(&rows, 161), ToPaper::NotReached);
 }
 
 #[test]
 fn a_log_without_a_test_curve_has_no_time_to_the_paper_level() {
     let rows = [row(100_000, 10.0, None), row(200_000, 20.0, None)];
-    assert_eq!(time_to_paper(&rows, 160), Err(()));
-    assert_eq!(time_to_paper(&[], 160), Err(()));
+    assert_eq!(time_to_paper(&rows, 160), ToPaper::NoCurve);
+    assert_eq!(time_to_paper(&[], 160), ToPaper::NoCurve);
 }
 
 #[test]
 fn a_test_curve_without_its_times_reports_the_step_only() {
     let mut rows = [row(100_000, 10.0, Some((160, 1.0)))];
     rows[0].test_time_s = None;
-    assert_eq!(time_to_paper(&rows, 160), Ok(Some((100_000, None))));
+    assert_eq!(
+        time_to_paper(&rows, 160),
+        ToPaper::At {
+            step: 100_000,
+            training_s: None
+        }
+    );
 }
 
 #[test]

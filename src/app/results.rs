@@ -26,21 +26,34 @@ pub struct SeedResult {
     pub best: Option<(u64, Summary)>,
     /// The run summary.
     pub run: RunSummary,
-    /// The first evaluation point whose test count met the paper's, with the run's own
-    /// seconds then (test-curve time excluded); `None` when it never did, absent
-    /// (`Err`) when the run logged no test curve.
-    pub to_paper: std::result::Result<Option<(u64, Option<f64>)>, ()>,
+    /// When the test curve first met the paper's count.
+    pub to_paper: ToPaper,
     /// Seconds the run spent on test-curve evaluations (excluded from its wall time).
     pub test_time_s: f64,
 }
 
+/// When a run's test curve first met the paper's count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ToPaper {
+    /// The run logged no test curve (trained without `--test-curve`), or the experiment
+    /// has no paper count.
+    NoCurve,
+    /// No evaluation point met it.
+    NotReached,
+    /// The first evaluation point at the paper's count.
+    At {
+        /// Environment steps trained then.
+        step: u64,
+        /// The run's own seconds then: wall clock minus the test-curve runs so far
+        /// (`None` for logs without `test_time_s`).
+        training_s: Option<f64>,
+    },
+}
+
 /// The first row of a test curve at `paper` successes or more, with the run's own time then.
-pub fn time_to_paper(
-    evals: &[EvalRow],
-    paper: usize,
-) -> std::result::Result<Option<(u64, Option<f64>)>, ()> {
+pub fn time_to_paper(evals: &[EvalRow], paper: usize) -> ToPaper {
     if evals.iter().all(|r| r.test_successes.is_none()) {
-        return Err(());
+        return ToPaper::NoCurve;
     }
     let mut test_s = Some(0.0);
     for r in evals {
@@ -49,10 +62,13 @@ pub fn time_to_paper(
             _ => None,
         };
         if r.test_successes.is_some_and(|k| k >= paper) {
-            return Ok(Some((r.step, test_s.map(|t| r.wall_time_s - t))));
+            return ToPaper::At {
+                step: r.step,
+                training_s: test_s.map(|t| r.wall_time_s - t),
+            };
         }
     }
-    Ok(None)
+    ToPaper::NotReached
 }
 
 /// Reads one shipped run.
@@ -69,7 +85,7 @@ pub fn read_seed(dir: &RunDir, paper: Option<usize>) -> Result<SeedResult> {
         best,
         to_paper: match paper {
             Some(k) => time_to_paper(&evals, k),
-            None => Err(()),
+            None => ToPaper::NoCurve,
         },
         test_time_s: evals.iter().filter_map(|r| r.test_time_s).sum(),
         run,
@@ -160,13 +176,13 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
         for s in &seeds {
             head(&mut md);
             let to_paper = match s.to_paper {
-                Ok(Some((step, t))) => format!(
+                ToPaper::At { step, training_s } => format!(
                     "{} / {}",
                     millions(step),
-                    t.map_or("–".into(), |t| format!("{t:.0}"))
+                    training_s.map_or("–".into(), |t| format!("{t:.0}"))
                 ),
-                Ok(None) => "not reached".into(),
-                Err(()) => "(no test curve)".into(),
+                ToPaper::NotReached => "not reached".into(),
+                ToPaper::NoCurve => "(no test curve)".into(),
             };
             let best = s.best.as_ref().map_or("–".into(), |(step, b)| {
                 format!("{} ({})", successes(b), millions(*step))
