@@ -63,7 +63,7 @@ fn bad_overrides_name_the_field() {
     case("reward.c_g", &["expected KEY=VALUE"]);
     case(
         "dynamics.initial_speed_mps=-5",
-        &["dynamics.initial_speed_mps", "must be >= 0"],
+        &["dynamics.initial_speed_mps", "must be within [0, 10000]"],
     );
     case(
         "dynamics.speed_range_mps=[10.0, 5.0]",
@@ -78,7 +78,7 @@ fn bad_overrides_name_the_field() {
         "safety.separation_m=-1",
         &["safety.separation_m", "must be >= 0"],
     );
-    case("goal.radius_m=0", &["goal.radius_m", "must be > 0"]);
+    case("goal.radius_m=0", &["goal.radius_m", "must be >= 0.001 m"]);
     case("reward.c_1=17", &["reward.c_1", "intruders"]);
     case("episode.max_steps=0", &["episode.max_steps"]);
     case("uncertainty.kind=\"fog\"", &["unknown variant `fog`"]);
@@ -379,21 +379,18 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
 fn a_non_finite_loss_stops_training_with_an_error_naming_the_iteration() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    // A velocity scale that is 0 in f32 makes the observations infinite, the loss NaN.
+    // A learning rate of 1e30 (valid, absurd) throws the parameters to infinity.
     let o = workbench(&run_args(
         "static_circle",
         out.to_str().unwrap(),
-        &[
-            "--steps",
-            "2048",
-            "--set",
-            "observation.velocity_scale_mps=1e-300",
-        ],
+        &["--steps", "8192", "--set", "ppo.learning_rate=1e30"],
     ));
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
     assert!(
-        err.contains("non-finite loss at iteration 1") && !err.contains("panicked"),
+        err.contains("non-finite loss at iteration")
+            && err.contains("ppo.learning_rate")
+            && !err.contains("panicked"),
         "{err}"
     );
     let summary: serde_json::Value =

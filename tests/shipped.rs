@@ -1,41 +1,132 @@
-//! Slow test (`slow_` prefix). The shipped reference runs (`experiments/trained/`): every experiment ships three seed
-//! runs and one policy, and the policy, evaluated now with the experiment's protocol, does
-//! at least as well as recorded when it was shipped.
+//! The shipped reference runs (`experiments/trained/<experiment>/seed<k>/`): three seeds per
+//! paper case, each trained by `workbench run <experiment> --seed <k>` from the experiment
+//! file as it is now, each with its final and its best-validation policy. The fast tests
+//! check that the files say so and that the first iterations retrain bit for bit; the slow
+//! one (`slow_` prefix) re-scores every policy with its protocol.
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use workbench::agents::ppo::PpoPolicy;
-use workbench::app::run_dir::{shipped_policy, shipped_runs};
+use workbench::agents::ppo::log::to_csv;
+use workbench::agents::ppo::{PpoPolicy, Trainer};
+use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs};
 use workbench::protocol::{Summary, evaluate};
 use workbench::sim::experiment::BUILTIN;
 
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/trained")
+}
+
+/// Every paper case's shipped seed runs, with the experiment as its file defines it now.
+fn all_runs() -> Vec<(&'static str, RunDir)> {
+    BUILTIN
+        .iter()
+        .flat_map(|(name, _)| {
+            shipped_runs(&root(), name)
+                .into_iter()
+                .map(move |r| (*name, r))
+        })
+        .collect()
+}
+
 #[test]
-fn slow_shipped_policies_keep_their_recorded_success() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/trained");
+fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
     for (name, _) in BUILTIN {
-        let runs = shipped_runs(&root, name);
-        assert_eq!(runs.len(), 3, "{name}: three seeds shipped");
+        let runs = shipped_runs(&root(), name);
+        let seeds: Vec<u64> = runs
+            .iter()
+            .map(|r| r.read_summary().unwrap().seed)
+            .collect();
+        assert_eq!(seeds, [1, 2, 3], "{name}: seeds 1, 2, 3 shipped");
+        let now = common::exp(name, &[]);
         for r in &runs {
-            let log = r.read_log().unwrap();
-            assert!(log.len() > 100, "{}", r.path().display());
-            assert_eq!(r.read_experiment().unwrap().name, *name);
-            r.read_eval().unwrap();
+            let at = r.path().display().to_string();
+            let s = r.read_summary().unwrap();
+            assert_eq!(s.status, Status::Completed, "{at}");
+            assert_eq!(s.steps, r.read_log().unwrap().last().unwrap().step, "{at}");
+            assert!(
+                s.steps >= now.ppo.total_timesteps,
+                "{at}: the file's budget"
+            );
+            // The command beside the README row: the file as it is now. The update thread
+            // count changes speed only; the paper count is metadata added to the files.
+            let mut stored = r.read_experiment().unwrap();
+            stored.ppo.threads = now.ppo.threads;
+            stored.evaluation.paper_successes = now.evaluation.paper_successes;
+            assert_eq!(&stored, now.as_ref(), "{at}: trained from the current file");
+            assert!(r.has_checkpoint() && r.best_checkpoint().is_file(), "{at}");
+            let evals = r.read_eval_log().unwrap();
+            assert!(
+                evals.iter().all(|e| e.test_successes.is_some()),
+                "{at}: trained with --test-curve"
+            );
+            assert_eq!(r.read_eval().unwrap().successes, s.eval_successes.unwrap());
+            let best = r.read_eval_best().unwrap().expect("eval_best_summary.json");
+            assert_eq!(Some(best.successes), s.best_eval_successes, "{at}");
         }
-        let dir =
-            shipped_policy(&root, name).unwrap_or_else(|| panic!("{name}: no shipped policy"));
-        let recorded: Summary = dir.read_eval().unwrap();
+        let default = shipped_policy(&root(), name).unwrap();
+        assert_eq!(
+            default.path(),
+            runs[0].path(),
+            "{name}: `eval` defaults to seed 1"
+        );
+    }
+}
+
+#[test]
+fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
+    const ITERATIONS: usize = 4;
+    for (name, r) in all_runs() {
         let exp = common::exp(name, &[]);
-        let mut policy = PpoPolicy::load(&dir.checkpoint(), &exp).unwrap();
-        let (now, _) = evaluate(&exp, &mut policy);
-        assert_eq!(now.episodes, recorded.episodes, "{name}: same protocol");
-        assert!(
-            now.successes >= recorded.successes,
-            "{name}: {} / {} now, {} recorded",
-            now.successes,
-            now.episodes,
-            recorded.successes
+        let seed = r.read_summary().unwrap().seed;
+        let mut t = Trainer::new(exp, seed);
+        let fresh: Vec<_> = (0..ITERATIONS)
+            .map(|_| t.iterate().unwrap().without_wall_clock())
+            .collect();
+        let shipped: Vec<_> = r.read_log().unwrap()[..ITERATIONS]
+            .iter()
+            .map(|row| row.without_wall_clock())
+            .collect();
+        assert_eq!(
+            to_csv(&fresh),
+            to_csv(&shipped),
+            "{}: the training log differs from a fresh run of its command",
+            r.path().display()
+        );
+    }
+}
+
+fn same_scores(now: &Summary, recorded: &Summary, what: &str) {
+    assert_eq!(now.episodes, recorded.episodes, "{what}: same protocol");
+    assert_eq!(
+        (now.successes, now.conflict_episodes, now.conflict_steps),
+        (
+            recorded.successes,
+            recorded.conflict_episodes,
+            recorded.conflict_steps
+        ),
+        "{what}: successes, conflict episodes and steps as recorded"
+    );
+    assert_eq!(
+        now.per_episode, recorded.per_episode,
+        "{what}: every episode"
+    );
+}
+
+#[test]
+fn slow_every_shipped_policy_scores_as_recorded() {
+    for (name, r) in all_runs() {
+        let exp = common::exp(name, &[]);
+        let at = r.path().display().to_string();
+        let mut last = PpoPolicy::load(&r.checkpoint(), &exp).unwrap();
+        same_scores(&evaluate(&exp, &mut last).0, &r.read_eval().unwrap(), &at);
+        let mut best = PpoPolicy::load(&r.best_checkpoint(), &exp).unwrap();
+        let recorded = r.read_eval_best().unwrap().unwrap();
+        same_scores(
+            &evaluate(&exp, &mut best).0,
+            &recorded,
+            &format!("{at} best"),
         );
     }
 }

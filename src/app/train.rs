@@ -140,6 +140,14 @@ pub fn execute(
             Err(e) => {
                 bar.abandon();
                 recorder.finish()?;
+                let e = match dir.checkpoint().is_file() {
+                    true => Error::Runtime(format!(
+                        "{e}; {} holds the state of step {} or earlier (`--resume` continues from it)",
+                        dir.checkpoint().display(),
+                        trainer.global_step()
+                    )),
+                    false => Error::Runtime(format!("{e}; no checkpoint had been written yet")),
+                };
                 write_json(
                     &dir.summary(),
                     &summary(&trainer, &log, Status::Failed, Some(e.to_string()), None),

@@ -141,14 +141,36 @@ impl PpoConfig {
         if self.num_steps == 0 {
             return bad("num_steps", "must be >= 1");
         }
-        if self.num_minibatches == 0 || self.num_minibatches > self.batch_size() {
-            return bad("num_minibatches", "must be within 1..=num_envs·num_steps");
+        if self.total_timesteps > 1_000_000_000_000 {
+            return bad("total_timesteps", "must be <= 10^12");
         }
-        if self.update_epochs == 0 {
-            return bad("update_epochs", "must be >= 1");
+        if self.num_envs > 4096 {
+            return bad("num_envs", "must be within 1..=4096");
         }
-        if self.hidden_units == 0 {
-            return bad("hidden_units", "must be >= 1");
+        if self.num_steps > 1 << 20 {
+            return bad("num_steps", "must be within 1..=1048576");
+        }
+        if self.num_minibatches == 0 || !self.batch_size().is_multiple_of(self.num_minibatches) {
+            return Err((
+                "ppo.num_minibatches".into(),
+                format!(
+                    "{} does not divide the batch of {} (num_envs × num_steps)",
+                    self.num_minibatches,
+                    self.batch_size()
+                ),
+            ));
+        }
+        if self.minibatch_size() < 2 {
+            return bad(
+                "num_minibatches",
+                "leaves minibatches of 1 sample (advantage normalisation needs 2 or more)",
+            );
+        }
+        if !(1..=1000).contains(&self.update_epochs) {
+            return bad("update_epochs", "must be within 1..=1000");
+        }
+        if !(1..=4096).contains(&self.hidden_units) {
+            return bad("hidden_units", "must be within 1..=4096");
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every", "must be >= 1");
@@ -169,8 +191,11 @@ impl PpoConfig {
             ("obs_clip", self.obs_clip, 0.0, f64::INFINITY),
             ("reward_clip", self.reward_clip, 0.0, f64::INFINITY),
         ] {
-            if !(v.is_finite() && v > lo && v < hi) {
-                return bad(f, "must be a finite number > 0");
+            if !(v.is_finite() && v > lo && v < hi && f32_normal(v)) {
+                return bad(
+                    f,
+                    "must be a number > 0 that f32 represents (1.2e-38..3.4e38)",
+                );
             }
         }
         for (f, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
@@ -179,18 +204,23 @@ impl PpoConfig {
             }
         }
         for (f, v) in [("ent_coef", self.ent_coef), ("vf_coef", self.vf_coef)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(f, "must be a finite number >= 0");
+            if !(v.is_finite() && v >= 0.0 && (v == 0.0 || f32_normal(v))) {
+                return bad(f, "must be 0 or a number > 0 that f32 represents");
             }
         }
-        if !self.log_std_init.is_finite() {
-            return bad("log_std_init", "must be finite");
+        if !(-20.0..=5.0).contains(&self.log_std_init) {
+            return bad("log_std_init", "must be within [-20, 5]");
         }
         if let Some(kl) = self.target_kl
-            && !(kl.is_finite() && kl > 0.0)
+            && !(kl.is_finite() && kl > 0.0 && f32_normal(kl))
         {
             return bad("target_kl", "must be a finite number > 0");
         }
         Ok(())
     }
+}
+
+/// Whether `v` stays a normal, finite number in f32 (the networks' precision).
+fn f32_normal(v: f64) -> bool {
+    (v as f32).is_normal()
 }

@@ -349,15 +349,16 @@ impl Trainer {
             cfg.update_threads(),
             &mut self.timings.phases,
         );
-        let (model, stats) = updated
-            .map_err(|nf| {
-                Error::Runtime(format!(
-                    "non-finite loss at iteration {} (epoch {}, minibatch {}); the last good checkpoint is kept",
-                    self.p.iteration + 1,
-                    nf.epoch + 1,
-                    nf.minibatch + 1
-                ))
-            })?;
+        let (model, stats) = updated.map_err(|nf| {
+            Error::Runtime(format!(
+                "non-finite loss at iteration {} (epoch {}, minibatch {}): the update diverged, \
+                     nothing of this iteration is kept (check ppo.learning_rate, \
+                     ppo.max_grad_norm and the reward and observation scales)",
+                self.p.iteration + 1,
+                nf.epoch + 1,
+                nf.minibatch + 1
+            ))
+        })?;
         self.model = model;
         self.plain = PlainActorCritic::from_module(&self.model);
         self.timings.update += t_up.elapsed();

@@ -81,6 +81,7 @@ pub struct Dynamics {
     /// Whether the second action component commands the speed (deterministic-intruder case).
     pub speed_control: bool,
     /// Speed command range A_v = [0, 40] m/s (paper eq. 11), mapped from [-1, 1].
+    #[serde(deserialize_with = "exactly_two")]
     pub speed_range_mps: [f64; 2],
 }
 
@@ -102,8 +103,10 @@ impl Default for Dynamics {
 #[serde(deny_unknown_fields)]
 pub struct Map {
     /// x extent (m).
+    #[serde(deserialize_with = "exactly_two")]
     pub x_m: [f64; 2],
     /// y extent (m).
+    #[serde(deserialize_with = "exactly_two")]
     pub y_m: [f64; 2],
     /// Clamp the ownship's position to the map edges (the authors' static env does).
     pub clamp: bool,
@@ -126,6 +129,7 @@ impl Map {
 /// The goal: a point and the region around it that ends an episode.
 pub struct Goal {
     /// Goal position (m).
+    #[serde(deserialize_with = "exactly_two")]
     pub position_m: [f64; 2],
     /// Goal state: within this distance of the goal (400 m static, 200 m intruders).
     pub radius_m: f64,
@@ -144,8 +148,10 @@ pub enum Start {
     /// Uniform in a box; equal bounds give a fixed origin.
     Box {
         /// x range (m).
+        #[serde(deserialize_with = "exactly_two")]
         x_m: [f64; 2],
         /// y range (m).
+        #[serde(deserialize_with = "exactly_two")]
         y_m: [f64; 2],
     },
 }
@@ -157,6 +163,7 @@ pub enum Obstacle {
     /// A disc.
     Circle {
         /// Centre (m).
+        #[serde(deserialize_with = "exactly_two")]
         center_m: [f64; 2],
         /// Radius (m).
         radius_m: f64,
@@ -164,8 +171,10 @@ pub enum Obstacle {
     /// An axis-aligned rectangle.
     Rectangle {
         /// x range (m).
+        #[serde(deserialize_with = "exactly_two")]
         x_m: [f64; 2],
         /// y range (m).
+        #[serde(deserialize_with = "exactly_two")]
         y_m: [f64; 2],
     },
 }
@@ -186,10 +195,13 @@ impl Obstacle {
 #[serde(deny_unknown_fields)]
 pub struct IntruderSpec {
     /// Origin x range (m).
+    #[serde(deserialize_with = "exactly_two")]
     pub x_m: [f64; 2],
     /// Origin y range (m).
+    #[serde(deserialize_with = "exactly_two")]
     pub y_m: [f64; 2],
     /// Heading range (degrees from +x, counter-clockwise).
+    #[serde(deserialize_with = "exactly_two")]
     pub heading_deg: [f64; 2],
     /// Speed (m/s).
     pub speed_mps: f64,
@@ -347,6 +359,14 @@ pub enum ActionMode {
     Mean,
     /// A seeded sample from the Gaussian policy.
     Sampled,
+}
+
+/// Exactly two numbers `[a, b]`: a longer or shorter array is an error naming its length
+/// (toml would otherwise drop the extra elements of a fixed-size array).
+fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    <[f64; 2]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::invalid_length(v.len(), &"exactly 2 numbers"))
 }
 
 impl Experiment {
