@@ -125,7 +125,7 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) steps: Option<u64>,
     /// Seed of the networks, the action sampling and the training environments.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, conflicts_with = "resume")]
     pub(crate) seed: u64,
     /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or empty.
     #[arg(long, conflicts_with = "resume")]
@@ -332,7 +332,7 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
             })?,
     };
     let (mut policy, label) = resolve_policy(&chosen, &exp)?;
-    let out = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
+    let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
     let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
     println!("{}", summary.table());
     crate::app::output::write_json(&out.eval(), &summary)?;
@@ -350,7 +350,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
         return Err(Error::Usage("--steps must be >= 1".into()));
     }
     let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
-    let (exp, trainer, history, dir) = match &args.resume {
+    let (exp, trainer, history, dir, _lock) = match &args.resume {
         Some(path) => {
             if !args.exp.set.is_empty() {
                 return Err(Error::Usage(
@@ -372,12 +372,36 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                     stored.name
                 )));
             }
+            let lock = dir.lock()?;
             let src = experiment::Source {
                 origin: dir.config().display().to_string(),
                 text: stored.to_toml(),
             };
             let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
             let trainer = Trainer::resume(exp.clone(), &dir.checkpoint())?;
+            let trained = trainer.global_step();
+            match args.steps {
+                Some(n) if n < trained || (n == trained && dir.is_completed()) => {
+                    return Err(Error::Usage(format!(
+                        "{} has trained {trained} steps already: --steps {n} would not extend it \
+                         (pass more than {trained})",
+                        path.display()
+                    )));
+                }
+                Some(n) if dir.is_completed() && !cli.quiet => println!(
+                    "extending the completed run {} from {trained} to {n} steps \
+                     (its summaries will be rewritten at the end)",
+                    path.display()
+                ),
+                None if dir.is_completed() => {
+                    return Err(Error::Usage(format!(
+                        "{} is a completed run ({trained} steps) and is never modified: pass \
+                         --steps N with N above {trained} to extend it, or train a new run",
+                        path.display()
+                    )));
+                }
+                _ => {}
+            }
             let history = train::History {
                 log: dir.read_log()?,
                 evals: dir.read_eval_log()?,
@@ -385,7 +409,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             .until(trainer.global_step());
             train::reconcile_best(&dir, &exp, &history)?;
             train::write_config(&dir, &exp)?;
-            (exp, trainer, history, dir)
+            (exp, trainer, history, dir, lock)
         }
         None => {
             let mut set = args.exp.set.clone();
@@ -395,10 +419,10 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 &cli.experiments_dir,
                 &set,
             )?);
-            let dir = RunDir::create(&exp, args.seed, args.out.as_deref())?;
+            let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
             let trainer = Trainer::new(exp.clone(), args.seed);
-            (exp, trainer, train::History::default(), dir)
+            (exp, trainer, train::History::default(), dir, lock)
         }
     };
     if !cli.quiet {

@@ -1,5 +1,6 @@
 //! Output folders and atomic file writes (temp file + rename), so that a crash or Ctrl-C
-//! never leaves a half-written summary or checkpoint behind.
+//! never leaves a half-written summary or checkpoint behind; the advisory lock that keeps
+//! a second process from writing into a folder in use.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -9,15 +10,7 @@ use crate::error::{Error, Result};
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed and
 /// synced, then renamed over `path`.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temp_path(path);
     let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -28,6 +21,16 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
         let _ = std::fs::remove_file(&tmp);
         Error::io(path, e)
     })
+}
+
+/// The temporary name `path` is written under before it is renamed into place:
+/// `.<name>.tmp-<pid>` in the same folder ([`is_temp_file`]).
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// Serialises `value` as pretty JSON and writes it atomically.
@@ -60,4 +63,94 @@ pub fn fresh_dir(base: &Path) -> PathBuf {
         .map(|k| base.with_file_name(format!("{name}-{k}")))
         .find(|p| !p.exists())
         .expect("some suffix is free")
+}
+
+/// Name of the lock file in a locked folder (it stays when the folder is released).
+pub const LOCK_FILE: &str = ".workbench.lock";
+
+/// An exclusive advisory lock on an output folder (`flock` on [`LOCK_FILE`]), held until
+/// dropped — also released by the kernel when the process dies, even by SIGKILL. A second
+/// `workbench` writing into the folder gets an error naming the holder.
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+impl FolderLock {
+    /// Locks `dir` (which must exist) or fails naming the process that holds it. Once held,
+    /// temporary files a killed writer left behind are removed.
+    pub fn acquire(dir: &Path) -> Result<FolderLock> {
+        let path = dir.join(LOCK_FILE);
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                let holder = holder.trim();
+                return Err(Error::Usage(format!(
+                    "{} is in use by another workbench process ({}): wait for it to finish, \
+                     or choose another folder",
+                    dir.display(),
+                    if holder.is_empty() {
+                        "unknown holder"
+                    } else {
+                        holder
+                    }
+                )));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, e)),
+        }
+        let me = format!(
+            "pid {}, `{}`, since {}",
+            std::process::id(),
+            std::env::args().collect::<Vec<_>>().join(" "),
+            humantime::format_rfc3339_seconds(std::time::SystemTime::now())
+        );
+        use std::io::Seek;
+        file.set_len(0).map_err(|e| Error::io(&path, e))?;
+        file.seek(std::io::SeekFrom::Start(0))
+            .map_err(|e| Error::io(&path, e))?;
+        file.write_all(me.as_bytes())
+            .map_err(|e| Error::io(&path, e))?;
+        remove_stale_temp_files(dir);
+        Ok(FolderLock { _file: file })
+    }
+}
+
+/// Whether `name` is one of [`atomic_write`]'s temporary files (`.<name>.tmp-<pid>`).
+pub fn is_temp_file(name: &str) -> bool {
+    name.starts_with('.')
+        && name
+            .rsplit_once(".tmp-")
+            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Removes temporary files of [`atomic_write`] left in `dir` by a process that was killed
+/// mid-write (only called while holding the folder's lock, so no writer is using them).
+fn remove_stale_temp_files(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        if is_temp_file(&e.file_name().to_string_lossy()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Whether `dir` holds nothing but a released lock file (or does not exist).
+pub fn is_empty_dir(dir: &Path) -> Result<bool> {
+    if !dir.exists() {
+        return Ok(true);
+    }
+    Ok(std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .flatten()
+        .all(|e| e.file_name() == LOCK_FILE))
 }

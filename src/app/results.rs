@@ -153,8 +153,12 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
     );
     md.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for exp in exps {
-        let paper = exp.evaluation.paper_successes.map(|k| k as usize);
         let n = exp.protocol_episodes();
+        let paper = exp
+            .evaluation
+            .paper_successes
+            .map(|k| k as usize)
+            .filter(|&k| k <= n);
         let seeds = shipped_runs(root, &exp.name)
             .iter()
             .map(|d| read_seed(d, paper))

@@ -140,20 +140,22 @@ impl RunDir {
 
     /// Chooses and creates a new run directory: `out`, which must be new or empty, or
     /// `recordings/<experiment>/seed<S>-<time>` (suffixed `-2`, `-3`, … when taken).
-    pub fn create(exp: &Experiment, seed: u64, out: Option<&Path>) -> Result<Self> {
+    pub fn create(
+        exp: &Experiment,
+        seed: u64,
+        out: Option<&Path>,
+    ) -> Result<(Self, output::FolderLock)> {
+        let refuse = |d: &Path| {
+            Error::Usage(format!(
+                "{} already exists and is not empty: runs are never overwritten (use --resume {} to continue it)",
+                d.display(),
+                d.display()
+            ))
+        };
         let path = match out {
             Some(d) => {
-                if d.exists()
-                    && std::fs::read_dir(d)
-                        .map_err(|e| Error::io(d, e))?
-                        .next()
-                        .is_some()
-                {
-                    return Err(Error::Usage(format!(
-                        "{} already exists and is not empty: runs are never overwritten (use --resume {} to continue it)",
-                        d.display(),
-                        d.display()
-                    )));
+                if !output::is_empty_dir(d)? {
+                    return Err(refuse(d));
                 }
                 d.to_path_buf()
             }
@@ -164,12 +166,26 @@ impl RunDir {
             ),
         };
         output::prepare_dir(&path)?;
-        Ok(RunDir { path })
+        let lock = output::FolderLock::acquire(&path)?;
+        // Another process may have filled it between the check and the lock.
+        if !output::is_empty_dir(&path)? {
+            return Err(refuse(&path));
+        }
+        Ok((RunDir { path }, lock))
     }
 
-    /// Creates an evaluation folder: `out`, or `recordings/<experiment>/eval-<label>`
-    /// (suffixed when taken).
-    pub fn create_eval(experiment: &str, label: &str, out: Option<&Path>) -> Result<Self> {
+    /// Locks an existing run directory for writing (`--resume`).
+    pub fn lock(&self) -> Result<output::FolderLock> {
+        output::FolderLock::acquire(&self.path)
+    }
+
+    /// Creates and locks an evaluation folder: `out`, or
+    /// `recordings/<experiment>/eval-<label>` (suffixed when taken).
+    pub fn create_eval(
+        experiment: &str,
+        label: &str,
+        out: Option<&Path>,
+    ) -> Result<(Self, output::FolderLock)> {
         let path = match out {
             Some(d) => d.to_path_buf(),
             None => output::fresh_dir(
@@ -179,7 +195,8 @@ impl RunDir {
             ),
         };
         output::prepare_dir(&path)?;
-        Ok(RunDir { path })
+        let lock = output::FolderLock::acquire(&path)?;
+        Ok((RunDir { path }, lock))
     }
 
     /// The folder.

@@ -90,6 +90,7 @@ pub fn execute(
     let History { mut log, mut evals } = history;
     let mut best = eval_log::best(&evals).copied();
     let mut eval_time = std::time::Duration::ZERO;
+    let mut last_save = std::time::Instant::now();
     // One recording per run; a resumed run rewrites it with the rows logged so far.
     let mut recorder = Recorder::create(&dir.run_recording(), &exp, true)?;
     for row in &log {
@@ -206,8 +207,10 @@ pub fn execute(
         if trainer
             .iteration()
             .is_multiple_of(trainer.config().checkpoint_every)
+            || last_save.elapsed().as_secs_f64() >= trainer.config().checkpoint_every_s
         {
             trainer.save(&ckpt)?;
+            last_save = std::time::Instant::now();
         }
         if INTERRUPTED.load(Ordering::SeqCst) {
             trainer.save(&ckpt)?;
@@ -226,18 +229,39 @@ pub fn execute(
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
     let mut policy = trainer.policy();
-    let (eval, episodes) = protocol::evaluate(&exp, &mut policy);
-    write_json(&dir.eval(), &eval)?;
+    let stop = || INTERRUPTED.load(Ordering::SeqCst);
+    let interrupted = |recorder: Recorder| -> Result<RunOutcome> {
+        // Ctrl-C during the final evaluations: training is complete and checkpointed;
+        // `--resume` runs them.
+        eprintln!("interrupted during the final evaluation: checkpoint written");
+        recorder.finish()?;
+        write_json(
+            &dir.summary(),
+            &summary(&trainer, &log, Status::Interrupted, None, None),
+        )?;
+        Ok(RunOutcome {
+            status: Status::Interrupted,
+            eval: None,
+        })
+    };
+    let Some((eval, episodes)) = protocol::evaluate_until(&exp, &mut policy, &stop) else {
+        return interrupted(recorder);
+    };
     let best_eval = match best {
         Some(_) if dir.best_checkpoint().is_file() => {
             let mut p = PpoPolicy::load(&dir.best_checkpoint(), &exp)?;
             p.set_name(format!("ppo best validation ({})", dir.path().display()));
-            let (s, _) = protocol::evaluate(&exp, &mut p);
-            write_json(&dir.eval_best(), &s)?;
-            Some(s)
+            match protocol::evaluate_until(&exp, &mut p, &stop) {
+                Some((s, _)) => Some(s),
+                None => return interrupted(recorder),
+            }
         }
         _ => None,
     };
+    write_json(&dir.eval(), &eval)?;
+    if let Some(s) = &best_eval {
+        write_json(&dir.eval_best(), s)?;
+    }
     recorder.log_episodes(&exp, &episodes)?;
     recorder.finish()?;
     let mut done = summary(&trainer, &log, Status::Completed, None, Some(&eval));

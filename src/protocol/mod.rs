@@ -9,6 +9,6 @@ pub use episodes::{
     Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode, validation_episodes,
 };
 pub use summary::{
-    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, percentile, validate,
-    wilson_interval,
+    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, evaluate_until, percentile,
+    validate, wilson_interval,
 };

@@ -229,6 +229,16 @@ impl Summary {
 
 /// Runs the experiment's protocol with `policy`. Returns the summary and every episode.
 pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec<Episode>) {
+    evaluate_until(exp, policy, &|| false).expect("never stopped")
+}
+
+/// [`evaluate`], abandoned (`None`) as soon as `stop` says so between two episodes — how
+/// Ctrl-C during a run's final evaluation is honoured.
+pub fn evaluate_until(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    stop: &dyn Fn() -> bool,
+) -> Option<(Summary, Vec<Episode>)> {
     let specs = episodes(exp);
     let n = specs.len();
     let protocol = match exp.evaluation.protocol {
@@ -239,7 +249,7 @@ pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec
             format!("{episodes} episodes, seeds {}..", exp.evaluation.seed)
         }
     };
-    evaluate_episodes(exp, policy, &specs, protocol)
+    evaluate_episodes(exp, policy, &specs, protocol, stop)
 }
 
 /// The validation protocol's summary ([`crate::protocol::episodes::validation_episodes`]):
@@ -247,22 +257,29 @@ pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec
 pub fn validate(exp: &Arc<Experiment>, policy: &mut dyn Policy, n: usize) -> Summary {
     let specs = crate::protocol::episodes::validation_episodes(exp, n);
     let label = format!("validation: {n} episodes disjoint from the test protocol");
-    evaluate_episodes(exp, policy, &specs, label).0
+    evaluate_episodes(exp, policy, &specs, label, &|| false)
+        .expect("never stopped")
+        .0
 }
 
-/// Flies `specs` with `policy` (the experiment's action mode) and summarises them.
+/// Flies `specs` with `policy` (the experiment's action mode) and summarises them; `None`
+/// when `stop` said so before the last episode.
 pub fn evaluate_episodes(
     exp: &Arc<Experiment>,
     policy: &mut dyn Policy,
     specs: &[EpisodeSpec],
     protocol: String,
-) -> (Summary, Vec<Episode>) {
+    stop: &dyn Fn() -> bool,
+) -> Option<(Summary, Vec<Episode>)> {
     let mode = exp.evaluation.actions;
     let mut env = make_env(exp, exp.evaluation.seed);
-    let runs: Vec<Episode> = specs
-        .iter()
-        .map(|s| run_episode(&mut env, policy, s, mode))
-        .collect();
+    let mut runs: Vec<Episode> = Vec::with_capacity(specs.len());
+    for s in specs {
+        if stop() {
+            return None;
+        }
+        runs.push(run_episode(&mut env, policy, s, mode));
+    }
     let mean_action_episode = (mode == ActionMode::Sampled)
         .then(|| run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics);
     let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
@@ -296,7 +313,7 @@ pub fn evaluate_episodes(
         mean_action_episode,
         per_episode: metrics,
     };
-    (summary, runs)
+    Some((summary, runs))
 }
 
 impl Summary {

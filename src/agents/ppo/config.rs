@@ -56,6 +56,9 @@ pub struct PpoConfig {
     pub reward_clip: f64,
     /// Write a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
+    /// …and whenever this many seconds passed since the last one, so that a kill
+    /// (SIGKILL, power loss) loses at most this much training plus one iteration.
+    pub checkpoint_every_s: f64,
     /// Evaluate the policy on the validation protocol every this many environment steps
     /// (0: never). The run keeps the best validation policy as `best.ckpt`.
     pub eval_every: u64,
@@ -71,7 +74,7 @@ impl Default for PpoConfig {
     /// Baselines ppo2 `mujoco()` defaults: 1 M steps, 1 env, nsteps 2048, 32 minibatches,
     /// 10 epochs, lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped
     /// too), ent 0, vf 0.5, max grad norm 0.5, 2×64 tanh, log-std 0, VecNormalize on with
-    /// clip 10; checkpoints every 10 iterations; the update on every core; a 100-episode
+    /// clip 10; checkpoints every 10 iterations or 20 s, whichever comes first; the update on every core; a 100-episode
     /// validation every 100,000 steps (not Baselines': the workbench's model selection).
     fn default() -> Self {
         PpoConfig {
@@ -99,6 +102,7 @@ impl Default for PpoConfig {
             obs_clip: 10.0,
             reward_clip: 10.0,
             checkpoint_every: 10,
+            checkpoint_every_s: 20.0,
             eval_every: 100_000,
             eval_episodes: 100,
             threads: None,
@@ -174,6 +178,9 @@ impl PpoConfig {
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every", "must be >= 1");
+        }
+        if !(self.checkpoint_every_s.is_finite() && self.checkpoint_every_s >= 0.1) {
+            return bad("checkpoint_every_s", "must be a number of seconds >= 0.1");
         }
         if self.eval_every > 0 && !(1..=100_000).contains(&self.eval_episodes) {
             return bad("eval_episodes", "must be within 1..=100000");

@@ -334,6 +334,7 @@ pub fn compare(plan: &ComparePlan) -> Result<Outcome> {
 pub fn compare_with(plan: &ComparePlan, runner: &dyn Runner) -> Result<Outcome> {
     validate(plan)?;
     prepare_dir(&plan.out)?;
+    let _lock = crate::app::output::FolderLock::acquire(&plan.out)?;
     let mut jobs = Vec::new();
     for v in &plan.variants {
         for seed in 1..=plan.seeds {

@@ -104,20 +104,26 @@ fn blueprint(with_training: bool) -> Blueprint {
 pub struct Recorder {
     rec: RecordingStream,
     path: PathBuf,
+    /// Where the stream is written until [`Recorder::finish`] renames it to `path`: a
+    /// killed process leaves no truncated `.rrd` under the real name (the temp file is
+    /// removed by the next process that locks the folder).
+    partial: PathBuf,
     eval_step: i64,
 }
 
 impl Recorder {
     /// Creates `path` with the blueprint and the static airspace of `exp`.
     pub fn create(path: &Path, exp: &Experiment, with_training: bool) -> Result<Self> {
+        let partial = crate::app::output::temp_path(path);
         let rec = RecordingStreamBuilder::new("uas_workbench")
             .recording_name(format!("{} ({})", exp.name, exp.summary))
             .with_blueprint(blueprint(with_training))
-            .save(path)
+            .save(&partial)
             .map_err(|e| rr_err(path, e))?;
         let r = Recorder {
             rec,
             path: path.to_path_buf(),
+            partial,
             eval_step: 0,
         };
         r.log_world(exp)?;
@@ -428,7 +434,8 @@ impl Recorder {
         self.rec
             .flush_blocking()
             .map_err(|e| rr_err(&self.path, e))?;
+        // Dropping the file sink writes the footer and closes the file.
         self.rec.disconnect();
-        Ok(())
+        std::fs::rename(&self.partial, &self.path).map_err(|e| Error::io(&self.path, e))
     }
 }

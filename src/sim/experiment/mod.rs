@@ -330,7 +330,8 @@ pub struct Evaluation {
     /// Use the policy's mean action or a seeded sample from it.
     pub actions: ActionMode,
     /// The successes the paper reports on this protocol: the level a reproduction must
-    /// reach (`workbench results`, `--test-curve`'s time to it). Absent for new scenarios.
+    /// reach (`workbench results`, `--test-curve`'s time to it). Absent for new scenarios;
+    /// ignored where an override changed the protocol's size below it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub paper_successes: Option<u32>,
 }

@@ -353,14 +353,6 @@ impl Experiment {
                 ),
             ));
         }
-        if let Some(k) = self.evaluation.paper_successes {
-            if k as usize > n {
-                return Err(c.fail(
-                    "evaluation.paper_successes",
-                    format!("{k} is more than the protocol's {n} episodes"),
-                ));
-            }
-        }
         Ok(())
     }
 }
