@@ -337,15 +337,38 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
-    assert!(e.contains("truncated"), "{e}");
+    assert!(e.contains("checksum mismatch"), "{e}");
     std::fs::write(&path, b"hello world, not a checkpoint").unwrap();
     let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
     assert!(e.contains("bad magic"), "{e}");
-    let mut garbled = bytes.clone();
-    let mid = 8 + 8 + 20;
-    garbled[mid] ^= 0xFF;
-    std::fs::write(&path, &garbled).unwrap();
-    assert!(PpoPolicy::load(&path, &exp).is_err());
+    // One flipped bit anywhere — header, state, weights (a sign bit), optimizer, checksum —
+    // is reported as corruption, never loaded.
+    for at in (8..bytes.len()).step_by(bytes.len() / 61) {
+        for bit in [0x01u8, 0x80] {
+            let mut garbled = bytes.clone();
+            garbled[at] ^= bit;
+            std::fs::write(&path, &garbled).unwrap();
+            let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+            assert!(e.contains("checksum mismatch"), "byte {at}: {e}");
+        }
+    }
+    // A format-2 file (no checksum, older magic) still loads.
+    let body = &bytes[8..bytes.len() - 4];
+    let json_len = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
+    let json = std::str::from_utf8(&body[8..8 + json_len]).unwrap();
+    let json = json.replace("\"format_version\":3", "\"format_version\":2");
+    let mut legacy = b"UASWBCK1".to_vec();
+    legacy.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    legacy.extend_from_slice(json.as_bytes());
+    legacy.extend_from_slice(&body[8 + json_len..]);
+    std::fs::write(&path, &legacy).unwrap();
+    PpoPolicy::load(&path, &exp).expect("format 2 loads");
+    // …but a format-3 state behind the old magic (a checksum stripped off) does not.
+    let mut stripped = b"UASWBCK1".to_vec();
+    stripped.extend_from_slice(body);
+    std::fs::write(&path, &stripped).unwrap();
+    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    assert!(e.contains("does not match the file's header"), "{e}");
 }
 
 #[test]

@@ -3,8 +3,10 @@
 //! is not in it: it lives in the run directory's `train_log.csv`.
 //! Written atomically; a truncated, corrupt or mismatched file is a clear error.
 //!
-//! Layout: `UASWBCK1` magic, then three length-prefixed (u64 little-endian) sections:
-//! state JSON, model burnpack, optimizer burnpack.
+//! Layout (format 3): `UASWBCK3` magic, three length-prefixed (u64 little-endian) sections
+//! — state JSON, model burnpack, optimizer burnpack — and the CRC-32 (little-endian) of
+//! everything before it, checked before anything is parsed: a flipped bit anywhere is
+//! reported as corruption. Formats 1 and 2 (magic `UASWBCK1`, no checksum) still load.
 
 use std::path::Path;
 
@@ -22,10 +24,12 @@ use crate::app::output::atomic_write;
 use crate::error::{Error, Result};
 use crate::sim::experiment::Experiment;
 
-const MAGIC: &[u8; 8] = b"UASWBCK1";
-/// Bumped when the state layout changes. Version 1 also embedded the training log (now
-/// ignored when read); version 2 does not.
-pub const FORMAT_VERSION: u32 = 2;
+const MAGIC: &[u8; 8] = b"UASWBCK3";
+/// The magic of formats 1 and 2, which carry no checksum.
+const LEGACY_MAGIC: &[u8; 8] = b"UASWBCK1";
+/// Bumped when the layout changes. Version 1 also embedded the training log (now ignored
+/// when read); version 2 does not; version 3 adds the checksum.
+pub const FORMAT_VERSION: u32 = 3;
 /// The oldest format version this build reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -94,14 +98,31 @@ pub fn save(
         out.extend_from_slice(&(section.len() as u64).to_le_bytes());
         out.extend_from_slice(section);
     }
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
     atomic_write(path, &out)
 }
 
 fn sections(bytes: &[u8]) -> std::result::Result<[&[u8]; 3], String> {
-    if bytes.len() < 8 || &bytes[..8] != MAGIC {
-        return Err("not a workbench checkpoint (bad magic)".into());
-    }
-    let mut rest = &bytes[8..];
+    let body = match bytes.get(..8) {
+        Some(m) if m == MAGIC => {
+            if bytes.len() < 12 {
+                return Err("truncated before its checksum".into());
+            }
+            let (body, crc) = bytes.split_at(bytes.len() - 4);
+            let stored = u32::from_le_bytes(crc.try_into().expect("4 bytes"));
+            if crc32fast::hash(body) != stored {
+                return Err(
+                    "checksum mismatch: the file is corrupt (changed or truncated after it was written)"
+                        .into(),
+                );
+            }
+            body
+        }
+        Some(m) if m == LEGACY_MAGIC => bytes,
+        _ => return Err("not a workbench checkpoint (bad magic)".into()),
+    };
+    let mut rest = &body[8..];
     let mut out: [&[u8]; 3] = [&[]; 3];
     for (k, name) in ["state", "model", "optimizer"].iter().enumerate() {
         if rest.len() < 8 {
@@ -138,6 +159,12 @@ pub fn load(path: &Path, exp: &Experiment, device: &Device) -> Result<Checkpoint
     if !(OLDEST_READABLE..=FORMAT_VERSION).contains(&state.format_version) {
         return Err(fail(format!(
             "format version {} (this build reads {OLDEST_READABLE}–{FORMAT_VERSION})",
+            state.format_version
+        )));
+    }
+    if (&bytes[..8] == LEGACY_MAGIC) != (state.format_version < 3) {
+        return Err(fail(format!(
+            "format version {} does not match the file's header",
             state.format_version
         )));
     }
