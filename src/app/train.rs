@@ -78,9 +78,45 @@ pub struct TrainOptions {
 /// far), evaluating on the validation protocol every `ppo.eval_every` steps and keeping the
 /// best policy, then scores the final and the best policy on the test protocol, writing every
 /// file of `dir`.
+/// An I/O failure on the way (a full disk, a vanished folder) still leaves a
+/// `run_summary.json` saying so where the disk allows.
 pub fn execute(
     exp: Arc<Experiment>,
     mut trainer: Trainer,
+    history: History,
+    dir: &RunDir,
+    opts: TrainOptions,
+) -> Result<RunOutcome> {
+    let out = train_and_evaluate(exp.clone(), &mut trainer, history, dir, opts);
+    if let Err(e @ Error::Io { .. }) = &out {
+        let failed = RunSummary {
+            experiment: exp.name.clone(),
+            seed: trainer.seed(),
+            status: Status::Failed,
+            steps: trainer.global_step(),
+            iterations: trainer.iteration(),
+            wall_time_s: trainer.wall_time_s(),
+            final_log: None,
+            error: Some(e.to_string()),
+            eval_successes: None,
+            eval_episodes: None,
+            best_step: None,
+            best_eval_successes: None,
+            eval_time_s: None,
+        };
+        // The unfinished recording goes first (a full disk needs the room; `--resume`
+        // rewrites it anyway); then the summary, best effort: the disk may refuse it too.
+        let _ = std::fs::remove_file(crate::app::output::temp_path(&dir.run_recording()));
+        if let Err(w) = write_json(&dir.summary(), &failed) {
+            eprintln!("warning: could not write the failure summary either: {w}");
+        }
+    }
+    out
+}
+
+fn train_and_evaluate(
+    exp: Arc<Experiment>,
+    trainer: &mut Trainer,
     history: History,
     dir: &RunDir,
     opts: TrainOptions,
@@ -151,7 +187,7 @@ pub fn execute(
                 };
                 write_json(
                     &dir.summary(),
-                    &summary(&trainer, &log, Status::Failed, Some(e.to_string()), None),
+                    &summary(trainer, &log, Status::Failed, Some(e.to_string()), None),
                 )?;
                 return Err(e);
             }
@@ -218,7 +254,7 @@ pub fn execute(
             recorder.finish()?;
             write_json(
                 &dir.summary(),
-                &summary(&trainer, &log, Status::Interrupted, None, None),
+                &summary(trainer, &log, Status::Interrupted, None, None),
             )?;
             return Ok(RunOutcome {
                 status: Status::Interrupted,
@@ -237,7 +273,7 @@ pub fn execute(
         recorder.finish()?;
         write_json(
             &dir.summary(),
-            &summary(&trainer, &log, Status::Interrupted, None, None),
+            &summary(trainer, &log, Status::Interrupted, None, None),
         )?;
         Ok(RunOutcome {
             status: Status::Interrupted,
@@ -264,7 +300,7 @@ pub fn execute(
     }
     recorder.log_episodes(&exp, &episodes)?;
     recorder.finish()?;
-    let mut done = summary(&trainer, &log, Status::Completed, None, Some(&eval));
+    let mut done = summary(trainer, &log, Status::Completed, None, Some(&eval));
     done.best_step = best.map(|b| b.step);
     done.best_eval_successes = best_eval.as_ref().map(|s| s.successes);
     done.eval_time_s = Some(eval_time.as_secs_f64());

@@ -30,8 +30,8 @@ pub mod limits {
     /// path is kept for the summary's recording, about 50 bytes a point.
     pub const MAX_PROTOCOL_POINTS: u64 = 20_000_000;
     /// Most observation values in one PPO batch (`num_envs × num_steps × observation
-    /// length`): 2²⁷ f32, 512 MiB per rollout buffer.
-    pub const MAX_BATCH_FLOATS: u64 = 1 << 27;
+    /// length`): 2²⁶ f32, 256 MiB per rollout buffer.
+    pub const MAX_BATCH_FLOATS: u64 = 1 << 26;
 }
 
 struct Check<'a> {
@@ -416,6 +416,22 @@ impl Experiment {
                         format!(
                             "every start lies inside obstacles[{i}]'s separation zone: each \
                              episode would begin in conflict"
+                        ),
+                    ));
+                }
+            }
+        }
+        if let Start::Box { x_m, y_m } = &self.start {
+            for (i, t) in self.intruders.iter().enumerate() {
+                // The farthest a start and this intruder's origin can be apart.
+                let dx = (x_m[1] - t.x_m[0]).abs().max((t.x_m[1] - x_m[0]).abs());
+                let dy = (y_m[1] - t.y_m[0]).abs().max((t.y_m[1] - y_m[0]).abs());
+                if dx.hypot(dy) < sep {
+                    return Err(c.fail(
+                        format!("intruders[{i}]"),
+                        format!(
+                            "every origin lies within {sep} m (safety.separation_m) of every \
+                             start: each episode would begin in conflict"
                         ),
                     ));
                 }
