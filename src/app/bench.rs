@@ -91,6 +91,10 @@ pub struct TrainBench {
     pub phases: crate::agents::ppo::update::UpdateTimings,
     /// One plain-Rust actor forward pass (normalise + MLP), batch 1.
     pub plain_decision_ns: f64,
+    /// Writing one checkpoint (serialise, write, fsync, rename) in the system's temp folder.
+    pub checkpoint_ms: f64,
+    /// Mean wall time of one iteration (s).
+    pub iteration_s: f64,
 }
 
 impl TrainBench {
@@ -134,7 +138,12 @@ impl TrainBench {
             pct(self.update_s),
             pct(other),
         );
-        report + &threads + &phases
+        let ckpt = format!(
+            "\ncheckpoint              {:.2} ms per save ({:.2} % of an iteration; every 10 iterations or 20 s by default)",
+            self.checkpoint_ms,
+            100.0 * self.checkpoint_ms / 1e3 / self.iteration_s
+        );
+        report + &threads + &phases + &ckpt
     }
 }
 
@@ -166,6 +175,15 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         std::hint::black_box(&action);
     }
     let plain_decision_ns = p0.elapsed().as_secs_f64() * 1e9 / n as f64;
+
+    let tmp = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let path = tmp.path().join("bench.ckpt");
+    let saves = 20;
+    let c0 = Instant::now();
+    for _ in 0..saves {
+        t.save(&path)?;
+    }
+    let checkpoint_ms = c0.elapsed().as_secs_f64() * 1e3 / saves as f64;
     let cfg = t.config();
     Ok(TrainBench {
         experiment: exp.name.clone(),
@@ -178,6 +196,8 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         wall_s,
         env_s: tm.env.as_secs_f64(),
         inference_s: tm.inference.as_secs_f64(),
+        checkpoint_ms,
+        iteration_s: wall_s / iterations.max(1) as f64,
         update_s: tm.update.as_secs_f64(),
         decisions: tm.decisions,
         samples_epochs: tm.samples_epochs,
