@@ -72,6 +72,23 @@ fn evaluation_recording_holds_every_episode() {
         !e.contains_key("/map/obstacles/circles"),
         "no obstacles in this case"
     );
+    // The first view: every test trajectory, each episode's minimum separation and the
+    // how-to text, all static so that every timeline shows them.
+    for p in [
+        "/map/test_paths/successes",
+        "/map/test_paths/failures",
+        "/min_separation",
+        "/min_separation/above",
+        "/min_separation/below",
+        "/min_separation/axes",
+        "/about",
+    ] {
+        assert!(
+            e[p].static_rows == 1 && e[p].temporal_rows == 0,
+            "{p} is static: {:?}",
+            e.get(p)
+        );
+    }
     for p in [
         "/map/ownship",
         "/map/ownship/body",

@@ -22,7 +22,7 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
         .iter()
         .map(|m| {
             TimeSeriesView::new(*m)
-                .with_contents([format!("+ /compare/*/*/{m}")])
+                .with_contents([format!("+ /compare/{m}/**")])
                 .into()
         })
         .collect();
@@ -36,7 +36,7 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
         for r in results.iter().filter(|r| r.variant == v.name) {
             for m in metrics {
                 rec.log_static(
-                    format!("compare/{}/seed{}/{m}", v.name, r.seed),
+                    format!("compare/{m}/{}/seed{}", v.name, r.seed),
                     &rerun::SeriesLines::new()
                         .with_names([format!("{} seed {}", v.name, r.seed)])
                         .with_colors([rerun::Color::from_rgb(c.0, c.1, c.2)]),
@@ -51,7 +51,7 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
                 for (m, val) in metrics.iter().zip(vals) {
                     if val.is_finite() {
                         rec.log(
-                            format!("compare/{}/seed{}/{m}", v.name, r.seed),
+                            format!("compare/{m}/{}/seed{}", v.name, r.seed),
                             &rerun::Scalars::single(val),
                         )
                         .map_err(|e| fail(&e))?;
