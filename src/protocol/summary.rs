@@ -214,6 +214,9 @@ pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
     [(center - half).max(0.0), (center + half).min(1.0)]
 }
 
+/// Failed episodes listed by [`Summary::table`].
+pub const FAILURES_LISTED: usize = 12;
+
 impl Summary {
     /// The success rate's Wilson 95 % interval (computed for summaries that lack it).
     pub fn interval(&self) -> [f64; 2] {
@@ -346,6 +349,39 @@ impl Summary {
             ),
         );
         line("failures", format!("{}", self.episodes - self.successes));
+        // Which episodes fail and how: start, steps flown, return (for the static reward,
+        // whether a crash cost less than the neighbours' successful flights).
+        let failed: Vec<&EpisodeMetrics> = self.per_episode.iter().filter(|m| !m.success).collect();
+        for m in failed.iter().take(FAILURES_LISTED) {
+            line(
+                "",
+                format!(
+                    "episode {:>3}  start ({:.0}, {:.0}) m  {}  after {} steps  return {:.2}  min separation {:.1} m",
+                    m.index,
+                    m.start_m[0],
+                    m.start_m[1],
+                    if m.conflict_steps > 0 {
+                        "conflict"
+                    } else if m.truncated {
+                        "time limit"
+                    } else {
+                        "no goal"
+                    },
+                    m.steps,
+                    m.return_,
+                    m.min_separation_m
+                ),
+            );
+        }
+        if failed.len() > FAILURES_LISTED {
+            line(
+                "",
+                format!(
+                    "… {} more in eval_summary.json",
+                    failed.len() - FAILURES_LISTED
+                ),
+            );
+        }
         line(
             "conflicts",
             format!(
