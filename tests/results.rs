@@ -1,6 +1,8 @@
 //! `workbench results`: the time to the paper's level read from a test curve, and the README
 //! block the table replaces.
 
+mod common;
+
 use workbench::app::eval_log::EvalRow;
 use workbench::app::results::{MARKERS, ToPaper, time_to_paper, update};
 
@@ -70,4 +72,21 @@ fn the_table_replaces_only_the_text_between_the_markers() {
     );
     assert_eq!(update(&new, "| a |\n").unwrap(), new, "idempotent");
     assert!(update("no markers here", "| a |\n").is_none());
+}
+
+#[test]
+fn slow_the_readme_results_table_is_what_workbench_results_prints_now() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let exps: Vec<_> = workbench::sim::experiment::BUILTIN
+        .iter()
+        .map(|(name, _)| common::exp(name, &[]))
+        .collect();
+    let table = workbench::app::results::markdown(&exps, &root.join("experiments/trained"))
+        .expect("shipped runs read");
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let now = update(&readme, &table).expect("README has the results markers");
+    assert!(
+        now == readme,
+        "the README's results table is stale: run `workbench results --update README.md`"
+    );
 }

@@ -108,10 +108,17 @@ fn same_scores(now: &Summary, recorded: &Summary, what: &str) {
         ),
         "{what}: successes, conflict episodes and steps as recorded"
     );
-    assert_eq!(
-        now.per_episode, recorded.per_episode,
-        "{what}: every episode"
-    );
+    for (a, b) in now.per_episode.iter().zip(&recorded.per_episode) {
+        // Both through one JSON write and read, as the recorded one was (serde_json's
+        // default float parsing may move the 17th digit of an f64).
+        let a: workbench::protocol::EpisodeMetrics =
+            serde_json::from_str(&serde_json::to_string(a).unwrap()).unwrap();
+        let (ja, jb) = (
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(b).unwrap(),
+        );
+        assert_eq!(ja, jb, "{what}: episode {}", a.index);
+    }
 }
 
 #[test]

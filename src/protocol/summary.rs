@@ -216,6 +216,8 @@ pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
 
 /// Failed episodes listed by [`Summary::table`].
 pub const FAILURES_LISTED: usize = 12;
+/// Radius of the starts whose successful returns a failure is compared with (m).
+const NEIGHBOUR_M: f32 = 300.0;
 
 impl Summary {
     /// The success rate's Wilson 95 % interval (computed for summaries that lack it).
@@ -353,10 +355,30 @@ impl Summary {
         // whether a crash cost less than the neighbours' successful flights).
         let failed: Vec<&EpisodeMetrics> = self.per_episode.iter().filter(|m| !m.success).collect();
         for m in failed.iter().take(FAILURES_LISTED) {
+            // What flying it through paid from nearby starts (within 300 m): a failure that
+            // pays more than they did is one the reward itself prefers.
+            let near: Vec<f64> = self
+                .per_episode
+                .iter()
+                .filter(|o| {
+                    o.success
+                        && (o.start_m[0] - m.start_m[0]).hypot(o.start_m[1] - m.start_m[1])
+                            <= NEIGHBOUR_M
+                })
+                .map(|o| o.return_)
+                .collect();
+            let near = if near.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (successes from starts within {NEIGHBOUR_M} m: {:.2})",
+                    near.iter().sum::<f64>() / near.len() as f64
+                )
+            };
             line(
                 "",
                 format!(
-                    "episode {:>3}  start ({:.0}, {:.0}) m  {}  after {} steps  return {:.2}  min separation {:.1} m",
+                    "episode {:>3}  start ({:.0}, {:.0}) m  {}  after {} steps  return {:.2}{near}  min separation {:.1} m",
                     m.index,
                     m.start_m[0],
                     m.start_m[1],
