@@ -52,7 +52,14 @@ fn rgba(c: [u8; 4]) -> Color {
 }
 
 fn rr_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Runtime(format!("recording {}: {e}", path.display()))
+    let e = e.to_string();
+    // rerun's file sink reports a failed write as its thread stopping.
+    let hint = if e.contains("prematurely") || e.contains("No space") {
+        " (the recording could not be written: is the disk full, or its folder gone?)"
+    } else {
+        ""
+    };
+    Error::Runtime(format!("recording {}: {e}{hint}", path.display()))
 }
 
 fn ring(center: [f64; 2], radius: f64) -> Vec<[f32; 2]> {
