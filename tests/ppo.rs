@@ -415,14 +415,14 @@ fn a_training_log_lacking_newer_columns_still_reads_by_name() {
         .chain(METRICS.iter().map(|m| m.name))
         .collect();
     assert_eq!(header, names.join(","));
-    // The shipped logs (written before the new columns) read too.
+    // The shipped logs read, every column present.
     let shipped = std::fs::read_to_string(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("experiments/trained/static_circle/seed1/train_log.csv"),
     )
     .unwrap();
     let rows = from_csv(&shipped).unwrap();
-    assert!(rows.len() > 100 && rows.iter().all(|r| r.grad_norm.is_nan()));
+    assert!(rows.len() > 100 && rows.iter().all(|r| r.grad_norm.is_finite()));
     assert!(rows.last().unwrap().success_rate > 0.5);
 }
 
