@@ -22,11 +22,15 @@ struct Entity {
 }
 
 fn decode(path: &Path) -> BTreeMap<String, Entity> {
+    decode_store(path, StoreKind::Recording)
+}
+
+fn decode_store(path: &Path, kind: StoreKind) -> BTreeMap<String, Entity> {
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
     let mut out: BTreeMap<String, Entity> = BTreeMap::new();
     for msg in DecoderApp::decode_eager(file).expect("valid rrd") {
         if let LogMsg::ArrowMsg(store, arrow) = msg.expect("message decodes")
-            && store.kind() == StoreKind::Recording
+            && store.kind() == kind
         {
             let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
             let e = out.entry(chunk.entity_path().to_string()).or_default();
@@ -194,4 +198,25 @@ fn run_recording_has_training_series_and_static_obstacles() {
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
     assert_eq!(e["/map/ownship/body"].temporal_rows, states);
     assert!(!e.contains_key("/map/intruders/1"));
+
+    // The blueprint: every time-series view opens on the whole run (a time axis and a
+    // visible range of its own), the time panel on `step`.
+    let b = decode_store(&path, StoreKind::Blueprint);
+    let views = |suffix: &str| b.keys().filter(|k| k.ends_with(suffix)).count();
+    let plots = 1 + workbench::agents::ppo::log::METRICS
+        .iter()
+        .filter_map(|m| match m.plot {
+            workbench::agents::ppo::log::Plot::Series { view, .. } => Some(view),
+            _ => None,
+        })
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
+    assert_eq!(views("/TimeAxis"), plots, "{:?}", b.keys());
+    assert_eq!(views("/VisibleTimeRanges"), plots);
+    assert_eq!(
+        views("/ViewContents"),
+        plots + 3,
+        "plus map, minimum separation, text"
+    );
+    assert!(b.contains_key("/viewport") && b.contains_key("/time_panel"));
 }

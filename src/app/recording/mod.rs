@@ -24,11 +24,12 @@
 //!   minimum separation `min_separation/{above,below,axes}` (own y-up 2-D view), and the
 //!   text `about` (how to replay one episode).
 
+mod blueprint;
 pub(crate) mod compare;
 
 use std::path::{Path, PathBuf};
 
-use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimePanel, TimeSeriesView, Vertical};
+use rerun::external::re_sdk_types::blueprint::components::ContainerKind;
 use rerun::{
     Arrows2D, Boxes2D, Color, LineStrips2D, Points2D, RecordingStream, RecordingStreamBuilder,
     Scalars, SeriesLines, Transform3D,
@@ -39,6 +40,10 @@ use crate::app::eval_log::EvalRow;
 use crate::error::{Error, Result};
 use crate::protocol::Episode;
 use crate::sim::experiment::{Experiment, Obstacle};
+use blueprint::{Node, Opening};
+
+/// The rerun application id of every workbench recording.
+const APPLICATION: &str = "uas_workbench";
 
 const BLUE: [u8; 4] = [40, 90, 200, 255];
 const OBSTACLE: [u8; 4] = [60, 110, 220, 150];
@@ -74,18 +79,12 @@ fn ring(center: [f64; 2], radius: f64) -> Vec<[f32; 2]> {
         .collect()
 }
 
-fn blueprint(with_training: bool) -> Blueprint {
-    use rerun::blueprint::{Tabs, TextDocumentView};
-    let map = Spatial2DView::new("Airspace")
-        .with_origin("/")
-        .with_contents(["+ /map/**"]);
-    let min_sep = Spatial2DView::new("Minimum separation per test episode")
-        .with_origin("/")
-        .with_contents(["+ /min_separation/**"]);
-    let about = TextDocumentView::new("About this recording")
-        .with_origin("/")
-        .with_contents(["+ /about"]);
-    let mut series: Vec<rerun::blueprint::ContainerLike> = Vec::new();
+/// The layout: the airspace over the minimum-separation figure and the how-to text (tabs),
+/// beside the time series — training metrics and validation for `run.rrd`, the per-step
+/// separation for `eval.rrd`.
+fn layout(with_training: bool) -> Node {
+    let q = |s: &str| vec![s.to_string()];
+    let mut series: Vec<Node> = Vec::new();
     if with_training {
         // One view per `Plot::Series` view name, in the order the metrics first name it.
         let mut views: Vec<(&str, Vec<String>)> = Vec::new();
@@ -99,28 +98,48 @@ fn blueprint(with_training: bool) -> Blueprint {
             }
         }
         for (view, entries) in views {
-            series.push(TimeSeriesView::new(view).with_contents(entries).into());
+            series.push(Node::view("TimeSeries", view, &entries));
         }
-        series.push(
-            TimeSeriesView::new("Validation success (during training)")
-                .with_contents(["+ /validation/success_rate", "+ /test/success_rate"])
-                .into(),
-        );
+        series.push(Node::view(
+            "TimeSeries",
+            "Validation success (during training)",
+            &[
+                "+ /validation/success_rate".into(),
+                "+ /test/success_rate".into(),
+            ],
+        ));
     } else {
         // eval.rrd opens on `eval_step`, where the per-step separation lives.
-        series.push(
-            TimeSeriesView::new("Separation (evaluation)")
-                .with_contents(["+ /eval/separation", "+ /eval/min_separation"])
-                .into(),
-        );
+        series.push(Node::view(
+            "TimeSeries",
+            "Separation (evaluation)",
+            &["+ /eval/separation".into(), "+ /eval/min_separation".into()],
+        ));
     }
-    let left = Vertical::new([map.into(), Tabs::new([min_sep.into(), about.into()]).into()])
-        .with_row_shares([3.0, 2.0]);
-    let timeline = if with_training { "step" } else { "eval_step" };
-    Blueprint::new(
-        Horizontal::new([left.into(), Vertical::new(series).into()]).with_column_shares([3.0, 2.0]),
+    let left = Node::container(
+        ContainerKind::Vertical,
+        vec![
+            Node::view("2D", "Airspace", &q("+ /map/**")),
+            Node::container(
+                ContainerKind::Tabs,
+                vec![
+                    Node::view(
+                        "2D",
+                        "Minimum separation per test episode",
+                        &q("+ /min_separation/**"),
+                    ),
+                    Node::view("TextDocument", "About this recording", &q("+ /about")),
+                ],
+                None,
+            ),
+        ],
+        Some(&[3.0, 2.0]),
+    );
+    Node::container(
+        ContainerKind::Horizontal,
+        vec![left, Node::container(ContainerKind::Vertical, series, None)],
+        Some(&[3.0, 2.0]),
     )
-    .with_time_panel(TimePanel::new().with_timeline(timeline))
 }
 
 /// An open recording.
@@ -138,10 +157,22 @@ impl Recorder {
     /// Creates `path` with the blueprint and the static airspace of `exp`.
     pub fn create(path: &Path, exp: &Experiment, with_training: bool) -> Result<Self> {
         let partial = crate::app::output::temp_path(path);
-        let rec = RecordingStreamBuilder::new("uas_workbench")
+        let rec = RecordingStreamBuilder::new(APPLICATION)
             .recording_name(format!("{} ({})", exp.name, exp.summary))
-            .with_blueprint(blueprint(with_training))
             .save(&partial)
+            .map_err(|e| rr_err(path, e))?;
+        let opening = if with_training {
+            Opening {
+                timeline: "step",
+                extent: Some([0, exp.ppo.total_timesteps as i64]),
+            }
+        } else {
+            Opening {
+                timeline: "eval_step",
+                extent: None,
+            }
+        };
+        blueprint::send(&rec, APPLICATION, &layout(with_training), &opening)
             .map_err(|e| rr_err(path, e))?;
         let r = Recorder {
             rec,
