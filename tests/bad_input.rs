@@ -569,6 +569,16 @@ fn bad_arguments_checkpoints_and_resumes_are_refused() {
             2,
             &["lacks the results markers"],
         ),
+        (
+            &["eval", "static_circle", "--record", "160"],
+            2,
+            &["--record", "beyond the protocol's 160"],
+        ),
+        (
+            &["eval", "static_circle", "--record", "3-x"],
+            2,
+            &["--record", "not an episode index"],
+        ),
     ];
     let mut failures = Vec::new();
     for (args, code, needles) in cases {

@@ -220,3 +220,43 @@ fn run_recording_has_training_series_and_static_obstacles() {
     );
     assert!(b.contains_key("/viewport") && b.contains_key("/time_panel"));
 }
+
+#[test]
+fn an_evaluation_can_record_chosen_episodes_only() {
+    use workbench::app::recording::EpisodeSelection;
+    let exp = common::exp("moving_stochastic", &["evaluation.protocol.episodes=4"]);
+    let mut policy = baseline("straight", &exp).unwrap();
+    let (_, episodes) = evaluate(&exp, policy.as_mut());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("eval.rrd");
+    let mut rec = Recorder::create(&path, &exp, false).unwrap();
+    let chosen = EpisodeSelection::parse("1,3", 4).unwrap();
+    rec.log_selected_episodes(&exp, &episodes, &chosen).unwrap();
+    rec.finish().unwrap();
+    let e = decode(&path);
+    let states: usize = [1, 3]
+        .iter()
+        .map(|&k| episodes[k].trajectory.ownship.len())
+        .sum();
+    assert_eq!(
+        e["/map/ownship"].temporal_rows, states,
+        "episodes 1 and 3 only"
+    );
+    assert_eq!(e["/eval/min_separation"].temporal_rows, 2);
+    assert_eq!(
+        e["/map/test_paths/successes"].static_rows, 1,
+        "the overview keeps all"
+    );
+
+    assert_eq!(
+        EpisodeSelection::parse("3,17,200-202", 500).unwrap(),
+        EpisodeSelection::Indices([3, 17, 200, 201, 202].into())
+    );
+    assert_eq!(
+        EpisodeSelection::parse("failures", 500).unwrap(),
+        EpisodeSelection::Failures
+    );
+    for bad in ["500", "x", "5-2", "1,,2", "-3"] {
+        assert!(EpisodeSelection::parse(bad, 500).is_err(), "{bad}");
+    }
+}

@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::agents::ppo::{PpoPolicy, Trainer};
 use crate::agents::{self, Policy};
-use crate::app::recording::Recorder;
+use crate::app::recording::{EpisodeSelection, Recorder};
 use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
 use crate::app::{bench, figures, results, train};
 use crate::error::exit;
@@ -151,6 +151,10 @@ pub(crate) struct EvalArgs {
     /// Output folder (default: `recordings/<experiment>/eval-<policy>`, suffixed if taken).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
+    /// Record only these episodes step by step in `eval.rrd`: `failures`, or indices such
+    /// as `3,17,200-210` (default: all). The overview of every trajectory stays.
+    #[arg(long, value_name = "EPISODES")]
+    pub(crate) record: Option<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -331,13 +335,18 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
                 ))
             })?,
     };
+    let selection = match &args.record {
+        Some(spec) => EpisodeSelection::parse(spec, exp.protocol_episodes())
+            .map_err(|m| Error::Usage(format!("--record {spec}: {m}")))?,
+        None => EpisodeSelection::All,
+    };
     let (mut policy, label) = resolve_policy(&chosen, &exp)?;
     let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
     let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
     println!("{}", summary.table());
     crate::app::output::write_json(&out.eval(), &summary)?;
     let mut recorder = Recorder::create(&out.eval_recording(), &exp, false)?;
-    recorder.log_episodes(&exp, &episodes)?;
+    recorder.log_selected_episodes(&exp, &episodes, &selection)?;
     recorder.finish()?;
     if !cli.quiet {
         println!("summary written to {}", out.eval().display());

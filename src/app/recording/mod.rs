@@ -142,6 +142,66 @@ fn layout(with_training: bool) -> Node {
     )
 }
 
+/// Which evaluation episodes a recording holds step by step (`workbench eval --record`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EpisodeSelection {
+    /// Every episode (the default).
+    All,
+    /// The failed ones.
+    Failures,
+    /// These episode indices.
+    Indices(std::collections::BTreeSet<usize>),
+}
+
+impl EpisodeSelection {
+    /// Parses `failures`, `all` or a list such as `3,17,200-210` against a protocol of
+    /// `episodes` episodes (indices from 0).
+    pub fn parse(spec: &str, episodes: usize) -> std::result::Result<Self, String> {
+        match spec.trim() {
+            "all" => return Ok(EpisodeSelection::All),
+            "failures" => return Ok(EpisodeSelection::Failures),
+            _ => {}
+        }
+        let index = |t: &str| -> std::result::Result<usize, String> {
+            let k: usize = t.trim().parse().map_err(|_| {
+                format!("`{t}` is not an episode index (use e.g. 3,17,200-210 or failures)")
+            })?;
+            if k >= episodes {
+                return Err(format!(
+                    "episode {k} is beyond the protocol's {episodes} episodes (0–{})",
+                    episodes.saturating_sub(1)
+                ));
+            }
+            Ok(k)
+        };
+        let mut set = std::collections::BTreeSet::new();
+        for item in spec.split(',') {
+            match item.split_once('-') {
+                Some((a, b)) => {
+                    let (a, b) = (index(a)?, index(b)?);
+                    if a > b {
+                        return Err(format!("empty range `{item}`"));
+                    }
+                    set.extend(a..=b);
+                }
+                None => {
+                    set.insert(index(item)?);
+                }
+            }
+        }
+        Ok(EpisodeSelection::Indices(set))
+    }
+
+    /// Whether `e` is recorded step by step.
+    pub fn keeps(&self, e: &Episode) -> bool {
+        match self {
+            EpisodeSelection::All => true,
+            EpisodeSelection::Failures => !e.metrics.success,
+            EpisodeSelection::Indices(set) => set.contains(&e.metrics.index),
+        }
+    }
+}
+
 /// An open recording.
 pub struct Recorder {
     rec: RecordingStream,
@@ -355,10 +415,21 @@ impl Recorder {
     /// and, for intruders, the separation ring; colours change only when a conflict starts
     /// or ends, so a 500-episode evaluation stays a few MB.
     pub fn log_episodes(&mut self, exp: &Experiment, episodes: &[Episode]) -> Result<()> {
+        self.log_selected_episodes(exp, episodes, &EpisodeSelection::All)
+    }
+
+    /// [`Recorder::log_episodes`] with only the `selected` episodes step by step; the
+    /// static overview (all trajectories, minimum separations) still covers every one.
+    pub fn log_selected_episodes(
+        &mut self,
+        exp: &Experiment,
+        episodes: &[Episode],
+        selected: &EpisodeSelection,
+    ) -> Result<()> {
         self.log_overview(exp, episodes)?;
         let dt = exp.dynamics.dt_s;
         let sep = exp.safety.separation_m;
-        for ep in episodes {
+        for ep in episodes.iter().filter(|e| selected.keeps(e)) {
             let tr = &ep.trajectory;
             let n_int = tr.intruder_count;
             let mut zone_red = vec![false; n_int];
