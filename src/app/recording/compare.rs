@@ -7,9 +7,13 @@ use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::curves::PALETTE;
 use crate::error::{Error, Result};
 
+/// The rerun application id of comparison recordings.
+const APPLICATION: &str = "uas_workbench_compare";
+
 /// `comparison.rrd`: every variant's training curves, one blueprint.
 pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
-    use rerun::blueprint::{Blueprint, Grid, TimeSeriesView};
+    use super::blueprint::{self, Node, Opening};
+    use rerun::external::re_sdk_types::blueprint::components::ContainerKind;
     let fail =
         |e: &dyn std::fmt::Display| Error::Runtime(format!("recording {}: {e}", path.display()));
     let metrics = [
@@ -18,19 +22,31 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
         "entropy",
         "approx_kl",
     ];
-    let views: Vec<rerun::blueprint::ContainerLike> = metrics
+    // One plot per metric, every variant × seed in it (colour = variant), spanning the
+    // longest run.
+    let views: Vec<Node> = metrics
         .iter()
-        .map(|m| {
-            TimeSeriesView::new(*m)
-                .with_contents([format!("+ /compare/{m}/**")])
-                .into()
-        })
+        .map(|m| Node::view("TimeSeries", *m, &[format!("+ /compare/{m}/**")]))
         .collect();
-    let rec = rerun::RecordingStreamBuilder::new("uas_workbench_compare")
+    let last = results
+        .iter()
+        .filter_map(|r| r.log.last().map(|row| row.step))
+        .max()
+        .unwrap_or(0);
+    let rec = rerun::RecordingStreamBuilder::new(APPLICATION)
         .recording_name(format!("compare {}", plan.experiment))
-        .with_blueprint(Blueprint::new(Grid::new(views)))
         .save(path)
         .map_err(|e| fail(&e))?;
+    blueprint::send(
+        &rec,
+        APPLICATION,
+        &Node::container(ContainerKind::Grid, views, None),
+        &Opening {
+            timeline: "step",
+            extent: Some([0, last as i64]),
+        },
+    )
+    .map_err(|e| fail(&e))?;
     for (k, v) in plan.variants.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         for r in results.iter().filter(|r| r.variant == v.name) {

@@ -24,7 +24,7 @@
 //!   minimum separation `min_separation/{above,below,axes}` (own y-up 2-D view), and the
 //!   text `about` (how to replay one episode).
 
-mod blueprint;
+pub(crate) mod blueprint;
 pub(crate) mod compare;
 
 use std::path::{Path, PathBuf};
