@@ -110,3 +110,39 @@ fn wilson_intervals_match_hand_computed_values() {
         "{lo} {hi}"
     );
 }
+
+#[test]
+fn a_goal_region_inside_a_separation_zone_is_refused_by_its_exact_depth() {
+    let load = |set: &[&str]| {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        experiment::load(
+            "static_rect",
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
+            &set,
+        )
+    };
+    // obstacles[0] is x 720–1600, y 1440–1680. A goal at (1000, 1500) lies 60 m deep.
+    let inside = |r: &str| {
+        load(&[
+            "goal.position_m=[1000.0, 1500.0]",
+            &format!("goal.radius_m={r}"),
+        ])
+    };
+    let e = inside("50").unwrap_err().to_string();
+    assert!(e.contains("`goal`") && e.contains("obstacles[0]"), "{e}");
+    assert!(inside("70").is_ok(), "a 70 m region reaches 10 m out of it");
+    // Off the corner (720, 1440) by (20, 20) m, with a 100 m separation: the rounded zone
+    // is 100 − 20·√2 = 71.7 m deep there (the square grown box would say 80 m).
+    let corner = |r: &str| {
+        load(&[
+            "safety.separation_m=100",
+            "goal.position_m=[700.0, 1420.0]",
+            &format!("goal.radius_m={r}"),
+        ])
+    };
+    assert!(corner("70").is_err());
+    assert!(
+        corner("75").is_ok(),
+        "71.7 m deep: a 75 m region reaches out"
+    );
+}

@@ -44,10 +44,14 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
 /// long work starts.
 pub fn prepare_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let probe = dir.join(format!(".write-test-{}", std::process::id()));
+    // A temp file by name, so a folder holding only probes still counts as empty, and the
+    // process holding the folder's lock may already have removed it.
+    let probe = temp_path(&dir.join("write-test"));
     std::fs::write(&probe, b"").map_err(|e| Error::io(dir, e))?;
-    std::fs::remove_file(&probe).map_err(|e| Error::io(&probe, e))?;
-    Ok(())
+    match std::fs::remove_file(&probe) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(&probe, e)),
+        _ => Ok(()),
+    }
 }
 
 /// `base`, or `base-2`, `base-3`, … — the first that does not exist yet.
@@ -144,7 +148,8 @@ fn remove_stale_temp_files(dir: &Path) {
     }
 }
 
-/// Whether `dir` holds nothing but a released lock file (or does not exist).
+/// Whether `dir` holds nothing but its lock file and temporary files (or does not exist):
+/// another process's write probe or a killed writer's leftovers do not make it a run.
 pub fn is_empty_dir(dir: &Path) -> Result<bool> {
     if !dir.exists() {
         return Ok(true);
@@ -152,5 +157,8 @@ pub fn is_empty_dir(dir: &Path) -> Result<bool> {
     Ok(std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
         .flatten()
-        .all(|e| e.file_name() == LOCK_FILE))
+        .all(|e| {
+            let name = e.file_name();
+            name == LOCK_FILE || is_temp_file(&name.to_string_lossy())
+        }))
 }

@@ -13,7 +13,7 @@ use rerun::external::re_sdk_types::blueprint::components::{
     ContainerKind, IncludedContent, LinkAxis, QueryExpression, RootContainer, RowShare, ViewClass,
 };
 use rerun::external::re_sdk_types::datatypes::{
-    TimeInt, TimeRange, TimeRangeBoundary, VisibleTimeRange,
+    TimeInt, TimeRange, TimeRangeBoundary, Uuid, VisibleTimeRange,
 };
 
 /// One node of the layout.
@@ -68,11 +68,23 @@ struct Writer<'a> {
 }
 
 impl Writer<'_> {
-    /// Logs `node` and returns its blueprint path.
-    fn log(&mut self, node: &Node) -> rerun::RecordingStreamResult<String> {
+    /// Logs `node`; returns its blueprint path and id.
+    fn log(&mut self, node: &Node) -> rerun::RecordingStreamResult<(String, Uuid)> {
         self.next += 1;
-        // Deterministic ids: the same run gives the same recording.
-        let id = format!("{:08x}-0000-4000-8000-{:012x}", self.next, self.next);
+        // Deterministic ids (a counter in a version-4-shaped UUID): the same run gives the
+        // same recording.
+        let n = self.next;
+        let id = format!(
+            "{:08x}-0000-4000-8000-{:012x}",
+            n as u32,
+            n & 0xffff_ffff_ffff
+        );
+        let mut bytes = [0u8; 16];
+        bytes[..4].copy_from_slice(&(n as u32).to_be_bytes());
+        bytes[6] = 0x40;
+        bytes[8] = 0x80;
+        bytes[10..].copy_from_slice(&n.to_be_bytes()[2..]);
+        let uuid = Uuid { bytes };
         match node {
             Node::View {
                 class,
@@ -116,7 +128,7 @@ impl Writer<'_> {
                         }]),
                     )?;
                 }
-                Ok(path)
+                Ok((path, uuid))
             }
             Node::Container {
                 kind,
@@ -125,7 +137,7 @@ impl Writer<'_> {
             } => {
                 let paths = children
                     .iter()
-                    .map(|c| self.log(c))
+                    .map(|c| self.log(c).map(|(p, _)| p))
                     .collect::<rerun::RecordingStreamResult<Vec<_>>>()?;
                 let path = format!("container/{id}");
                 let mut arch = ContainerBlueprint::new(*kind)
@@ -137,7 +149,7 @@ impl Writer<'_> {
                     };
                 }
                 self.rec.log(path.as_str(), &arch)?;
-                Ok(path)
+                Ok((path, uuid))
             }
         }
     }
@@ -159,11 +171,10 @@ pub(crate) fn send(
         opening,
         next: 0,
     };
-    let root_path = w.log(root)?;
-    let root_id = root_path.trim_start_matches("container/").to_string();
+    let (_, root_id) = w.log(root)?;
     bp.log(
         "viewport",
-        &ViewportBlueprint::new().with_root_container(RootContainer(uuid_from(&root_id))),
+        &ViewportBlueprint::new().with_root_container(RootContainer(root_id)),
     )?;
     bp.log(
         "time_panel",
@@ -183,13 +194,4 @@ pub(crate) fn send(
         },
     );
     Ok(())
-}
-
-fn uuid_from(s: &str) -> rerun::external::re_sdk_types::datatypes::Uuid {
-    let hex: String = s.chars().filter(|c| *c != '-').collect();
-    let mut bytes = [0u8; 16];
-    for (k, b) in bytes.iter_mut().enumerate() {
-        *b = u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).unwrap_or(0);
-    }
-    rerun::external::re_sdk_types::datatypes::Uuid { bytes }
 }

@@ -363,37 +363,26 @@ impl Experiment {
     /// conflict. Both shapes are convex, so a region is inside when its extreme points are.
     fn check_reachable(&self, c: &Check) -> Result<()> {
         let sep = self.safety.separation_m;
+        // Signed distance from `p` to the boundary of an obstacle's separation zone (the
+        // obstacle grown by `sep`), negative inside; exact for the circle and for the
+        // rectangle's rounded grown shape.
         let zone_distance = |o: &Obstacle, p: [f64; 2]| -> f64 {
             match o {
                 Obstacle::Circle { center_m, radius_m } => {
                     (p[0] - center_m[0]).hypot(p[1] - center_m[1]) - radius_m - sep
                 }
                 Obstacle::Rectangle { x_m, y_m } => {
-                    let dx = (x_m[0] - p[0]).max(p[0] - x_m[1]).max(0.0);
-                    let dy = (y_m[0] - p[1]).max(p[1] - y_m[1]).max(0.0);
-                    dx.hypot(dy) - sep
+                    let dx = (x_m[0] - p[0]).max(p[0] - x_m[1]);
+                    let dy = (y_m[0] - p[1]).max(p[1] - y_m[1]);
+                    let outside = dx.max(0.0).hypot(dy.max(0.0));
+                    outside + dx.max(dy).min(0.0) - sep
                 }
             }
         };
         for (i, o) in self.obstacles.iter().enumerate() {
-            let g = self.goal.position_m;
+            // A disk lies inside a convex zone when its centre is at least its radius deep.
+            let depth = -zone_distance(o, self.goal.position_m);
             let r = self.goal.radius_m;
-            // A disk lies inside a convex zone when its centre is at least r deep; for the
-            // rounded rectangle the depth of an interior point is its distance to the edge.
-            let depth = match o {
-                Obstacle::Circle { .. } => -zone_distance(o, g),
-                Obstacle::Rectangle { x_m, y_m } => {
-                    let inside = (g[0] - x_m[0] + sep)
-                        .min(x_m[1] + sep - g[0])
-                        .min(g[1] - y_m[0] + sep)
-                        .min(y_m[1] + sep - g[1]);
-                    if zone_distance(o, g) <= 0.0 {
-                        inside.max(0.0)
-                    } else {
-                        -1.0
-                    }
-                }
-            };
             if depth >= r {
                 return Err(c.fail(
                     "goal",
