@@ -60,7 +60,7 @@ fn evaluation_recording_holds_every_episode() {
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("eval.rrd");
-    let mut rec = Recorder::create(&path, &exp, false).unwrap();
+    let mut rec = Recorder::create(&path, &exp, false, &Default::default()).unwrap();
     rec.log_episodes(&exp, &episodes).unwrap();
     rec.finish().unwrap();
 
@@ -93,19 +93,52 @@ fn evaluation_recording_holds_every_episode() {
             e.get(p)
         );
     }
+    // Every step: positions, the heading arrow, the distance to the nearest hazard.
     for p in [
         "/map/ownship",
-        "/map/ownship/body",
-        "/map/ownship/heading",
         "/map/intruders/1",
         "/map/intruders/3",
         "/eval/separation",
     ] {
         assert_eq!(e[p].temporal_rows, states, "{p}: one row per state");
-        assert_eq!(e[p].static_rows, 0);
+        // Only the plotted series carries a (static) style: name, colour, width.
+        assert_eq!(
+            e[p].static_rows,
+            usize::from(p == "/eval/separation"),
+            "{p}"
+        );
         let tl: Vec<&str> = e[p].timelines.iter().map(String::as_str).collect();
         assert_eq!(tl, ["episode", "eval_step", "sim_time"], "{p}");
     }
+    // Components that rarely change are logged where they change (and at each episode's
+    // start): the ownship's colour (red in conflict), its radius (its speed).
+    let conflict_changes: usize = episodes
+        .iter()
+        .map(|ep| changes(&ep.trajectory.conflict))
+        .sum();
+    let radius_changes: usize = episodes
+        .iter()
+        .map(|ep| {
+            let r: Vec<f32> = ep
+                .trajectory
+                .ownship
+                .iter()
+                .map(|o| o[3].max(4.0))
+                .collect();
+            changes(&r)
+        })
+        .sum();
+    assert_eq!(
+        e["/map/ownship/heading"].temporal_rows,
+        states + conflict_changes,
+        "an arrow per state, a colour per change"
+    );
+    assert_eq!(
+        e["/map/ownship/body"].temporal_rows,
+        3 + radius_changes + conflict_changes,
+        "a disc per episode, a radius and a colour per change"
+    );
+    assert!(radius_changes == 3, "the straight policy keeps its speed");
     for p in [
         "/map/paths/ownship",
         "/map/paths/intruders",
@@ -119,21 +152,33 @@ fn evaluation_recording_holds_every_episode() {
         !e.keys().any(|k| k.starts_with("/train")),
         "no training data in an eval recording"
     );
-    // Zone rings: one per episode, plus a colour change whenever a conflict starts or ends.
-    let conflict_edges: usize = episodes
-        .iter()
-        .map(|ep| {
-            ep.trajectory
-                .conflict
-                .windows(2)
-                .filter(|w| w[0] != w[1])
-                .count()
-        })
-        .sum();
-    let zones: usize = (1..=3)
-        .map(|j| e[&format!("/map/intruders/{j}/zone")].temporal_rows)
-        .sum();
-    assert!(zones >= 9 && zones <= 9 + 3 * conflict_edges + 9, "{zones}");
+    // Zone rings: one per episode, plus a colour (and width) at each episode's start and
+    // whenever the ownship enters or leaves the ring.
+    let sep = exp.safety.separation_m;
+    for j in 0..3 {
+        let inside_changes: usize = episodes
+            .iter()
+            .map(|ep| {
+                let tr = &ep.trajectory;
+                let inside: Vec<bool> = (0..tr.ownship.len())
+                    .map(|t| {
+                        let (p, q) = (tr.ownship[t], tr.intruders[t * 3 + j]);
+                        (((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() as f64) < sep
+                    })
+                    .collect();
+                changes(&inside)
+            })
+            .sum();
+        assert_eq!(
+            e[&format!("/map/intruders/{}/zone", j + 1)].temporal_rows,
+            3 + inside_changes
+        );
+    }
+}
+
+/// Values that differ from the one before, the first included.
+fn changes<T: PartialEq>(v: &[T]) -> usize {
+    (0..v.len()).filter(|&t| t == 0 || v[t] != v[t - 1]).count()
 }
 
 #[test]
@@ -144,7 +189,7 @@ fn run_recording_has_training_series_and_static_obstacles() {
     );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.rrd");
-    let mut rec = Recorder::create(&path, &exp, true).unwrap();
+    let mut rec = Recorder::create(&path, &exp, true, &Default::default()).unwrap();
     for k in 1..=5u64 {
         let row = LogRow {
             step: k * 2048,
@@ -195,8 +240,21 @@ fn run_recording_has_training_series_and_static_obstacles() {
             && !e.contains_key("/train/steps_per_second")
     );
     assert_eq!(e["/train/grad_norm"].temporal_rows, 5);
+    let changed: usize = episodes
+        .iter()
+        .map(|ep| {
+            let r: Vec<f32> = ep
+                .trajectory
+                .ownship
+                .iter()
+                .map(|o| o[3].max(4.0))
+                .collect();
+            changes(&r) + changes(&ep.trajectory.conflict)
+        })
+        .sum();
+    assert_eq!(e["/map/ownship/body"].temporal_rows, 4 + changed);
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
-    assert_eq!(e["/map/ownship/body"].temporal_rows, states);
+    assert_eq!(e["/map/ownship"].temporal_rows, states);
     assert!(!e.contains_key("/map/intruders/1"));
 
     // The blueprint: every time-series view opens on the whole run (a time axis and a
@@ -229,7 +287,7 @@ fn an_evaluation_can_record_chosen_episodes_only() {
     let (_, episodes) = evaluate(&exp, policy.as_mut());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("eval.rrd");
-    let mut rec = Recorder::create(&path, &exp, false).unwrap();
+    let mut rec = Recorder::create(&path, &exp, false, &Default::default()).unwrap();
     let chosen = EpisodeSelection::parse("1,3", 4).unwrap();
     rec.log_selected_episodes(&exp, &episodes, &chosen).unwrap();
     rec.finish().unwrap();

@@ -206,3 +206,69 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         plain_decision_ns,
     })
 }
+
+/// Result of `workbench bench record`.
+#[derive(Debug, Clone)]
+pub struct RecordBench {
+    /// Experiment name.
+    pub experiment: String,
+    /// Episodes recorded step by step.
+    pub episodes: usize,
+    /// Simulation steps recorded (rows of the per-step entities).
+    pub steps: usize,
+    /// Size of the written `.rrd`.
+    pub bytes: u64,
+    /// Median wall time to write it (create, log every episode, finish), seconds.
+    pub write_s: f64,
+}
+
+impl RecordBench {
+    /// Human-readable report.
+    pub fn report(&self) -> String {
+        format!(
+            "{}: {} episodes, {} steps recorded step by step\n\
+             .rrd size     {:>9.2} MB ({:.0} bytes per step)\n\
+             write time    {:>9.3} s  ({:.2} µs per step)",
+            self.experiment,
+            self.episodes,
+            self.steps,
+            self.bytes as f64 / 1e6,
+            self.bytes as f64 / self.steps.max(1) as f64,
+            self.write_s,
+            self.write_s * 1e6 / self.steps.max(1) as f64,
+        )
+    }
+}
+
+/// Flies `exp`'s test protocol with `policy` (not timed), then writes its evaluation
+/// recording `repeats` times to a temporary folder, timing each write.
+pub fn record(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    repeats: usize,
+) -> crate::Result<RecordBench> {
+    use crate::app::recording::Recorder;
+    let (_, episodes) = crate::protocol::evaluate(exp, policy);
+    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let path = dir.path().join("eval.rrd");
+    let mut times = Vec::with_capacity(repeats);
+    let mut bytes = 0;
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        let mut rec = Recorder::create(&path, exp, false, &Default::default())?;
+        rec.log_episodes(exp, &episodes)?;
+        rec.finish()?;
+        times.push(t0.elapsed().as_secs_f64());
+        bytes = std::fs::metadata(&path)
+            .map_err(|e| crate::Error::io(&path, e))?
+            .len();
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(RecordBench {
+        experiment: exp.name.clone(),
+        episodes: episodes.len(),
+        steps: episodes.iter().map(|e| e.trajectory.ownship.len()).sum(),
+        bytes,
+        write_s: times[times.len() / 2],
+    })
+}

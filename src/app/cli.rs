@@ -117,10 +117,38 @@ pub(crate) struct ExperimentArgs {
     pub(crate) set: Vec<String>,
 }
 
+/// Live viewing, named as in rerun's own `RerunArgs`; the `.rrd` file is written either way.
+#[derive(Debug, Args)]
+pub(crate) struct ViewerArgs {
+    /// Also stream the recording as it is written to a running rerun viewer (`rerun`, or
+    /// any rerun gRPC proxy) at URL; a viewer that is absent or goes away never stops or
+    /// slows the work.
+    #[arg(long, value_name = "URL", num_args = 0..=1,
+          default_missing_value = crate::app::recording::live::DEFAULT_URL)]
+    pub(crate) connect: Option<String>,
+    /// Start a rerun viewer (the `rerun` binary on PATH, e.g. from `pip install
+    /// rerun-sdk==0.36.3`) and stream the recording to it as it is written.
+    #[arg(long, conflicts_with = "connect")]
+    pub(crate) spawn: bool,
+}
+
+impl ViewerArgs {
+    fn live(&self) -> Result<crate::app::recording::live::LiveView> {
+        use crate::app::recording::live::LiveView;
+        match (&self.connect, self.spawn) {
+            (Some(url), _) => LiveView::connect(url),
+            (None, true) => Ok(LiveView::Spawn),
+            (None, false) => Ok(LiveView::Off),
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub(crate) struct RunArgs {
     #[command(flatten)]
     pub(crate) exp: ExperimentArgs,
+    #[command(flatten)]
+    pub(crate) viewer: ViewerArgs,
     /// Total environment steps (overrides `ppo.total_timesteps`).
     #[arg(long)]
     pub(crate) steps: Option<u64>,
@@ -155,6 +183,8 @@ pub(crate) struct EvalArgs {
     /// as `3,17,200-210` (default: all). The overview of every trajectory stays.
     #[arg(long, value_name = "EPISODES")]
     pub(crate) record: Option<String>,
+    #[command(flatten)]
+    pub(crate) viewer: ViewerArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -180,6 +210,19 @@ pub(crate) enum BenchCommand {
         /// Override a field, e.g. `--set ppo.threads=1` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+    },
+    /// Size and write time of an evaluation's recording (the step-by-step episodes that
+    /// `run.rrd` and `eval.rrd` end with), from the experiment's test protocol.
+    Record {
+        /// Experiment whose protocol is flown and recorded.
+        #[arg(long, default_value = "moving_stochastic")]
+        experiment: String,
+        /// Policy (baseline, run directory or checkpoint); default: the shipped policy.
+        #[arg(long)]
+        policy: Option<String>,
+        /// Timed repetitions (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
     },
 }
 
@@ -263,6 +306,17 @@ fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
             let b = bench::train(&exp, (*iterations).max(1))?;
             println!("{}", b.report());
         }
+        BenchCommand::Record {
+            experiment,
+            policy,
+            repeats,
+        } => {
+            let exp = experiment::load(experiment, &cli.experiments_dir, &[]).map(Arc::new)?;
+            let chosen = policy_or_shipped(policy.as_deref(), &exp)?;
+            let (mut p, _) = resolve_policy(&chosen, &exp)?;
+            let b = bench::record(&exp, p.as_mut(), (*repeats).max(1))?;
+            println!("{}", b.report());
+        }
         BenchCommand::Env { steps, experiment } => {
             if *steps == 0 {
                 return Err(Error::Usage("--steps must be >= 1".into()));
@@ -317,35 +371,38 @@ fn resolve_policy(spec: &str, exp: &Experiment) -> Result<(Box<dyn Policy>, Stri
     Ok((Box::new(p), "ppo".into()))
 }
 
-fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
-    let exp = load(&cli.experiments_dir, &args.exp)?;
-    let chosen = match &args.policy {
-        Some(p) => p.clone(),
+/// The policy named on the command line, or the experiment's shipped one.
+fn policy_or_shipped(spec: Option<&str>, exp: &Experiment) -> Result<String> {
+    match spec {
+        Some(p) => Ok(p.to_string()),
         None => run_dir::shipped_policy(Path::new(SHIPPED_ROOT), &exp.name)
             .map(|d| d.path().display().to_string())
             .ok_or_else(|| {
                 Error::Usage(format!(
-                    "no shipped policy for `{}` in {SHIPPED_ROOT}/; pass --policy {}|RUN_DIR",
+                    "no shipped policy for `{}` in {SHIPPED_ROOT}/; pass --policy BASELINE|RUN_DIR \
+                     (baselines: {})",
                     exp.name,
-                    agents::BASELINES
-                        .iter()
-                        .map(|b| b.name)
-                        .collect::<Vec<_>>()
-                        .join("|")
+                    agents::baseline_names()
                 ))
-            })?,
-    };
+            }),
+    }
+}
+
+fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
+    let exp = load(&cli.experiments_dir, &args.exp)?;
+    let chosen = policy_or_shipped(args.policy.as_deref(), &exp)?;
     let selection = match &args.record {
         Some(spec) => EpisodeSelection::parse(spec, exp.protocol_episodes())
             .map_err(|m| Error::Usage(format!("--record {spec}: {m}")))?,
         None => EpisodeSelection::All,
     };
+    let live = args.viewer.live()?;
     let (mut policy, label) = resolve_policy(&chosen, &exp)?;
     let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
     let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
     println!("{}", summary.table());
     crate::app::output::write_json(&out.eval(), &summary)?;
-    let mut recorder = Recorder::create(&out.eval_recording(), &exp, false)?;
+    let mut recorder = Recorder::create(&out.eval_recording(), &exp, false, &live)?;
     recorder.log_selected_episodes(&exp, &episodes, &selection)?;
     recorder.finish()?;
     if !cli.quiet {
@@ -358,6 +415,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
     if args.steps == Some(0) {
         return Err(Error::Usage("--steps must be >= 1".into()));
     }
+    let live = args.viewer.live()?;
     let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
     let (exp, trainer, history, dir, _lock) = match &args.resume {
         Some(path) => {
@@ -447,6 +505,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
     let opts = train::TrainOptions {
         quiet: cli.quiet,
         test_curve: args.test_curve,
+        live,
     };
     let outcome = train::execute(exp, trainer, history, &dir, opts)?;
     match outcome.status {

@@ -65,13 +65,15 @@ impl History {
 }
 
 /// How to run.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct TrainOptions {
     /// No progress bar.
     pub quiet: bool,
     /// Also run the test protocol at every validation point and log its count (for
     /// measuring learning curves; never used to choose a policy).
     pub test_curve: bool,
+    /// Also stream `run.rrd` to a viewer while training (`--connect`, `--spawn`).
+    pub live: crate::app::recording::live::LiveView,
 }
 
 /// Trains (fresh or resumed: `trainer` decides which, `history` holds what was logged so
@@ -128,7 +130,7 @@ fn train_and_evaluate(
     let mut eval_time = std::time::Duration::ZERO;
     let mut last_save = std::time::Instant::now();
     // One recording per run; a resumed run rewrites it with the rows logged so far.
-    let mut recorder = Recorder::create(&dir.run_recording(), &exp, true)?;
+    let mut recorder = Recorder::create(&dir.run_recording(), &exp, true, &opts.live)?;
     for row in &log {
         recorder.log_training_row(row)?;
     }

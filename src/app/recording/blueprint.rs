@@ -6,11 +6,12 @@
 use rerun::RecordingStream;
 use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::external::re_sdk_types::blueprint::archetypes::{
-    ContainerBlueprint, TimeAxis, TimePanelBlueprint, ViewBlueprint, ViewContents,
+    ContainerBlueprint, PanelBlueprint, TimeAxis, TimePanelBlueprint, ViewBlueprint, ViewContents,
     ViewportBlueprint, VisibleTimeRanges,
 };
 use rerun::external::re_sdk_types::blueprint::components::{
-    ContainerKind, IncludedContent, LinkAxis, QueryExpression, RootContainer, RowShare, ViewClass,
+    ContainerKind, IncludedContent, LinkAxis, PanelState, QueryExpression, RootContainer, RowShare,
+    ViewClass,
 };
 use rerun::external::re_sdk_types::datatypes::{
     TimeInt, TimeRange, TimeRangeBoundary, Uuid, VisibleTimeRange,
@@ -178,8 +179,18 @@ pub(crate) fn send(
     )?;
     bp.log(
         "time_panel",
-        &TimePanelBlueprint::new().with_timeline(opening.timeline),
+        &TimePanelBlueprint::new()
+            .with_timeline(opening.timeline)
+            .with_state(PanelState::Expanded),
     )?;
+    // The side panels (entity tree, selection) start folded: the views get the screen, and
+    // one click on their toggles brings them back.
+    for panel in ["blueprint_panel", "selection_panel"] {
+        bp.log(
+            panel,
+            &PanelBlueprint::new().with_state(PanelState::Collapsed),
+        )?;
+    }
     let _ = bp.flush_blocking(); // a memory sink: nothing to fail
     let msgs = storage.take();
     let Some(id) = msgs.first().map(|m| m.store_id().clone()) else {

@@ -55,7 +55,8 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
                     format!("compare/{m}/{}/seed{}", v.name, r.seed),
                     &rerun::SeriesLines::new()
                         .with_names([format!("{} seed {}", v.name, r.seed)])
-                        .with_colors([rerun::Color::from_rgb(c.0, c.1, c.2)]),
+                        .with_colors([rerun::Color::from_rgb(c.0, c.1, c.2)])
+                        .with_widths([2.0]),
                 )
                 .map_err(|e| fail(&e))?;
             }

@@ -26,6 +26,7 @@
 
 pub(crate) mod blueprint;
 pub(crate) mod compare;
+pub mod live;
 
 use std::path::{Path, PathBuf};
 
@@ -51,6 +52,8 @@ const RED: [u8; 4] = [220, 40, 40, 255];
 const BLACK: [u8; 4] = [30, 30, 30, 255];
 const GREEN: [u8; 4] = [30, 150, 60, 255];
 const GREY: [u8; 4] = [130, 130, 130, 255];
+/// Width of plotted lines (points): wide enough to read on a laptop screen.
+const LINE_WIDTH: f32 = 2.0;
 
 fn rgba(c: [u8; 4]) -> Color {
     Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
@@ -142,6 +145,75 @@ fn layout(with_training: bool) -> Node {
     )
 }
 
+/// Rows per chunk of the episodes' per-step columns: large enough that the row ids and
+/// time columns stay a small part of the file, small enough for the viewer's store.
+const CHUNK_ROWS: usize = 8192;
+
+/// The three evaluation timelines of one recorded step.
+#[derive(Debug, Clone, Copy)]
+struct StepTime {
+    episode: i64,
+    sim_time_s: f64,
+    eval_step: i64,
+}
+
+/// The per-step data of the recorded episodes, column by column; components that rarely
+/// change hold `(row, value)` only where the value changes (and at each episode's start).
+#[derive(Debug, Default)]
+struct EpisodeColumns {
+    time: Vec<StepTime>,
+    ownship: Vec<[f32; 3]>,
+    heading: Vec<[f32; 2]>,
+    /// Per intruder, its position at every row.
+    intruders: Vec<Vec<[f32; 3]>>,
+    radius: Vec<(usize, f32)>,
+    conflict: Vec<(usize, bool)>,
+    /// Per intruder, whether the ownship is inside its separation ring.
+    zones: Vec<Vec<(usize, bool)>>,
+    separation: Vec<(usize, f64)>,
+}
+
+impl EpisodeColumns {
+    fn push(&mut self, exp: &Experiment, ep: &Episode, first_eval_step: i64) {
+        let tr = &ep.trajectory;
+        let n_int = tr.intruder_count;
+        let sep = exp.safety.separation_m;
+        if self.intruders.len() < n_int {
+            self.intruders.resize(n_int, Vec::new());
+            self.zones.resize(n_int, Vec::new());
+        }
+        fn changed<T: PartialEq + Copy>(col: &mut Vec<(usize, T)>, row: usize, t: usize, v: T) {
+            if t == 0 || col.last().is_none_or(|&(_, last)| last != v) {
+                col.push((row, v));
+            }
+        }
+        for (t, own) in tr.ownship.iter().enumerate() {
+            let row = self.time.len();
+            self.time.push(StepTime {
+                episode: ep.metrics.index as i64,
+                sim_time_s: t as f64 * exp.dynamics.dt_s,
+                eval_step: first_eval_step + t as i64,
+            });
+            self.ownship.push([own[0], own[1], 0.0]);
+            self.heading
+                .push([own[2].cos() * 120.0, own[2].sin() * 120.0]);
+            changed(&mut self.radius, row, t, own[3].max(4.0));
+            changed(&mut self.conflict, row, t, tr.conflict[t]);
+            for j in 0..n_int {
+                let q = tr.intruders[t * n_int + j];
+                self.intruders[j].push([q[0], q[1], 0.0]);
+                if sep > 0.0 {
+                    let d = ((q[0] - own[0]).powi(2) + (q[1] - own[1]).powi(2)).sqrt() as f64;
+                    changed(&mut self.zones[j], row, t, d < sep);
+                }
+            }
+            if let Some(s) = tr.separation.get(t).filter(|s| s.is_finite()) {
+                self.separation.push((row, *s as f64));
+            }
+        }
+    }
+}
+
 /// Which evaluation episodes a recording holds step by step (`workbench eval --record`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum EpisodeSelection {
@@ -211,16 +283,33 @@ pub struct Recorder {
     /// removed by the next process that locks the folder).
     partial: PathBuf,
     eval_step: i64,
+    /// The live stream to a viewer, when one was asked for.
+    live: Option<live::LiveSink>,
 }
 
 impl Recorder {
-    /// Creates `path` with the blueprint and the static airspace of `exp`.
-    pub fn create(path: &Path, exp: &Experiment, with_training: bool) -> Result<Self> {
+    /// Creates `path` with the blueprint and the static airspace of `exp`; with `live`, the
+    /// recording is also streamed to a viewer as it is written.
+    pub fn create(
+        path: &Path,
+        exp: &Experiment,
+        with_training: bool,
+        live: &live::LiveView,
+    ) -> Result<Self> {
         let partial = crate::app::output::temp_path(path);
-        let rec = RecordingStreamBuilder::new(APPLICATION)
-            .recording_name(format!("{} ({})", exp.name, exp.summary))
-            .save(&partial)
-            .map_err(|e| rr_err(path, e))?;
+        let builder = RecordingStreamBuilder::new(APPLICATION)
+            .recording_name(format!("{} ({})", exp.name, exp.summary));
+        let live = live.open();
+        let rec = match &live {
+            None => builder.save(&partial),
+            Some(sink) => {
+                let file = rerun::sink::FileSink::new(&partial).map_err(|e| rr_err(path, e))?;
+                let sinks: Vec<Box<dyn rerun::sink::LogSink>> =
+                    vec![Box::new(file), Box::new(sink.clone())];
+                builder.set_sinks(sinks)
+            }
+        }
+        .map_err(|e| rr_err(path, e))?;
         let opening = if with_training {
             Opening {
                 timeline: "step",
@@ -239,10 +328,20 @@ impl Recorder {
             path: path.to_path_buf(),
             partial,
             eval_step: 0,
+            live,
         };
         r.log_world(exp)?;
         if with_training {
             r.log_series_styles()?;
+        } else {
+            r.log_styles(&[
+                (
+                    "eval/separation",
+                    "distance to the nearest hazard (m)",
+                    [23, 190, 207],
+                ),
+                ("eval/min_separation", "episode minimum (m)", [214, 39, 40]),
+            ])?;
         }
         Ok(r)
     }
@@ -361,10 +460,53 @@ impl Recorder {
                         format!("train/{}", m.name),
                         &SeriesLines::new()
                             .with_names([m.name])
-                            .with_colors([Color::from_rgb(r, g, b)]),
+                            .with_colors([Color::from_rgb(r, g, b)])
+                            .with_widths([LINE_WIDTH]),
                     ),
                 )?;
             }
+        }
+        self.log_styles(&[
+            (
+                "validation/success_rate",
+                "validation success",
+                [255, 127, 14],
+            ),
+            (
+                "validation/min_separation_p5_m",
+                "validation min sep p5 (m)",
+                [31, 119, 180],
+            ),
+            (
+                "validation/path_ratio",
+                "validation path ratio",
+                [44, 160, 44],
+            ),
+            (
+                "validation/mean_return",
+                "validation mean return",
+                [148, 103, 189],
+            ),
+            (
+                "test/success_rate",
+                "test success (measurement only)",
+                [214, 39, 40],
+            ),
+        ])
+    }
+
+    /// Names, colours and widths of plotted series, once (static).
+    fn log_styles(&self, styles: &[(&str, &str, [u8; 3])]) -> Result<()> {
+        for (entity, name, [r, g, b]) in styles {
+            self.check(
+                self.rec.log_static(
+                    *entity,
+                    &SeriesLines::new()
+                        .with_names([*name])
+                        .with_colors([Color::from_rgb(*r, *g, *b)])
+                        .with_widths([LINE_WIDTH]),
+                ),
+            )?;
         }
         Ok(())
     }
@@ -427,132 +569,213 @@ impl Recorder {
         selected: &EpisodeSelection,
     ) -> Result<()> {
         self.log_overview(exp, episodes)?;
-        let dt = exp.dynamics.dt_s;
-        let sep = exp.safety.separation_m;
-        for ep in episodes.iter().filter(|e| selected.keeps(e)) {
-            let tr = &ep.trajectory;
-            let n_int = tr.intruder_count;
-            let mut zone_red = vec![false; n_int];
-            for (t, own) in tr.ownship.iter().enumerate() {
-                self.rec.reset_time();
-                self.rec
-                    .set_time_sequence("episode", ep.metrics.index as i64);
-                self.rec.set_duration_secs("sim_time", t as f64 * dt);
-                self.rec.set_time_sequence("eval_step", self.eval_step);
-                self.eval_step += 1;
-                let conflict = tr.conflict[t];
-                let p = [own[0], own[1]];
-                let pos = &tr.intruders[t * n_int..(t + 1) * n_int];
-                if t == 0 {
-                    let path: Vec<[f32; 2]> = tr.ownship.iter().map(|o| [o[0], o[1]]).collect();
-                    self.check(
-                        self.rec.log(
-                            "map/paths/ownship",
-                            &LineStrips2D::new([path])
-                                .with_colors([rgba(BLUE)])
-                                .with_radii([2.0]),
-                        ),
-                    )?;
-                    if n_int > 0 {
-                        let paths: Vec<Vec<[f32; 2]>> = (0..n_int)
-                            .map(|j| {
-                                tr.intruders
-                                    .iter()
-                                    .skip(j)
-                                    .step_by(n_int)
-                                    .copied()
-                                    .collect()
-                            })
-                            .collect();
-                        self.check(
-                            self.rec.log(
-                                "map/paths/intruders",
-                                &LineStrips2D::new(paths)
-                                    .with_colors([rgba(GREY)])
-                                    .with_radii([2.0]),
-                            ),
-                        )?;
-                    }
-                    for (j, spec) in exp.intruders.iter().enumerate() {
-                        self.check(
-                            self.rec.log(
-                                format!("map/intruders/{}/body", j + 1),
-                                &Points2D::new([[0.0f32, 0.0]])
-                                    .with_radii([(spec.speed_mps as f32).max(4.0)])
-                                    .with_colors([rgba(BLACK)])
-                                    .with_labels([format!("{}", j + 1)]),
-                            ),
-                        )?;
-                        if sep > 0.0 {
-                            self.check(
-                                self.rec.log(
-                                    format!("map/intruders/{}/zone", j + 1),
-                                    &LineStrips2D::new([ring([0.0, 0.0], sep)])
-                                        .with_colors([rgba(BLACK)])
-                                        .with_radii([1.5]),
-                                ),
-                            )?;
-                        }
-                        zone_red[j] = false;
-                    }
-                }
-                self.check(self.rec.log(
-                    "map/ownship",
-                    &Transform3D::from_translation([p[0], p[1], 0.0]),
-                ))?;
-                self.check(
-                    self.rec.log(
-                        "map/ownship/body",
-                        &Points2D::new([[0.0f32, 0.0]])
-                            .with_radii([own[3].max(4.0)])
-                            .with_colors([rgba(if conflict { RED } else { BLUE })]),
-                    ),
-                )?;
-                let dir = [own[2].cos() * 120.0, own[2].sin() * 120.0];
-                self.check(self.rec.log(
-                    "map/ownship/heading",
-                    &Arrows2D::from_vectors([dir]).with_colors([rgba(if conflict {
-                        RED
-                    } else {
-                        BLUE
-                    })]),
-                ))?;
-                for (j, q) in pos.iter().enumerate() {
-                    let e = format!("map/intruders/{}", j + 1);
-                    self.check(self.rec.log(
-                        e.as_str(),
-                        &Transform3D::from_translation([q[0], q[1], 0.0]),
-                    ))?;
-                    let d = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() as f64;
-                    let red = d < sep;
-                    if sep > 0.0 && red != zone_red[j] {
-                        zone_red[j] = red;
-                        self.check(
-                            self.rec.log(
-                                format!("{e}/zone"),
-                                &LineStrips2D::update_fields()
-                                    .with_colors([rgba(if red { RED } else { BLACK })])
-                                    .with_radii([if red { 4.0 } else { 1.5 }]),
-                            ),
-                        )?;
-                    }
-                }
-                if let Some(s) = tr.separation.get(t)
-                    && s.is_finite()
-                {
-                    self.check(self.rec.log("eval/separation", &Scalars::single(*s as f64)))?;
-                }
-            }
-            self.check(self.rec.log(
-                "eval/min_separation",
-                &Scalars::single(ep.metrics.min_separation_m as f64),
-            ))?;
-            self.check(self.rec.log(
-                "eval/success",
-                &Scalars::single(ep.metrics.success as u8 as f64),
-            ))?;
+        let chosen: Vec<&Episode> = episodes.iter().filter(|e| selected.keeps(e)).collect();
+        let mut cols = EpisodeColumns::default();
+        for ep in &chosen {
+            self.log_episode_rows(exp, ep)?;
+            cols.push(exp, ep, self.eval_step);
+            self.eval_step += ep.trajectory.ownship.len() as i64;
         }
-        Ok(())
+        self.send_episode_columns(&cols)
+    }
+
+    /// What an episode logs once: at its first step its paths and the aircraft's shapes, at
+    /// its last its outcome.
+    fn log_episode_rows(&self, exp: &Experiment, ep: &Episode) -> Result<()> {
+        let tr = &ep.trajectory;
+        let n = tr.ownship.len();
+        if n == 0 {
+            return Ok(());
+        }
+        let n_int = tr.intruder_count;
+        let at = |t: usize| {
+            self.rec.reset_time();
+            self.rec
+                .set_time_sequence("episode", ep.metrics.index as i64);
+            self.rec
+                .set_duration_secs("sim_time", t as f64 * exp.dynamics.dt_s);
+            self.rec
+                .set_time_sequence("eval_step", self.eval_step + t as i64);
+        };
+        at(0);
+        let path: Vec<[f32; 2]> = tr.ownship.iter().map(|o| [o[0], o[1]]).collect();
+        self.check(
+            self.rec.log(
+                "map/paths/ownship",
+                &LineStrips2D::new([path])
+                    .with_colors([rgba(BLUE)])
+                    .with_radii([2.0]),
+            ),
+        )?;
+        if n_int > 0 {
+            let paths: Vec<Vec<[f32; 2]>> = (0..n_int)
+                .map(|j| {
+                    tr.intruders
+                        .iter()
+                        .skip(j)
+                        .step_by(n_int)
+                        .copied()
+                        .collect()
+                })
+                .collect();
+            self.check(
+                self.rec.log(
+                    "map/paths/intruders",
+                    &LineStrips2D::new(paths)
+                        .with_colors([rgba(GREY)])
+                        .with_radii([2.0]),
+                ),
+            )?;
+        }
+        let sep = exp.safety.separation_m;
+        for (j, spec) in exp.intruders.iter().enumerate().take(n_int) {
+            self.check(
+                self.rec.log(
+                    format!("map/intruders/{}/body", j + 1),
+                    &Points2D::new([[0.0f32, 0.0]])
+                        .with_radii([(spec.speed_mps as f32).max(4.0)])
+                        .with_colors([rgba(BLACK)])
+                        .with_labels([format!("{}", j + 1)]),
+                ),
+            )?;
+            if sep > 0.0 {
+                self.check(self.rec.log(
+                    format!("map/intruders/{}/zone", j + 1),
+                    &LineStrips2D::new([ring([0.0, 0.0], sep)]),
+                ))?;
+            }
+        }
+        self.check(
+            self.rec
+                .log("map/ownship/body", &Points2D::new([[0.0f32, 0.0]])),
+        )?;
+        at(n - 1);
+        self.check(self.rec.log(
+            "eval/min_separation",
+            &Scalars::single(ep.metrics.min_separation_m as f64),
+        ))?;
+        self.check(self.rec.log(
+            "eval/success",
+            &Scalars::single(ep.metrics.success as u8 as f64),
+        ))
+    }
+
+    /// Sends the per-step data of every recorded episode column-wise (`send_columns`), in
+    /// chunks of at most [`CHUNK_ROWS`] rows per entity.
+    fn send_episode_columns(&self, c: &EpisodeColumns) -> Result<()> {
+        type Cols = Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>;
+        let send = |entity: &str,
+                    rows: &[usize],
+                    make: &dyn Fn(std::ops::Range<usize>) -> rerun::SerializationResult<Cols>|
+         -> Result<()> {
+            for start in (0..rows.len()).step_by(CHUNK_ROWS) {
+                let range = start..(start + CHUNK_ROWS).min(rows.len());
+                let part = &rows[range.clone()];
+                let times = [
+                    rerun::TimeColumn::new_sequence(
+                        "episode",
+                        part.iter().map(|&r| c.time[r].episode),
+                    ),
+                    rerun::TimeColumn::new_duration_secs(
+                        "sim_time",
+                        part.iter().map(|&r| c.time[r].sim_time_s),
+                    ),
+                    rerun::TimeColumn::new_sequence(
+                        "eval_step",
+                        part.iter().map(|&r| c.time[r].eval_step),
+                    ),
+                ];
+                let cols = make(range).map_err(|e| rr_err(&self.path, e))?;
+                self.check(self.rec.send_columns(entity, times, cols))?;
+            }
+            Ok(())
+        };
+        fn boxed<I: Iterator<Item = rerun::SerializedComponentColumn> + 'static>(
+            r: rerun::SerializationResult<I>,
+        ) -> rerun::SerializationResult<Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>>
+        {
+            r.map(|i| Box::new(i) as Box<dyn Iterator<Item = _>>)
+        }
+        let every: Vec<usize> = (0..c.time.len()).collect();
+        let color = |red: bool| rgba(if red { RED } else { BLUE });
+
+        // Every step: where the aircraft are and where the ownship heads.
+        send("map/ownship", &every, &|r| {
+            boxed(
+                Transform3D::update_fields()
+                    .with_many_translation(c.ownship[r].iter().copied())
+                    .columns_of_unit_batches(),
+            )
+        })?;
+        send("map/ownship/heading", &every, &|r| {
+            boxed(
+                Arrows2D::update_fields()
+                    .with_vectors(c.heading[r].iter().copied())
+                    .columns_of_unit_batches(),
+            )
+        })?;
+        for (j, positions) in c.intruders.iter().enumerate() {
+            send(&format!("map/intruders/{}", j + 1), &every, &|r| {
+                boxed(
+                    Transform3D::update_fields()
+                        .with_many_translation(positions[r].iter().copied())
+                        .columns_of_unit_batches(),
+                )
+            })?;
+        }
+        // Where they change: the ownship's radius (its speed), its colour (red in conflict),
+        // each intruder ring's colour and width (red, wider, while the ownship is inside).
+        let rows: Vec<usize> = c.radius.iter().map(|&(row, _)| row).collect();
+        send("map/ownship/body", &rows, &|r| {
+            boxed(
+                Points2D::update_fields()
+                    .with_radii(c.radius[r].iter().map(|&(_, v)| v))
+                    .columns_of_unit_batches(),
+            )
+        })?;
+        let rows: Vec<usize> = c.conflict.iter().map(|&(row, _)| row).collect();
+        send("map/ownship/body", &rows, &|r| {
+            boxed(
+                Points2D::update_fields()
+                    .with_colors(c.conflict[r].iter().map(|&(_, red)| color(red)))
+                    .columns_of_unit_batches(),
+            )
+        })?;
+        send("map/ownship/heading", &rows, &|r| {
+            boxed(
+                Arrows2D::update_fields()
+                    .with_colors(c.conflict[r].iter().map(|&(_, red)| color(red)))
+                    .columns_of_unit_batches(),
+            )
+        })?;
+        for (j, zone) in c.zones.iter().enumerate() {
+            let rows: Vec<usize> = zone.iter().map(|&(row, _)| row).collect();
+            send(&format!("map/intruders/{}/zone", j + 1), &rows, &|r| {
+                boxed(
+                    LineStrips2D::update_fields()
+                        .with_colors(
+                            zone[r.clone()]
+                                .iter()
+                                .map(|&(_, inside)| rgba(if inside { RED } else { BLACK })),
+                        )
+                        .with_radii(
+                            zone[r]
+                                .iter()
+                                .map(|&(_, inside)| if inside { 4.0f32 } else { 1.5 }),
+                        )
+                        .columns_of_unit_batches(),
+                )
+            })?;
+        }
+        // The distance to the nearest hazard, where there is one.
+        let rows: Vec<usize> = c.separation.iter().map(|&(row, _)| row).collect();
+        send("eval/separation", &rows, &|r| {
+            boxed(
+                Scalars::update_fields()
+                    .with_scalars(c.separation[r].iter().map(|&(_, v)| v))
+                    .columns_of_unit_batches(),
+            )
+        })
     }
 
     /// What the evaluation shows at first open, whatever the timeline (static data): every
@@ -672,6 +895,22 @@ impl Recorder {
             .map_err(|e| rr_err(&self.path, e))?;
         // Dropping the file sink writes the footer and closes the file.
         self.rec.disconnect();
-        std::fs::rename(&self.partial, &self.path).map_err(|e| Error::io(&self.path, e))
+        std::fs::rename(&self.partial, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        if let Some(live) = &self.live {
+            let delivered = live.close();
+            let dropped = live.dropped();
+            if !delivered || dropped > 0 {
+                eprintln!(
+                    "note: the live viewer {}; {} has everything",
+                    if delivered {
+                        format!("missed {dropped} batches")
+                    } else {
+                        "did not take the end of the stream".to_string()
+                    },
+                    self.path.display()
+                );
+            }
+        }
+        Ok(())
     }
 }
