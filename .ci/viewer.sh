@@ -21,7 +21,7 @@ fi
 if [ ! -x "$tools/venv/bin/rerun" ]; then
   echo "== installing rerun-sdk 0.36.3 into $tools/venv"
   python3 -m venv "$tools/venv"
-  "$tools/venv/bin/pip" install -q rerun-sdk==0.36.3 numpy pillow
+  "$tools/venv/bin/pip" install -q rerun-sdk==0.36.3 numpy pillow websocket-client
 fi
 export PATH="$tools/venv/bin:$PATH"
 rerun analytics disable >/dev/null 2>&1 || true

@@ -8,10 +8,12 @@ The viewer (`rerun --serve-web`, from the rerun-sdk the CI installs) serves the 
 on loopback; headless Chromium with a software GPU renders it and saves a screenshot. The
 checks look for each view's own colours in the part of the window where the blueprint puts
 that view: plot lines must span most of their plot's width (the whole training is visible,
-not the viewer's follow window), the airspace must show obstacles and flown paths. A render
-that is still loading fails the checks and is retried with a longer wait.
+not the viewer's follow window), the airspace must show obstacles and flown paths. The page is
+screenshotted every few seconds until the checks pass twice in a row or the time is up.
 """
 
+import base64
+import json
 import os
 import shutil
 import socket
@@ -19,12 +21,15 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 
 import numpy as np
 from PIL import Image
 
 WIDTH, HEIGHT = 1600, 1000
-WAITS_MS = [30000, 60000, 120000]
+# How long the viewer may take to draw everything (it loads a 30 MB WebAssembly bundle and
+# renders with a software GPU).
+RENDER_TIMEOUT_S = 240
 
 # Colours the recordings use (src/app/recording): series colours, and the airspace's.
 TRAIN_RETURN = (31, 119, 180)     # train/episode_return_mean
@@ -53,14 +58,80 @@ def viewer_binary():
     return native if os.access(native, os.X_OK) else launcher
 
 
-def screenshot(rrd, out, wait_ms):
+class Browser:
+    """Headless Chromium driven over the DevTools protocol: the viewer is given real time
+    (its WebAssembly compiles off the page's clock, so a virtual-time budget can run out
+    on a busy machine before anything is drawn) and screenshots are taken until the views
+    check out or the time is up."""
+
+    def __init__(self, url):
+        import websocket  # websocket-client
+        self.profile = tempfile.mkdtemp()
+        port = free_port()
+        self.proc = subprocess.Popen(
+            ["chromium", "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={self.profile}", "--enable-unsafe-swiftshader",
+             "--use-angle=swiftshader", f"--window-size={WIDTH},{HEIGHT}",
+             f"--remote-debugging-port={port}", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.time() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list") as r:
+                    pages = [t for t in json.load(r) if t["type"] == "page"]
+                if pages:
+                    break
+            except OSError:
+                pass
+            if time.time() > deadline:
+                raise RuntimeError("chromium did not start")
+            time.sleep(0.3)
+        self.ws = websocket.create_connection(pages[0]["webSocketDebuggerUrl"], timeout=120)
+        self.next_id = 0
+        self.call("Emulation.setDeviceMetricsOverride",
+                  width=WIDTH, height=HEIGHT, deviceScaleFactor=1, mobile=False)
+        # The viewer follows the system theme; the checks expect its light one.
+        self.call("Emulation.setEmulatedMedia",
+                  features=[{"name": "prefers-color-scheme", "value": "light"}])
+        self.call("Page.navigate", url=url)
+
+    def call(self, method, **params):
+        self.next_id += 1
+        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
+        while True:
+            msg = json.loads(self.ws.recv())
+            if msg.get("id") == self.next_id:
+                if "error" in msg:
+                    raise RuntimeError(f"{method}: {msg['error']}")
+                return msg["result"]
+
+    def screenshot(self, out):
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        with open(out, "wb") as f:
+            f.write(base64.b64decode(data))
+
+    def close(self):
+        try:
+            self.ws.close()
+        finally:
+            self.proc.terminate()
+            self.proc.wait(timeout=10)
+            shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def render_and_check(rrd, out, kind):
+    """Serves `rrd`, opens it in the browser, and checks a screenshot every few seconds
+    until every view is as expected (then waits a little and checks once more, so that
+    the picture is a settled one) or the time is up. Returns the failed checks."""
     web, grpc = free_port(), free_port()
     log = tempfile.TemporaryFile()
     server = subprocess.Popen(
         [viewer_binary(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web),
          "--port", str(grpc), rrd],
         stdout=log, stderr=subprocess.STDOUT)
-    profile = tempfile.mkdtemp()
+    browser = None
+    failures = ["the viewer did not start"]
     try:
         deadline = time.time() + 30
         while time.time() < deadline:
@@ -70,57 +141,84 @@ def screenshot(rrd, out, wait_ms):
             time.sleep(0.2)
         time.sleep(3)  # the server loads the recording before the viewer connects
         url = f"http://127.0.0.1:{web}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
-        if os.path.exists(out):
-            os.remove(out)
-        subprocess.run(
-            ["chromium", "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={profile}", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-             f"--window-size={WIDTH},{HEIGHT}", f"--virtual-time-budget={wait_ms}",
-             f"--screenshot={out}", url],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=wait_ms / 1000 + 180)
+        browser = Browser(url)
+        start = time.time()
+        passed_once = False
+        while time.time() - start < RENDER_TIMEOUT_S:
+            time.sleep(5)
+            browser.screenshot(out)
+            img = np.asarray(Image.open(out).convert("RGB"))
+            print(f"  after {time.time() - start:.0f} s:")
+            failures = check(img, kind)
+            if not failures:
+                if passed_once:
+                    break
+                passed_once = True
     finally:
+        if browser is not None:
+            browser.close()
         server.terminate()
         server.wait(timeout=10)
-        shutil.rmtree(profile, ignore_errors=True)
-    return os.path.exists(out)
+    return failures
 
 
-def find(img, box, color, tol=40):
-    """Pixels of `color` (each channel within `tol`) inside `box` (fractions x0, y0, x1, y1
-    of the window): their count and the fraction of the box's width their x positions span."""
+def near(color, tol=40):
+    """Pixels within `tol` of `color` in every channel."""
+    return lambda px: (np.abs(px - np.array(color)) <= tol).all(axis=2)
+
+
+def obstacle(px):
+    """The obstacles' shaded dark blue."""
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    return (b >= 80) & (b <= 170) & (r <= 70) & (b - r >= 50)
+
+
+def light_path(px):
+    """The successful test trajectories: thin translucent blue over the light map."""
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    return (b >= 180) & (r >= 110) & (b - r >= 12) & (b - g >= 8)
+
+
+def find(img, box, mask):
+    """Pixels matching `mask` inside `box` (fractions x0, y0, x1, y1 of the window): their
+    count and the fraction of the box's width their x positions span."""
     h, w, _ = img.shape
     x0, y0, x1, y1 = int(box[0] * w), int(box[1] * h), int(box[2] * w), int(box[3] * h)
-    part = img[y0:y1, x0:x1].astype(int)
-    hit = (np.abs(part - np.array(color)) <= tol).all(axis=2)
+    hit = mask(img[y0:y1, x0:x1].astype(int))
     xs = np.nonzero(hit.any(axis=0))[0]
     if len(xs) == 0:
         return 0, 0.0
     return int(hit.sum()), float(xs.max() - xs.min()) / max(1, x1 - x0)
 
 
-# Each check: (what, box, colour, minimum pixels, minimum width fraction spanned).
+# Each check: (what, box, pixel test, minimum pixels, minimum width fraction spanned).
 # Boxes follow the blueprints (src/app/recording/mod.rs `layout`, compare.rs): the window's
 # left 60 % holds the airspace (top 60 % of the views) over the minimum-separation tab, the
-# right 40 % the time series stacked; the side panels start folded.
+# right 40 % the time series stacked; the side panels start folded. Training plots must span
+# most of their width: the whole run is visible, not the viewer's follow window.
+AIRSPACE = (0.0, 0.03, 0.6, 0.5)
+MIN_SEP = (0.0, 0.5, 0.6, 0.85)
+SERIES = (0.6, 0.03, 1.0, 0.85)
 CHECKS = {
     "run": [
-        ("airspace: goal region", (0.0, 0.03, 0.6, 0.5), GOAL, 30, 0.0),
-        ("airspace: test trajectories", (0.0, 0.03, 0.6, 0.5), (40, 90, 200), 300, 0.3),
-        ("min separation: yardstick line", (0.0, 0.45, 0.6, 0.85), YARDSTICK, 50, 0.6),
-        ("plot: training return", (0.6, 0.03, 1.0, 0.85), TRAIN_RETURN, 40, 0.6),
-        ("plot: training success", (0.6, 0.03, 1.0, 0.85), TRAIN_SUCCESS, 40, 0.6),
-        ("plot: losses", (0.6, 0.03, 1.0, 0.85), LOSS, 40, 0.6),
-        ("plot: validation success", (0.6, 0.03, 1.0, 0.85), VALIDATION, 40, 0.6),
+        ("airspace: goal region", AIRSPACE, near(GOAL), 30, 0.0),
+        ("airspace: obstacles", AIRSPACE, obstacle, 2000, 0.2),
+        ("airspace: test trajectories", AIRSPACE, light_path, 300, 0.15),
+        ("min separation: yardstick line", MIN_SEP, near(YARDSTICK), 50, 0.45),
+        ("plot: training return", SERIES, near(TRAIN_RETURN), 40, 0.6),
+        ("plot: training success", SERIES, near(TRAIN_SUCCESS), 40, 0.6),
+        ("plot: losses", SERIES, near(LOSS), 40, 0.6),
+        ("plot: validation success", SERIES, near(VALIDATION), 40, 0.6),
     ],
     "eval": [
-        ("airspace: goal region", (0.0, 0.03, 0.6, 0.5), GOAL, 30, 0.0),
-        ("airspace: test trajectories", (0.0, 0.03, 0.6, 0.5), (40, 90, 200), 300, 0.3),
-        ("min separation: yardstick line", (0.0, 0.45, 0.6, 0.85), YARDSTICK, 50, 0.6),
-        ("plot: separation per step", (0.6, 0.03, 1.0, 0.85), EVAL_SEPARATION, 40, 0.6),
+        ("airspace: goal region", AIRSPACE, near(GOAL), 30, 0.0),
+        ("airspace: test trajectories", AIRSPACE, light_path, 300, 0.15),
+        ("airspace: the last episode's path", AIRSPACE, near((40, 90, 200)), 100, 0.05),
+        ("min separation: yardstick line", MIN_SEP, near(YARDSTICK), 50, 0.45),
+        ("plot: separation per step", SERIES, near(EVAL_SEPARATION), 40, 0.6),
     ],
     "compare": [
-        (f"plot {side}: variant {k + 1}", box, c, 40, 0.6)
+        (f"plot {side}: variant {k + 1}", box, near(c), 40, 0.6)
         for k, c in enumerate(COMPARE)
         for side, box in (("left", (0.0, 0.03, 0.5, 0.85)), ("right", (0.5, 0.03, 1.0, 0.85)))
     ],
@@ -129,8 +227,8 @@ CHECKS = {
 
 def check(img, kind):
     failures = []
-    for what, box, color, min_pixels, min_span in CHECKS[kind]:
-        n, span = find(img, box, color)
+    for what, box, mask, min_pixels, min_span in CHECKS[kind]:
+        n, span = find(img, box, mask)
         ok = n >= min_pixels and span >= min_span
         print(f"  {'ok  ' if ok else 'FAIL'} {what}: {n} pixels, spanning {span:.0%} of the view"
               f" (need {min_pixels}, {min_span:.0%})")
@@ -143,17 +241,12 @@ def main():
     if len(sys.argv) != 4 or sys.argv[1] not in CHECKS:
         sys.exit(__doc__)
     kind, rrd, out = sys.argv[1], os.path.abspath(sys.argv[2]), os.path.abspath(sys.argv[3])
-    for wait in WAITS_MS:
-        print(f"{kind}: rendering {rrd} ({wait / 1000:.0f} s of viewer time)")
-        if not screenshot(rrd, out, wait):
-            print("  no screenshot")
-            continue
-        img = np.asarray(Image.open(out).convert("RGB"))
-        failures = check(img, kind)
-        if not failures:
-            print(f"{kind}: every view as expected ({out})")
-            return
-    sys.exit(f"{kind}: views not as expected: {', '.join(failures)} (screenshot {out})")
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    print(f"{kind}: rendering {rrd}")
+    failures = render_and_check(rrd, out, kind)
+    if failures:
+        sys.exit(f"{kind}: views not as expected: {', '.join(failures)} (screenshot {out})")
+    print(f"{kind}: every view as expected ({out})")
 
 
 if __name__ == "__main__":

@@ -71,7 +71,7 @@ impl LiveView {
             }
         };
         let uri = parse_url(&url).ok()?;
-        Some(LiveSink::start(url, GrpcSink::new(uri)))
+        Some(LiveSink::start(url, Arc::new(GrpcSink::new(uri))))
     }
 }
 
@@ -95,10 +95,22 @@ enum Item {
 
 struct Shared {
     url: String,
+    grpc: Arc<GrpcSink>,
     tx: Mutex<Option<SyncSender<Item>>>,
     dropped: AtomicU64,
     warned: AtomicBool,
     done: Mutex<Option<Receiver<()>>>,
+}
+
+/// How the live stream ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Closed {
+    /// The viewer took everything that was queued.
+    Delivered,
+    /// It was connected but did not take the end of the stream in time.
+    TimedOut,
+    /// No viewer was connected at the end (never there, or gone).
+    NoViewer,
 }
 
 /// A [`LogSink`] that forwards to a viewer without ever blocking the caller. Clones share
@@ -107,27 +119,29 @@ struct Shared {
 pub(crate) struct LiveSink(Arc<Shared>);
 
 impl LiveSink {
-    fn start(url: String, grpc: GrpcSink) -> Self {
+    fn start(url: String, grpc: Arc<GrpcSink>) -> Self {
         let (tx, rx) = sync_channel::<Item>(QUEUE);
         let (done_tx, done_rx) = sync_channel::<()>(1);
+        let sink = grpc.clone();
         std::thread::Builder::new()
             .name("live_viewer".into())
             .spawn(move || {
                 for item in rx {
                     match item {
-                        Item::Msg(m) => grpc.send(m),
-                        Item::Blueprint(b, cmd) => grpc.send_blueprint(b, cmd),
+                        Item::Msg(m) => sink.send(m),
+                        Item::Blueprint(b, cmd) => sink.send_blueprint(b, cmd),
                     }
                 }
-                let _ = grpc.flush_blocking(CLOSE_TIMEOUT);
+                let _ = sink.flush_blocking(CLOSE_TIMEOUT);
                 let _ = done_tx.send(());
                 // Dropping the gRPC sink may wait for a viewer that never answers: the
                 // process does not wait for this thread.
-                drop(grpc);
+                drop(sink);
             })
             .ok();
         LiveSink(Arc::new(Shared {
             url,
+            grpc,
             tx: Mutex::new(Some(tx)),
             dropped: AtomicU64::new(0),
             warned: AtomicBool::new(false),
@@ -159,15 +173,28 @@ impl LiveSink {
         self.0.dropped.load(Ordering::Relaxed)
     }
 
-    /// Stops taking messages and waits at most [`CLOSE_TIMEOUT`] for the viewer to receive
-    /// what is queued; `true` when it did.
-    pub(crate) fn close(&self) -> bool {
+    /// Stops taking messages; with a viewer connected, waits at most [`CLOSE_TIMEOUT`]
+    /// for it to receive what is queued. Says what happened.
+    pub(crate) fn close(&self) -> Closed {
+        use rerun::sink::GrpcSinkConnectionState as State;
         drop(self.0.tx.lock().unwrap_or_else(|p| p.into_inner()).take());
+        if !matches!(self.0.grpc.status(), State::Connected) {
+            return Closed::NoViewer;
+        }
         let done = self.0.done.lock().unwrap_or_else(|p| p.into_inner()).take();
-        done.is_some_and(|d| {
+        if done.is_some_and(|d| {
             d.recv_timeout(CLOSE_TIMEOUT + Duration::from_secs(1))
                 .is_ok()
-        })
+        }) {
+            Closed::Delivered
+        } else {
+            Closed::TimedOut
+        }
+    }
+
+    /// The viewer's address.
+    pub(crate) fn url(&self) -> &str {
+        &self.0.url
     }
 }
 

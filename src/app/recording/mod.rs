@@ -52,8 +52,18 @@ const RED: [u8; 4] = [220, 40, 40, 255];
 const BLACK: [u8; 4] = [30, 30, 30, 255];
 const GREEN: [u8; 4] = [30, 150, 60, 255];
 const GREY: [u8; 4] = [130, 130, 130, 255];
+/// Draw order (higher on top) of the overview of every test trajectory, and of the episode
+/// being replayed, which must show above it.
+const DRAW_OVERVIEW: f32 = 5.0;
+const DRAW_EPISODE: f32 = 25.0;
 /// Width of plotted lines (points): wide enough to read on a laptop screen.
 const LINE_WIDTH: f32 = 2.0;
+
+/// A line or point radius in the viewer's UI points (rerun: a negative radius), so that a
+/// line stays visible at any zoom of a 4 km airspace.
+fn ui(points: f32) -> rerun::components::Radius {
+    rerun::components::Radius::new_ui_points(points)
+}
 
 fn rgba(c: [u8; 4]) -> Color {
     Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
@@ -360,7 +370,7 @@ impl Recorder {
                 "map/bounds",
                 &LineStrips2D::new([[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]])
                     .with_colors([rgba(GREY)])
-                    .with_radii([2.0]),
+                    .with_radii([ui(1.0)]),
             ),
         )?;
         let circles: Vec<(&[f64; 2], f64)> = exp
@@ -400,7 +410,7 @@ impl Recorder {
                             .map(|(x, y)| [(x[1] - x[0]) as f32, (y[1] - y[0]) as f32]),
                     )
                     .with_colors([rgba(OBSTACLE)])
-                    .with_radii([3.0]),
+                    .with_radii([ui(1.0)]),
                 ),
             )?;
         }
@@ -424,7 +434,7 @@ impl Recorder {
                     "map/obstacles/separation",
                     &LineStrips2D::new(rings)
                         .with_colors([rgba(RED)])
-                        .with_radii([3.0]),
+                        .with_radii([ui(1.0)]),
                 ),
             )?;
         }
@@ -433,7 +443,7 @@ impl Recorder {
                 "map/goal/region",
                 &LineStrips2D::new([ring(exp.goal.position_m, exp.goal.radius_m)])
                     .with_colors([rgba(GREEN)])
-                    .with_radii([3.0]),
+                    .with_radii([ui(1.0)]),
             ),
         )?;
         let g = exp.goal.position_m;
@@ -604,7 +614,8 @@ impl Recorder {
                 "map/paths/ownship",
                 &LineStrips2D::new([path])
                     .with_colors([rgba(BLUE)])
-                    .with_radii([2.0]),
+                    .with_radii([ui(1.5)])
+                    .with_draw_order(DRAW_EPISODE),
             ),
         )?;
         if n_int > 0 {
@@ -623,7 +634,8 @@ impl Recorder {
                     "map/paths/intruders",
                     &LineStrips2D::new(paths)
                         .with_colors([rgba(GREY)])
-                        .with_radii([2.0]),
+                        .with_radii([ui(0.75)])
+                        .with_draw_order(DRAW_EPISODE - 1.0),
                 ),
             )?;
         }
@@ -761,7 +773,7 @@ impl Recorder {
                         .with_radii(
                             zone[r]
                                 .iter()
-                                .map(|&(_, inside)| if inside { 4.0f32 } else { 1.5 }),
+                                .map(|&(_, inside)| ui(if inside { 2.0 } else { 0.75 })),
                         )
                         .columns_of_unit_batches(),
                 )
@@ -788,16 +800,29 @@ impl Recorder {
         };
         let (ok, failed): (Vec<&Episode>, Vec<&Episode>) =
             episodes.iter().partition(|e| e.metrics.success);
-        for (entity, set, color, radius) in [
-            ("map/test_paths/successes", &ok, [40, 90, 200, 90], 1.5),
-            ("map/test_paths/failures", &failed, RED, 4.0),
+        for (entity, set, color, radius, order) in [
+            (
+                "map/test_paths/successes",
+                &ok,
+                [40, 90, 200, 90],
+                0.5,
+                DRAW_OVERVIEW,
+            ),
+            (
+                "map/test_paths/failures",
+                &failed,
+                RED,
+                1.0,
+                DRAW_OVERVIEW + 1.0,
+            ),
         ] {
             self.check(
                 self.rec.log_static(
                     entity,
                     &LineStrips2D::new(set.iter().map(|e| path(e)))
                         .with_colors([rgba(color)])
-                        .with_radii([radius]),
+                        .with_radii([ui(radius)])
+                        .with_draw_order(order),
                 ),
             )?;
         }
@@ -897,16 +922,18 @@ impl Recorder {
         self.rec.disconnect();
         std::fs::rename(&self.partial, &self.path).map_err(|e| Error::io(&self.path, e))?;
         if let Some(live) = &self.live {
-            let delivered = live.close();
+            use live::Closed;
             let dropped = live.dropped();
-            if !delivered || dropped > 0 {
+            let what = match live.close() {
+                Closed::Delivered if dropped == 0 => None,
+                Closed::Delivered => Some(format!("skipped {dropped} batches it could not take")),
+                Closed::TimedOut => Some("did not take the end of the stream in time".into()),
+                Closed::NoViewer => Some("was not connected at the end (absent or gone)".into()),
+            };
+            if let Some(what) = what {
                 eprintln!(
-                    "note: the live viewer {}; {} has everything",
-                    if delivered {
-                        format!("missed {dropped} batches")
-                    } else {
-                        "did not take the end of the stream".to_string()
-                    },
+                    "note: the live viewer at {} {what}; {} has everything",
+                    live.url(),
                     self.path.display()
                 );
             }
