@@ -258,7 +258,7 @@ const OVERRIDES: &[(&str, &str, &[&str])] = &[
     ),
     (
         "static_circle",
-        "ppo.num_minibatches=2048",
+        "ppo.num_minibatches=8192",
         &["ppo.num_minibatches", "minibatches of 1"],
     ),
     (

@@ -95,7 +95,10 @@ enum Item {
 
 struct Shared {
     url: String,
-    grpc: Arc<GrpcSink>,
+    /// For the connection state only. Never dropped here: dropping rerun's gRPC sink waits
+    /// for a flush that a stalled viewer may never answer, and this handle would drop on the
+    /// thread that finishes the run. The sink lives until the process exits.
+    grpc: std::mem::ManuallyDrop<Arc<GrpcSink>>,
     tx: Mutex<Option<SyncSender<Item>>>,
     dropped: AtomicU64,
     warned: AtomicBool,
@@ -134,14 +137,11 @@ impl LiveSink {
                 }
                 let _ = sink.flush_blocking(CLOSE_TIMEOUT);
                 let _ = done_tx.send(());
-                // Dropping the gRPC sink may wait for a viewer that never answers: the
-                // process does not wait for this thread.
-                drop(sink);
             })
             .ok();
         LiveSink(Arc::new(Shared {
             url,
-            grpc,
+            grpc: std::mem::ManuallyDrop::new(grpc),
             tx: Mutex::new(Some(tx)),
             dropped: AtomicU64::new(0),
             warned: AtomicBool::new(false),
