@@ -71,7 +71,7 @@ impl LiveView {
             }
         };
         let uri = parse_url(&url).ok()?;
-        Some(LiveSink::start(url, Arc::new(GrpcSink::new(uri))))
+        Some(LiveSink::start(url, GrpcSink::new(uri)))
     }
 }
 
@@ -95,14 +95,11 @@ enum Item {
 
 struct Shared {
     url: String,
-    /// For the connection state only. Never dropped here: dropping rerun's gRPC sink waits
-    /// for a flush that a stalled viewer may never answer, and this handle would drop on the
-    /// thread that finishes the run. The sink lives until the process exits.
-    grpc: std::mem::ManuallyDrop<Arc<GrpcSink>>,
     tx: Mutex<Option<SyncSender<Item>>>,
     dropped: AtomicU64,
     warned: AtomicBool,
-    done: Mutex<Option<Receiver<()>>>,
+    /// Whether a viewer was connected when the stream ended, once it has taken everything.
+    done: Mutex<Option<Receiver<bool>>>,
 }
 
 /// How the live stream ended.
@@ -122,26 +119,33 @@ pub(crate) enum Closed {
 pub(crate) struct LiveSink(Arc<Shared>);
 
 impl LiveSink {
-    fn start(url: String, grpc: Arc<GrpcSink>) -> Self {
+    fn start(url: String, grpc: GrpcSink) -> Self {
         let (tx, rx) = sync_channel::<Item>(QUEUE);
-        let (done_tx, done_rx) = sync_channel::<()>(1);
-        let sink = grpc.clone();
+        let (done_tx, done_rx) = sync_channel::<bool>(1);
         std::thread::Builder::new()
             .name("live_viewer".into())
             .spawn(move || {
+                use rerun::sink::GrpcSinkConnectionState as State;
                 for item in rx {
                     match item {
-                        Item::Msg(m) => sink.send(m),
-                        Item::Blueprint(b, cmd) => sink.send_blueprint(b, cmd),
+                        Item::Msg(m) => grpc.send(m),
+                        Item::Blueprint(b, cmd) => grpc.send_blueprint(b, cmd),
                     }
                 }
-                let _ = sink.flush_blocking(CLOSE_TIMEOUT);
-                let _ = done_tx.send(());
+                if matches!(grpc.status(), State::Connected) {
+                    // Dropping the sink flushes and closes the stream gracefully: only then
+                    // has the viewer everything. It may wait on a stalled viewer; the run
+                    // waits for it at most CLOSE_TIMEOUT.
+                    drop(grpc);
+                    let _ = done_tx.send(true);
+                } else {
+                    let _ = done_tx.send(false);
+                    drop(grpc);
+                }
             })
             .ok();
         LiveSink(Arc::new(Shared {
             url,
-            grpc: std::mem::ManuallyDrop::new(grpc),
             tx: Mutex::new(Some(tx)),
             dropped: AtomicU64::new(0),
             warned: AtomicBool::new(false),
@@ -173,22 +177,15 @@ impl LiveSink {
         self.0.dropped.load(Ordering::Relaxed)
     }
 
-    /// Stops taking messages; with a viewer connected, waits at most [`CLOSE_TIMEOUT`]
-    /// for it to receive what is queued. Says what happened.
+    /// Stops taking messages and waits at most [`CLOSE_TIMEOUT`] for the viewer to receive
+    /// what is queued (not at all when none is connected). Says what happened.
     pub(crate) fn close(&self) -> Closed {
-        use rerun::sink::GrpcSinkConnectionState as State;
         drop(self.0.tx.lock().unwrap_or_else(|p| p.into_inner()).take());
-        if !matches!(self.0.grpc.status(), State::Connected) {
-            return Closed::NoViewer;
-        }
         let done = self.0.done.lock().unwrap_or_else(|p| p.into_inner()).take();
-        if done.is_some_and(|d| {
-            d.recv_timeout(CLOSE_TIMEOUT + Duration::from_secs(1))
-                .is_ok()
-        }) {
-            Closed::Delivered
-        } else {
-            Closed::TimedOut
+        match done.map(|d| d.recv_timeout(CLOSE_TIMEOUT)) {
+            Some(Ok(true)) => Closed::Delivered,
+            Some(Ok(false)) => Closed::NoViewer,
+            _ => Closed::TimedOut,
         }
     }
 
