@@ -116,18 +116,7 @@ fn evaluation_recording_holds_every_episode() {
         .iter()
         .map(|ep| changes(&ep.trajectory.conflict))
         .sum();
-    let radius_changes: usize = episodes
-        .iter()
-        .map(|ep| {
-            let r: Vec<f32> = ep
-                .trajectory
-                .ownship
-                .iter()
-                .map(|o| o[3].max(4.0))
-                .collect();
-            changes(&r)
-        })
-        .sum();
+    let radius_steps: usize = episodes.iter().map(radius_changes).sum();
     assert_eq!(
         e["/map/ownship/heading"].temporal_rows,
         states + conflict_changes,
@@ -135,10 +124,10 @@ fn evaluation_recording_holds_every_episode() {
     );
     assert_eq!(
         e["/map/ownship/body"].temporal_rows,
-        3 + radius_changes + conflict_changes,
+        3 + radius_steps + conflict_changes,
         "a disc per episode, a radius and a colour per change"
     );
-    assert!(radius_changes == 3, "the straight policy keeps its speed");
+    assert!(radius_steps == 3, "the straight policy keeps its speed");
     for p in [
         "/map/paths/ownship",
         "/map/paths/intruders",
@@ -174,6 +163,17 @@ fn evaluation_recording_holds_every_episode() {
             3 + inside_changes
         );
     }
+}
+
+/// Steps at which the ownship disc's radius (its speed, at least 4) is logged.
+fn radius_changes(ep: &workbench::protocol::Episode) -> usize {
+    let r: Vec<f32> = ep
+        .trajectory
+        .ownship
+        .iter()
+        .map(|o| o[3].max(4.0))
+        .collect();
+    changes(&r)
 }
 
 /// Values that differ from the one before, the first included.
@@ -242,15 +242,7 @@ fn run_recording_has_training_series_and_static_obstacles() {
     assert_eq!(e["/train/grad_norm"].temporal_rows, 5);
     let changed: usize = episodes
         .iter()
-        .map(|ep| {
-            let r: Vec<f32> = ep
-                .trajectory
-                .ownship
-                .iter()
-                .map(|o| o[3].max(4.0))
-                .collect();
-            changes(&r) + changes(&ep.trajectory.conflict)
-        })
+        .map(|ep| radius_changes(ep) + changes(&ep.trajectory.conflict))
         .sum();
     assert_eq!(e["/map/ownship/body"].temporal_rows, 4 + changed);
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();

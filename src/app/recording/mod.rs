@@ -56,6 +56,35 @@ const GREY: [u8; 4] = [130, 130, 130, 255];
 /// being replayed, which must show above it.
 const DRAW_OVERVIEW: f32 = 5.0;
 const DRAW_EPISODE: f32 = 25.0;
+/// The series of each validation point (`Recorder::log_eval_row`): entity, legend name,
+/// colour; `test/success_rate` only with `--test-curve`.
+const EVAL_SERIES: [(&str, &str, [u8; 3]); 5] = [
+    (
+        "validation/success_rate",
+        "validation success",
+        [255, 127, 14],
+    ),
+    (
+        "validation/min_separation_p5_m",
+        "validation min sep p5 (m)",
+        [31, 119, 180],
+    ),
+    (
+        "validation/path_ratio",
+        "validation path ratio",
+        [44, 160, 44],
+    ),
+    (
+        "validation/mean_return",
+        "validation mean return",
+        [148, 103, 189],
+    ),
+    (
+        "test/success_rate",
+        "test success (measurement only)",
+        [214, 39, 40],
+    ),
+];
 /// Width of plotted lines (points): wide enough to read on a laptop screen.
 const LINE_WIDTH: f32 = 2.0;
 
@@ -460,57 +489,23 @@ impl Recorder {
     }
 
     fn log_series_styles(&self) -> Result<()> {
-        for m in METRICS {
-            if let Plot::Series {
-                color: [r, g, b], ..
-            } = m.plot
-            {
-                self.check(
-                    self.rec.log_static(
-                        format!("train/{}", m.name),
-                        &SeriesLines::new()
-                            .with_names([m.name])
-                            .with_colors([Color::from_rgb(r, g, b)])
-                            .with_widths([LINE_WIDTH]),
-                    ),
-                )?;
-            }
-        }
-        self.log_styles(&[
-            (
-                "validation/success_rate",
-                "validation success",
-                [255, 127, 14],
-            ),
-            (
-                "validation/min_separation_p5_m",
-                "validation min sep p5 (m)",
-                [31, 119, 180],
-            ),
-            (
-                "validation/path_ratio",
-                "validation path ratio",
-                [44, 160, 44],
-            ),
-            (
-                "validation/mean_return",
-                "validation mean return",
-                [148, 103, 189],
-            ),
-            (
-                "test/success_rate",
-                "test success (measurement only)",
-                [214, 39, 40],
-            ),
-        ])
+        let train: Vec<(String, &str, [u8; 3])> = METRICS
+            .iter()
+            .filter_map(|m| match m.plot {
+                Plot::Series { color, .. } => Some((format!("train/{}", m.name), m.name, color)),
+                _ => None,
+            })
+            .collect();
+        self.log_styles(&train)?;
+        self.log_styles(&EVAL_SERIES)
     }
 
     /// Names, colours and widths of plotted series, once (static).
-    fn log_styles(&self, styles: &[(&str, &str, [u8; 3])]) -> Result<()> {
+    fn log_styles(&self, styles: &[(impl AsRef<str>, &str, [u8; 3])]) -> Result<()> {
         for (entity, name, [r, g, b]) in styles {
             self.check(
                 self.rec.log_static(
-                    *entity,
+                    entity.as_ref(),
                     &SeriesLines::new()
                         .with_names([*name])
                         .with_colors([Color::from_rgb(*r, *g, *b)])
@@ -526,21 +521,19 @@ impl Recorder {
     pub fn log_eval_row(&self, row: &EvalRow) -> Result<()> {
         self.rec.reset_time();
         self.rec.set_time_sequence("step", row.step as i64);
+        // In the order of `EVAL_SERIES`.
         let values = [
-            ("validation/success_rate", Some(row.success_rate)),
-            ("validation/min_separation_p5_m", row.min_separation_p5_m),
-            ("validation/path_ratio", row.path_ratio),
-            ("validation/mean_return", Some(row.mean_return)),
-            (
-                "test/success_rate",
-                row.test_successes
-                    .zip(row.test_episodes)
-                    .map(|(k, n)| k as f64 / n.max(1) as f64),
-            ),
+            Some(row.success_rate),
+            row.min_separation_p5_m,
+            row.path_ratio,
+            Some(row.mean_return),
+            row.test_successes
+                .zip(row.test_episodes)
+                .map(|(k, n)| k as f64 / n.max(1) as f64),
         ];
-        for (entity, v) in values {
+        for ((entity, _, _), v) in EVAL_SERIES.iter().zip(values) {
             if let Some(v) = v.filter(|v| v.is_finite()) {
-                self.check(self.rec.log(entity, &Scalars::single(v)))?;
+                self.check(self.rec.log(*entity, &Scalars::single(v)))?;
             }
         }
         Ok(())
