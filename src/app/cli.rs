@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::agents::ppo::{PpoPolicy, Trainer};
 use crate::agents::{self, Policy};
+use crate::app::jobs::Executor;
 use crate::app::recording::{EpisodeSelection, Recorder};
 use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
 use crate::app::{bench, figures, results, train};
@@ -49,6 +50,18 @@ pub(crate) enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Write a trained policy as `policy.safetensors` (weights, PyTorch layout) and
+    /// `policy.json` (normaliser, layer layout, action scale) for other runtimes.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct ExportArgs {
+    /// A run directory (its `checkpoint.ckpt`) or a checkpoint file in one (e.g. `best.ckpt`).
+    pub(crate) run: PathBuf,
+    /// Output folder (created; the two files are replaced if there).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -68,15 +81,129 @@ pub(crate) struct CompareArgs {
     /// Training steps per run (overrides `ppo.total_timesteps`).
     #[arg(long)]
     pub(crate) steps: Option<u64>,
-    /// Training processes at once (default: the number of cores).
-    #[arg(long)]
-    pub(crate) jobs: Option<usize>,
+    #[command(flatten)]
+    pub(crate) executor: ExecutorArgs,
     /// Output folder (default `recordings/compare/<experiment>-<variants file stem>`).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
     /// Override a field for every variant (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
+}
+
+/// Where a study's trainings run (`compare`, `run --seeds`).
+#[derive(Debug, Args)]
+pub(crate) struct ExecutorArgs {
+    /// `local`: child processes on this machine. `slurm`: one Slurm job array, one task per
+    /// run; the output folder, this binary and the experiment files must be on a
+    /// filesystem the cluster's nodes share.
+    #[arg(long, value_enum, default_value_t = Executor::Local)]
+    pub(crate) executor: Executor,
+    /// Training processes at once: on this machine (local executor; default: the number
+    /// of cores), or the array's limit of running tasks (Slurm; default: no limit).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Print what would run (the plan; for Slurm also the sbatch command and the batch
+    /// script) and start or submit nothing.
+    #[arg(long)]
+    pub(crate) dry_run: bool,
+    /// Slurm: submit and return instead of following the array; the same command run
+    /// again later collects what has finished (and submits only what is missing).
+    #[arg(long)]
+    pub(crate) no_wait: bool,
+    /// Slurm partition (default: the cluster's default partition).
+    #[arg(long)]
+    pub(crate) partition: Option<String>,
+    /// Slurm time limit per task (`MM`, `HH:MM:SS`, `D-HH:MM`, …).
+    #[arg(long)]
+    pub(crate) time: Option<String>,
+    /// Slurm memory per task (`4G`, `500M`, …).
+    #[arg(long)]
+    pub(crate) mem: Option<String>,
+    /// Slurm CPUs per task; each training's `ppo.threads` unless set [default: 1].
+    #[arg(long)]
+    pub(crate) cpus_per_task: Option<usize>,
+    /// Slurm: seconds before the time limit at which a task checkpoints and requeues
+    /// itself [default: 120].
+    #[arg(long, value_name = "SECONDS")]
+    pub(crate) checkpoint_warning: Option<u64>,
+    /// A further sbatch option, passed as given, e.g. `--sbatch-arg=--qos=long`
+    /// (repeatable).
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub(crate) sbatch_args: Vec<String>,
+}
+
+impl ExecutorArgs {
+    /// The runner and each training's `ppo.threads`, after checking that Slurm's options
+    /// are given only to the Slurm executor.
+    fn runner(
+        &self,
+        quiet: bool,
+        name: &str,
+        out: &Path,
+    ) -> Result<(Box<dyn crate::app::jobs::Runner>, usize)> {
+        use crate::app::jobs::{LocalRunner, SlurmOptions, SlurmRunner};
+        let exe = std::env::current_exe()
+            .map_err(|e| Error::Runtime(format!("locating the workbench binary: {e}")))?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        match self.executor {
+            Executor::Local => {
+                let slurm_only = [
+                    ("--no-wait", self.no_wait),
+                    ("--partition", self.partition.is_some()),
+                    ("--time", self.time.is_some()),
+                    ("--mem", self.mem.is_some()),
+                    ("--cpus-per-task", self.cpus_per_task.is_some()),
+                    ("--checkpoint-warning", self.checkpoint_warning.is_some()),
+                    ("--sbatch-arg", !self.sbatch_args.is_empty()),
+                ];
+                if let Some((flag, _)) = slurm_only.iter().find(|(_, given)| *given) {
+                    return Err(Error::Usage(format!(
+                        "{flag} applies to --executor slurm only"
+                    )));
+                }
+                let jobs = self.jobs.unwrap_or(cores);
+                if jobs == 0 {
+                    return Err(Error::Usage("--jobs must be >= 1".into()));
+                }
+                let runner = LocalRunner { exe, jobs, quiet };
+                Ok((Box::new(runner), (cores / jobs).max(1)))
+            }
+            Executor::Slurm => {
+                if self.jobs.is_some() {
+                    return Err(Error::Usage(
+                        "--jobs applies to the local executor; Slurm runs as many tasks at                          once as the cluster grants (limit with --sbatch-arg=--array=… is not                          possible: use the partition's limits)"
+                            .into(),
+                    ));
+                }
+                let d = SlurmOptions::default();
+                let opts = SlurmOptions {
+                    partition: self.partition.clone(),
+                    time: self.time.clone(),
+                    mem: self.mem.clone(),
+                    cpus_per_task: self.cpus_per_task.unwrap_or(d.cpus_per_task),
+                    warning_s: self.checkpoint_warning.unwrap_or(d.warning_s),
+                    sbatch_args: self.sbatch_args.clone(),
+                    wait: !self.no_wait,
+                    max_running: self.jobs,
+                    poll_s: std::env::var("WORKBENCH_SLURM_POLL_S")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(d.poll_s),
+                };
+                opts.validate()?;
+                let threads = opts.cpus_per_task;
+                let runner = SlurmRunner {
+                    exe,
+                    name: format!("workbench-{name}"),
+                    state_dir: out.join("slurm"),
+                    opts,
+                    quiet,
+                };
+                Ok((Box::new(runner), threads))
+            }
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -153,14 +280,27 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) steps: Option<u64>,
     /// Seed of the networks, the action sampling and the training environments.
-    #[arg(long, default_value_t = 1, conflicts_with = "resume")]
+    #[arg(long, default_value_t = 1, conflicts_with_all = ["resume", "seeds"])]
     pub(crate) seed: u64,
-    /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or empty.
+    /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or
+    /// empty. With --seeds: the study's folder (default
+    /// `recordings/<experiment>/seeds<LIST>`), one `seed<k>/` run directory per seed.
     #[arg(long, conflicts_with = "resume")]
     pub(crate) out: Option<PathBuf>,
     /// Continue the run in this directory from its checkpoint.
     #[arg(long)]
     pub(crate) resume: Option<PathBuf>,
+    /// With --out: safe to run again. A folder holding this run (same experiment,
+    /// overrides and seed) unfinished is resumed from its checkpoint, a completed one is
+    /// left as it is, and one a run left before its first checkpoint starts afresh.
+    #[arg(long = "continue", requires = "out", conflicts_with_all = ["resume", "seeds"])]
+    pub(crate) continue_run: bool,
+    /// Train one run per seed (`1-10`, `1,3,5-7`) on an executor (--executor), then
+    /// write the study's table (success with Wilson intervals, mean ± sd over seeds).
+    #[arg(long, value_name = "LIST", conflicts_with = "resume")]
+    pub(crate) seeds: Option<String>,
+    #[command(flatten)]
+    pub(crate) executor: ExecutorArgs,
     /// Also run the test protocol at every validation point and log its count in
     /// `eval_log.csv` (learning curves of the test protocol; never used for selection).
     #[arg(long)]
@@ -240,7 +380,21 @@ pub fn execute(cli: Cli) -> Result<i32> {
         Command::Figures(args) => cmd_figures(&cli, args),
         Command::Results(args) => cmd_results(&cli, args),
         Command::Bench(b) => cmd_bench(&cli, b),
+        Command::Export(args) => cmd_export(&cli, args),
     }
+}
+
+fn cmd_export(cli: &Cli, args: &ExportArgs) -> Result<i32> {
+    let written = crate::app::export::export(&args.run, &args.out)?;
+    if !cli.quiet {
+        println!(
+            "wrote {} ({} tensors) and {}",
+            written.weights.display(),
+            written.tensors,
+            written.description.display()
+        );
+    }
+    Ok(exit::OK)
 }
 
 fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
@@ -411,15 +565,71 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
     Ok(exit::OK)
 }
 
+/// What `run` starts from.
+enum Start {
+    /// A new run.
+    Fresh,
+    /// `--resume DIR`, or `--continue` finding an unfinished run in `--out`.
+    Resume(PathBuf),
+}
+
 fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
     if args.steps == Some(0) {
         return Err(Error::Usage("--steps must be >= 1".into()));
     }
+    if let Some(seeds) = &args.seeds {
+        return cmd_study(cli, args, seeds);
+    }
+    if args.executor.executor != Executor::Local
+        || args.executor.jobs.is_some()
+        || args.executor.dry_run
+    {
+        return Err(Error::Usage(
+            "--executor, --jobs and --dry-run apply to a multi-seed study: pass --seeds LIST"
+                .into(),
+        ));
+    }
     let live = args.viewer.live()?;
     let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
-    let (exp, trainer, history, dir, _lock) = match &args.resume {
-        Some(path) => {
-            if !args.exp.set.is_empty() {
+    let start = match (&args.resume, args.continue_run, &args.out) {
+        (Some(path), _, _) => Start::Resume(path.clone()),
+        (None, true, Some(out)) => {
+            let dir = RunDir::at(out);
+            if dir.has_checkpoint() || dir.is_completed() {
+                let mut set = args.exp.set.clone();
+                set.extend(steps_override.clone());
+                let mut asked = experiment::load(&args.exp.experiment, &cli.experiments_dir, &set)?;
+                let stored = dir.read_experiment()?;
+                // The update's thread count never changes results: a study may continue
+                // a run with another share of the cores.
+                asked.ppo.threads = stored.ppo.threads;
+                let seed = dir.read_summary().map(|s| s.seed).ok();
+                if asked.to_toml() != stored.to_toml() || seed.is_some_and(|s| s != args.seed) {
+                    return Err(Error::Usage(format!(
+                        "{} holds another run (its config.toml or seed differ from this \
+                         command's): --continue only continues the same run",
+                        out.display()
+                    )));
+                }
+                if dir.is_completed() {
+                    if !cli.quiet {
+                        println!("{} is complete already: nothing to do", out.display());
+                    }
+                    return Ok(exit::OK);
+                }
+                Start::Resume(out.clone())
+            } else {
+                dir.clear_unstarted()?;
+                Start::Fresh
+            }
+        }
+        _ => Start::Fresh,
+    };
+    let resumed_by_continue = args.continue_run;
+    let (exp, trainer, history, dir, _lock) = match start {
+        Start::Resume(path) => {
+            let path = &path;
+            if !args.exp.set.is_empty() && !resumed_by_continue {
                 return Err(Error::Usage(
                     "--set cannot change a resumed run: it continues with its stored config.toml"
                         .into(),
@@ -446,6 +656,22 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             };
             let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
             let trainer = Trainer::resume(exp.clone(), &dir.checkpoint())?;
+            if resumed_by_continue && trainer.seed() != args.seed {
+                return Err(Error::Usage(format!(
+                    "{} holds a run of seed {}, not {}: --continue only continues the same run",
+                    path.display(),
+                    trainer.seed(),
+                    args.seed
+                )));
+            }
+            if resumed_by_continue {
+                // Also with -q: a task's log says that it resumed.
+                eprintln!(
+                    "continuing {} from its checkpoint at step {}",
+                    path.display(),
+                    trainer.global_step()
+                );
+            }
             let trained = trainer.global_step();
             match args.steps {
                 Some(n) if n < trained || (n == trained && dir.is_completed()) => {
@@ -478,7 +704,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             train::write_config(&dir, &exp)?;
             (exp, trainer, history, dir, lock)
         }
-        None => {
+        Start::Fresh => {
             let mut set = args.exp.set.clone();
             set.extend(steps_override);
             let exp = Arc::new(experiment::load(
@@ -599,11 +825,6 @@ fn cmd_compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
     for v in &args.variants {
         variants.push(compare::parse_variant(v)?);
     }
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
     let out = args.out.clone().unwrap_or_else(|| {
         Path::new(run_dir::OUTPUT_ROOT)
             .join("compare")
@@ -614,13 +835,79 @@ fn cmd_compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
         experiments_dir: cli.experiments_dir.clone(),
         base_set,
         variants,
-        seeds: args.seeds,
+        seeds: (1..=args.seeds).collect(),
         steps: args.steps,
-        jobs,
         out,
         quiet: cli.quiet,
+        flat: false,
     };
-    let outcome = compare::compare(&plan)?;
+    let name = format!("{}-{label}", plan.experiment);
+    run_study(cli, &plan, &args.executor, &name)
+}
+
+/// `run --seeds`: one configuration over seeds, as a study of one variant.
+fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
+    use crate::app::compare::{ComparePlan, Variant};
+    let seeds =
+        crate::app::jobs::parse_seeds(seeds).map_err(|m| Error::Usage(format!("--seeds {m}")))?;
+    if args.viewer.connect.is_some() || args.viewer.spawn || args.test_curve {
+        return Err(Error::Usage(
+            "--connect, --spawn and --test-curve apply to a single run, not to --seeds".into(),
+        ));
+    }
+    let exp = load(&cli.experiments_dir, &args.exp)?;
+    let name: String = exp
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let out = args.out.clone().unwrap_or_else(|| {
+        Path::new(run_dir::OUTPUT_ROOT)
+            .join(&exp.name)
+            .join(format!("seeds{}", crate::app::jobs::seed_list(&seeds)))
+    });
+    let plan = ComparePlan {
+        experiment: args.exp.experiment.clone(),
+        experiments_dir: cli.experiments_dir.clone(),
+        base_set: args.exp.set.clone(),
+        variants: vec![Variant {
+            name,
+            set: Vec::new(),
+        }],
+        seeds,
+        steps: args.steps,
+        out,
+        quiet: cli.quiet,
+        flat: true,
+    };
+    let label = format!("{}-seeds", exp.name);
+    run_study(cli, &plan, &args.executor, &label)
+}
+
+/// Runs a study's plan on its executor (or prints its dry run), then prints its table.
+fn run_study(
+    cli: &Cli,
+    plan: &crate::app::compare::ComparePlan,
+    executor: &ExecutorArgs,
+    label: &str,
+) -> Result<i32> {
+    use crate::app::compare;
+    let (runner, threads) = executor.runner(cli.quiet, label, &plan.out)?;
+    if executor.dry_run {
+        print!("{}", compare::dry_run(plan, runner.as_ref(), threads)?);
+        return Ok(exit::OK);
+    }
+    let outcome = compare::compare(plan, runner.as_ref(), threads)?;
+    if let Some(pending) = &outcome.pending {
+        println!("{pending}");
+        return Ok(exit::OK);
+    }
     println!("{}", outcome.markdown);
     println!(
         "{} runs trained, {} already complete (skipped); outputs in {}",

@@ -273,6 +273,58 @@ impl RunDir {
             && self.eval().is_file()
     }
 
+    /// Every file a run directory may hold (the layout above).
+    pub const FILES: &'static [&'static str] = &[
+        Self::CONFIG,
+        Self::LOG,
+        Self::CHECKPOINT,
+        Self::EVAL,
+        Self::SUMMARY,
+        Self::RUN_RECORDING,
+        Self::EVAL_RECORDING,
+        Self::EVAL_LOG,
+        Self::BEST_CHECKPOINT,
+        Self::EVAL_BEST,
+    ];
+
+    /// Removes what a run that never wrote a checkpoint left behind, so that it can start
+    /// again in the same folder (`run --continue`). Only the layout's own files go; a
+    /// folder holding anything else is refused, and so is one another process is using.
+    pub fn clear_unstarted(&self) -> Result<()> {
+        if !self.path.exists() {
+            return Ok(());
+        }
+        let _lock = output::FolderLock::acquire(&self.path)?;
+        if self.has_checkpoint() {
+            return Err(Error::Runtime(format!(
+                "{} holds a checkpoint: it is resumed, never cleared",
+                self.path.display()
+            )));
+        }
+        let entries: Vec<_> = std::fs::read_dir(&self.path)
+            .map_err(|e| Error::io(&self.path, e))?
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        if let Some(other) = entries.iter().find(|n| {
+            !Self::FILES.contains(&n.as_str())
+                && n.as_str() != output::LOCK_FILE
+                && !output::is_temp_file(n)
+        }) {
+            return Err(Error::Usage(format!(
+                "{} holds `{other}`, which is not a run's file: it is not cleared for a new run",
+                self.path.display()
+            )));
+        }
+        for n in entries {
+            if Self::FILES.contains(&n.as_str()) || output::is_temp_file(&n) {
+                let p = self.path.join(&n);
+                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            }
+        }
+        Ok(())
+    }
+
     /// Whether a checkpoint is there.
     pub fn has_checkpoint(&self) -> bool {
         self.checkpoint().is_file()

@@ -35,6 +35,11 @@ pub fn install_interrupt_handler() {
     });
 }
 
+/// Whether Ctrl-C or SIGTERM arrived since [`install_interrupt_handler`].
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
 /// Result of a run.
 pub struct RunOutcome {
     /// How it ended.

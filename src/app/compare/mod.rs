@@ -1,19 +1,21 @@
 //! `workbench compare`: reward-coefficient (and PPO-schedule) variants × seeds, each an
 //! ordinary run directory trained by its own `workbench run` process, scored with the
 //! experiment's protocol — never with the training reward, which the variants change.
+//! `workbench run --seeds` is the same study with one configuration. The processes run
+//! on an executor (`crate::app::jobs`): this machine, or a Slurm cluster.
 //!
 //! Output folder:
 //!
 //! | path | what |
 //! | --- | --- |
-//! | `<variant>/seed<k>/` | the run directory of one variant and seed |
-//! | `<variant>/seed<k>.log` | that process's output |
+//! | `<variant>/seed<k>/` | the run directory of one variant and seed (`seed<k>/` for `run --seeds`) |
+//! | `<variant>/seed<k>.log` | that run's output (`seed<k>.log`) |
+//! | `slurm/` | the Slurm executor's scripts and submissions (`--executor slurm`) |
 //! | `comparison.md`, `comparison.csv` | the table |
 //! | `reward_curves.png` | episode reward mean per variant, mean and min–max band over seeds |
 //! | `success_min_separation.png` | success rate per run, and the per-episode minimum separations |
 //! | `comparison.rrd` | every variant's training curves, one blueprint |
 
-mod runner;
 pub(crate) mod table;
 
 use std::collections::BTreeMap;
@@ -21,10 +23,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-pub use runner::{Job, LocalRunner, Runner};
 pub use table::{Row, table};
 
 use crate::agents::ppo::log::LogRow;
+use crate::app::jobs::{Job, Outcome as JobsOutcome, Runner};
 use crate::app::output::{atomic_write, prepare_dir};
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
@@ -179,16 +181,17 @@ pub struct ComparePlan {
     pub base_set: Vec<String>,
     /// The variants.
     pub variants: Vec<Variant>,
-    /// Seeds `1..=seeds` per variant.
-    pub seeds: u64,
+    /// Seeds per variant (ascending, distinct).
+    pub seeds: Vec<u64>,
     /// Training steps per run (overrides `ppo.total_timesteps`).
     pub steps: Option<u64>,
-    /// Training processes at once.
-    pub jobs: usize,
     /// Output folder.
     pub out: PathBuf,
     /// No progress output.
     pub quiet: bool,
+    /// One configuration over seeds (`run --seeds`): a single variant whose runs are
+    /// `<out>/seed<k>/` (logs `<out>/seed<k>.log`) instead of `<out>/<variant>/seed<k>/`.
+    pub flat: bool,
 }
 
 /// Validates every variant (loads the experiment with its overrides) before any training.
@@ -198,8 +201,13 @@ pub fn validate(plan: &ComparePlan) -> Result<()> {
             "compare needs at least one --variant (or --variants FILE)".into(),
         ));
     }
-    if plan.seeds == 0 || plan.jobs == 0 {
-        return Err(Error::Usage("--seeds and --jobs must be >= 1".into()));
+    if plan.seeds.is_empty() {
+        return Err(Error::Usage("--seeds must be >= 1".into()));
+    }
+    if plan.flat && plan.variants.len() != 1 {
+        return Err(Error::Runtime(
+            "a multi-seed study holds exactly one configuration".into(),
+        ));
     }
     let mut names = std::collections::HashSet::new();
     for v in &plan.variants {
@@ -253,22 +261,36 @@ impl RunResult {
 
 /// What [`compare`] did and produced.
 pub struct Outcome {
-    /// Every run's result, variants in plan order, seeds ascending.
+    /// Every run's result, variants in plan order, seeds ascending (empty while runs are
+    /// still queued on a scheduler).
     pub results: Vec<RunResult>,
-    /// Runs trained (or resumed) by this invocation; the others were complete already.
+    /// Runs this invocation trained, resumed or handed to a scheduler; the others were
+    /// complete already.
     pub trained: usize,
-    /// The `comparison.md` text.
+    /// The `comparison.md` text (empty while runs are still queued).
     pub markdown: String,
+    /// Set when runs were submitted to a scheduler and are not finished yet: what was
+    /// submitted and how to collect the results.
+    pub pending: Option<String>,
+}
+
+/// The folder of a variant's runs and logs.
+fn variant_dir(plan: &ComparePlan, variant: &Variant) -> PathBuf {
+    if plan.flat {
+        plan.out.clone()
+    } else {
+        plan.out.join(&variant.name)
+    }
 }
 
 /// The run directory of `variant` × `seed` under the plan's output folder.
 pub fn run_dir(plan: &ComparePlan, variant: &Variant, seed: u64) -> RunDir {
-    RunDir::at(plan.out.join(&variant.name).join(format!("seed{seed}")))
+    RunDir::at(variant_dir(plan, variant).join(format!("seed{seed}")))
 }
 
-/// The `workbench run` job of one variant × seed: a fresh run, or a resume of an
-/// unfinished one from its checkpoint.
-fn job(plan: &ComparePlan, v: &Variant, seed: u64) -> Result<Job> {
+/// The `workbench run … --continue` job of one variant × seed: whoever runs it, it trains
+/// the run, resumes it from its checkpoint, or leaves it as it is when complete.
+fn job(plan: &ComparePlan, v: &Variant, seed: u64, threads: usize) -> Result<Job> {
     let dir = run_dir(plan, v, seed);
     let mut args: Vec<String> = vec![
         "--experiments-dir".into(),
@@ -276,79 +298,97 @@ fn job(plan: &ComparePlan, v: &Variant, seed: u64) -> Result<Job> {
         "-q".into(),
         "run".into(),
         plan.experiment.clone(),
+        "--seed".into(),
+        seed.to_string(),
+        "--out".into(),
+        dir.path().display().to_string(),
+        "--continue".into(),
     ];
-    if dir.has_checkpoint() {
-        args.extend(["--resume".into(), dir.path().display().to_string()]);
-    } else {
-        if dir.path().exists() {
-            std::fs::remove_dir_all(dir.path()).map_err(|e| Error::io(dir.path(), e))?;
-        }
-        args.extend([
-            "--seed".into(),
-            seed.to_string(),
-            "--out".into(),
-            dir.path().display().to_string(),
-        ]);
-        for s in plan.base_set.iter().chain(&v.set) {
-            args.extend(["--set".into(), s.clone()]);
-        }
-        // Trainings side by side share the cores: each gets its share for its update
-        // (results do not depend on it), unless the plan sets it.
-        if !plan
-            .base_set
-            .iter()
-            .chain(&v.set)
-            .any(|s| s.trim_start().starts_with("ppo.threads"))
-        {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let share = (cores / plan.jobs.max(1)).max(1);
-            args.extend(["--set".into(), format!("ppo.threads={share}")]);
-        }
+    let mut sets: Vec<String> = plan.base_set.iter().chain(&v.set).cloned().collect();
+    // Each training gets its share of the cores for its update (results do not depend
+    // on it), unless the plan sets it.
+    if !sets
+        .iter()
+        .any(|s| s.trim_start().starts_with("ppo.threads"))
+    {
+        sets.push(format!("ppo.threads={threads}"));
+    }
+    for s in sets {
+        args.extend(["--set".into(), s]);
     }
     if let Some(n) = plan.steps {
         args.extend(["--steps".into(), n.to_string()]);
     }
-    prepare_dir(&plan.out.join(&v.name))?;
+    let mut set = plan.base_set.clone();
+    set.extend(v.set.iter().cloned());
+    if let Some(n) = plan.steps {
+        set.push(format!("ppo.total_timesteps={n}"));
+    }
+    let steps = experiment::load(&plan.experiment, &plan.experiments_dir, &set)?
+        .ppo
+        .total_timesteps;
+    prepare_dir(&variant_dir(plan, v))?;
     Ok(Job {
-        label: format!("{} seed {seed}", v.name),
-        log: plan.out.join(&v.name).join(format!("seed{seed}.log")),
+        label: if plan.flat {
+            format!("seed {seed}")
+        } else {
+            format!("{} seed {seed}", v.name)
+        },
+        log: variant_dir(plan, v).join(format!("seed{seed}.log")),
         dir,
         args,
+        steps,
     })
 }
 
-/// Runs (or skips / resumes) every job with the local runner, then writes the comparison
-/// outputs.
-pub fn compare(plan: &ComparePlan) -> Result<Outcome> {
-    let exe = std::env::current_exe()
-        .map_err(|e| Error::Runtime(format!("locating the workbench binary: {e}")))?;
-    let runner = LocalRunner {
-        exe,
-        jobs: plan.jobs,
-        quiet: plan.quiet,
-    };
-    compare_with(plan, &runner)
-}
-
-/// [`compare`] with any [`Runner`].
-pub fn compare_with(plan: &ComparePlan, runner: &dyn Runner) -> Result<Outcome> {
-    validate(plan)?;
-    prepare_dir(&plan.out)?;
-    let _lock = crate::app::output::FolderLock::acquire(&plan.out)?;
+/// The jobs of the runs that are not complete yet.
+fn pending_jobs(plan: &ComparePlan, threads: usize) -> Result<Vec<Job>> {
     let mut jobs = Vec::new();
     for v in &plan.variants {
-        for seed in 1..=plan.seeds {
+        for &seed in &plan.seeds {
             if !run_dir(plan, v, seed).is_completed() {
-                jobs.push(job(plan, v, seed)?);
+                jobs.push(job(plan, v, seed, threads)?);
             }
         }
     }
+    Ok(jobs)
+}
+
+/// What [`compare`] would do with `runner`, as text (`--dry-run`): nothing is trained,
+/// submitted or written.
+pub fn dry_run(plan: &ComparePlan, runner: &dyn Runner, threads: usize) -> Result<String> {
+    validate(plan)?;
+    let jobs = pending_jobs(plan, threads)?;
+    let complete = plan.variants.len() * plan.seeds.len() - jobs.len();
+    Ok(format!(
+        "{} runs, {complete} complete already; {} to train\n{}",
+        plan.variants.len() * plan.seeds.len(),
+        jobs.len(),
+        runner.plan(&jobs)?
+    ))
+}
+
+/// Runs every run that is not complete with `runner` (each job's `--continue` resumes an
+/// unfinished one), then writes the comparison outputs; `threads` is each training's
+/// `ppo.threads` unless the plan sets it.
+pub fn compare(plan: &ComparePlan, runner: &dyn Runner, threads: usize) -> Result<Outcome> {
+    validate(plan)?;
+    prepare_dir(&plan.out)?;
+    let _lock = crate::app::output::FolderLock::acquire(&plan.out)?;
+    let jobs = pending_jobs(plan, threads)?;
     let trained = jobs.len();
-    runner.run(jobs)?;
+    if let JobsOutcome::Submitted(message) = runner.run(jobs)? {
+        return Ok(Outcome {
+            results: Vec::new(),
+            trained,
+            markdown: String::new(),
+            pending: Some(message),
+        });
+    }
 
     let mut results = Vec::new();
     for v in &plan.variants {
-        for seed in 1..=plan.seeds {
+        for &seed in &plan.seeds {
             results.push(RunResult::read(&v.name, seed, &run_dir(plan, v, seed))?);
         }
     }
@@ -357,6 +397,7 @@ pub fn compare_with(plan: &ComparePlan, runner: &dyn Runner) -> Result<Outcome> 
         results,
         trained,
         markdown,
+        pending: None,
     })
 }
 

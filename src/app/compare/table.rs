@@ -179,10 +179,11 @@ const COLUMNS: &[Column] = &[
 /// `comparison.md`.
 pub fn markdown(plan: &ComparePlan, episodes: usize, rows: &[Row]) -> String {
     let mut md = format!(
-        "# {}: {} variants × {} seeds\n\nScores from the protocol ({episodes} episodes, the same evaluation seeds for every run), never from the training reward.\n\n",
+        "# {}: {} variants × {} seeds ({})\n\nScores from the protocol ({episodes} episodes, the same evaluation seeds for every run), never from the training reward.\n\n",
         plan.experiment,
         plan.variants.len(),
-        plan.seeds,
+        plan.seeds.len(),
+        crate::app::jobs::seed_list(&plan.seeds),
     );
     let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
     md.push_str(&line(COLUMNS.iter().map(|c| c.md.to_string()).collect()));

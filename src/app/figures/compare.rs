@@ -28,7 +28,8 @@ pub fn reward_curves(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> 
         .collect();
     let caption = format!(
         "{}: episode reward mean per variant, min–max over {} seeds (training rewards differ)",
-        plan.experiment, plan.seeds
+        plan.experiment,
+        plan.seeds.len()
     );
     save_png(path, 1100, 650, |root| {
         curves::reward_curves(root, &caption, &bands)

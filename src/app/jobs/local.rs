@@ -1,32 +1,12 @@
-//! How a comparison's training jobs run: behind the [`Runner`] interface, so that another
-//! executor (a cluster scheduler) can stand beside the local process pool.
+//! The default executor: child processes of this binary on this machine.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::Mutex;
 
-use crate::app::run_dir::RunDir;
+use super::{Job, Outcome, Runner, shell_line};
 use crate::error::{Error, Result};
-
-/// One `workbench run` process of a comparison.
-#[derive(Debug, Clone)]
-pub struct Job {
-    /// `<variant> seed <k>`, for messages.
-    pub label: String,
-    /// The run directory it trains into.
-    pub dir: RunDir,
-    /// Where its standard output and error go.
-    pub log: PathBuf,
-    /// Arguments of the `workbench` binary.
-    pub args: Vec<String>,
-}
-
-/// Runs a batch of jobs to their end.
-pub trait Runner {
-    /// Runs every job; an error names every job that failed.
-    fn run(&self, jobs: Vec<Job>) -> Result<()>;
-}
 
 /// Child processes of this binary on this machine, at most `jobs` at once.
 pub struct LocalRunner {
@@ -68,7 +48,7 @@ impl LocalRunner {
 
 impl Runner for LocalRunner {
     /// A pool of `jobs` threads, each taking the next job and waiting for its process.
-    fn run(&self, jobs: Vec<Job>) -> Result<()> {
+    fn run(&self, jobs: Vec<Job>) -> Result<Outcome> {
         let queue = Mutex::new(jobs.into_iter().collect::<VecDeque<Job>>());
         let failures = Mutex::new(Vec::new());
         std::thread::scope(|s| {
@@ -86,12 +66,29 @@ impl Runner for LocalRunner {
         });
         let failures = failures.into_inner().expect("failures lock");
         if failures.is_empty() {
-            Ok(())
+            Ok(Outcome::Finished)
         } else {
             Err(Error::Runtime(format!(
                 "training failed: {}",
                 failures.join("; ")
             )))
         }
+    }
+
+    fn plan(&self, jobs: &[Job]) -> Result<String> {
+        let mut text = format!(
+            "{} runs on this machine, {} at a time:\n",
+            jobs.len(),
+            self.jobs.max(1)
+        );
+        for j in jobs {
+            text.push_str(&format!(
+                "  {}: {} > {}\n",
+                j.label,
+                shell_line(&self.exe.display().to_string(), &j.args),
+                j.log.display()
+            ));
+        }
+        Ok(text)
     }
 }

@@ -1,0 +1,80 @@
+"""Trained policies from Python: `load_policy` (the Rust policy) and `workbench export`
+(safetensors + JSON) read back with numpy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import uas_workbench
+from conftest import EXPERIMENTS
+
+
+def _observations(name, policy, n=400):
+    """Observations the policy meets: its own flights from a few seeds."""
+    env = uas_workbench.make(name)
+    obs, _ = env.reset(seed=0)
+    rows = []
+    for _ in range(n):
+        rows.append(obs)
+        obs, _, term, trunc, _ = env.step(policy.act(obs))
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.stack(rows)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_load_policy_batches_and_shapes(name):
+    policy = uas_workbench.load_policy(f"experiments/trained/{name}/seed1")
+    assert policy.experiment == name
+    obs = _observations(name, policy, 200)
+    batch = policy.act(obs)
+    assert batch.dtype == np.float32 and batch.shape == (len(obs), policy.act_dim)
+    assert np.array_equal(batch, np.stack([policy.act(o) for o in obs]))
+    with pytest.raises(ValueError):
+        policy.act(np.zeros(policy.obs_dim + 1, np.float32))
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_export_round_trip(name, workbench, tmp_path):
+    run = f"experiments/trained/{name}/seed1"
+    workbench("export", run, "--out", str(tmp_path / "cli"))
+    exported = uas_workbench.load_exported(tmp_path / "cli")
+    policy = uas_workbench.load_policy(run)
+    obs = _observations(name, policy)
+    rust = policy.act(obs)
+    numpy_ = exported.act(obs)
+    assert np.max(np.abs(rust - numpy_)) <= 1e-6
+    assert np.array_equal(exported.act(obs[3]), numpy_[3])
+
+    desc = json.loads((tmp_path / "cli" / "policy.json").read_text())
+    assert desc["experiment"] == name and desc["observation"]["dim"] == policy.obs_dim
+    assert desc["action"]["dim"] == policy.act_dim
+    assert len(desc["observation"]["components"]) == policy.obs_dim
+    assert [l["activation"] for l in desc["actor"]["layers"]] == ["tanh", "tanh", "none"]
+
+    # The reference reader of the format reads the same tensors, PyTorch layout [out, in].
+    from safetensors.numpy import load_file
+
+    reference = load_file(tmp_path / "cli" / "policy.safetensors")
+    ours = uas_workbench.exported.read_safetensors(tmp_path / "cli" / "policy.safetensors")
+    assert reference.keys() == ours.keys()
+    assert all(np.array_equal(reference[k], ours[k]) and reference[k].dtype == np.float32 for k in ours)
+    assert reference["actor.0.weight"].shape == (64, policy.obs_dim)
+    assert reference["actor.4.weight"].shape == (policy.act_dim, 64)
+    assert reference["log_std"].shape == (policy.act_dim,)
+    assert exported.value(obs).shape == (len(obs),)
+
+    # The Python entry point writes the same files.
+    uas_workbench.export_policy(run, tmp_path / "py")
+    for f in ("policy.safetensors", "policy.json"):
+        assert (tmp_path / "py" / f).read_bytes() == (tmp_path / "cli" / f).read_bytes()
+
+
+def test_export_refuses_what_is_not_a_run(workbench, tmp_path):
+    p = workbench("export", str(tmp_path), "--out", str(tmp_path / "x"), check=False)
+    assert p.returncode == 2 and "not a trained run" in p.stderr
+    with pytest.raises(ValueError, match="not a trained run"):
+        uas_workbench.load_policy(str(tmp_path))

@@ -1,0 +1,340 @@
+//! `workbench export <run> --out DIR`: a trained policy in open formats, for PyTorch, numpy
+//! or any other runtime — the weights as safetensors, everything else as JSON.
+//!
+//! | file | what |
+//! | --- | --- |
+//! | `policy.safetensors` | float32 tensors named as PyTorch's `nn.Sequential(Linear, Tanh, Linear, Tanh, Linear)` state dict: `actor.{0,2,4}.{weight,bias}`, `critic.{0,2,4}.{weight,bias}` (weights `[out, in]`, `y = x @ W.T + b`), and `log_std` `[act_dim]` |
+//! | `policy.json` | format and version, the experiment, the source checkpoint and its step, the observation normaliser (mean, var, ε, clip, formula), the layer layout, the observation's components, the action's scale |
+//!
+//! The deterministic action is `actor(normalise(obs))`, clipped to [-1, 1] by the
+//! environment; `policy.json` spells out each step. `python/uas_workbench/exported.py` is a
+//! numpy loader that reproduces the Rust policy's actions from these two files (tested).
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use burn::prelude::Device;
+use safetensors::{Dtype, View};
+use serde_json::json;
+
+use crate::agents::ppo::checkpoint;
+use crate::agents::ppo::network::PlainMlp;
+use crate::app::output::atomic_write;
+use crate::app::run_dir::RunDir;
+use crate::error::{Error, Result};
+use crate::sim::experiment::Experiment;
+
+/// The weights file.
+pub const WEIGHTS: &str = "policy.safetensors";
+/// The description file.
+pub const DESCRIPTION: &str = "policy.json";
+/// `format` in `policy.json`.
+pub const FORMAT: &str = "uas_workbench.policy";
+/// `format_version` in `policy.json`; bumped when the layout changes.
+pub const FORMAT_VERSION: u32 = 1;
+/// The normaliser's ε: `(x − mean) / √(var + ε)` (`agents::ppo::normalizer`).
+pub const NORMALIZER_EPSILON: f64 = 1e-8;
+
+/// A trained policy named on the command line: a run directory (its `checkpoint.ckpt`) or a
+/// checkpoint file inside one (e.g. `best.ckpt`). Returns the checkpoint and the run's
+/// experiment (its `config.toml`).
+pub fn checkpoint_of(run: &Path) -> Result<(PathBuf, Experiment)> {
+    let (dir, file) = if run.is_dir() {
+        let dir = RunDir::at(run);
+        let file = dir.checkpoint();
+        (dir, file)
+    } else if run.is_file() {
+        let parent = run.parent().unwrap_or(Path::new("."));
+        (RunDir::at(parent), run.to_path_buf())
+    } else {
+        return Err(Error::Usage(format!(
+            "{}: neither a run directory nor a checkpoint file",
+            run.display()
+        )));
+    };
+    if !file.is_file() {
+        return Err(Error::Usage(format!(
+            "{} holds no {}: not a trained run",
+            dir.path().display(),
+            RunDir::CHECKPOINT
+        )));
+    }
+    Ok((file, dir.read_experiment()?))
+}
+
+/// What [`export`] wrote.
+#[derive(Debug, Clone)]
+pub struct Exported {
+    /// `policy.safetensors`.
+    pub weights: PathBuf,
+    /// `policy.json`.
+    pub description: PathBuf,
+    /// Tensors written.
+    pub tensors: usize,
+}
+
+/// One float32 tensor for the safetensors writer.
+struct F32Tensor {
+    shape: Vec<usize>,
+    bytes: Vec<u8>,
+}
+
+impl F32Tensor {
+    fn new(shape: Vec<usize>, values: &[f32]) -> Self {
+        debug_assert_eq!(shape.iter().product::<usize>(), values.len());
+        F32Tensor {
+            shape,
+            bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
+    }
+}
+
+impl View for &F32Tensor {
+    fn dtype(&self) -> Dtype {
+        Dtype::F32
+    }
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn data(&self) -> Cow<'_, [u8]> {
+        Cow::Borrowed(&self.bytes)
+    }
+    fn data_len(&self) -> usize {
+        self.bytes.len()
+    }
+}
+
+/// The tensors of one MLP (`prefix.0`, `.2`, `.4`: the Linear layers of a PyTorch
+/// `nn.Sequential` with Tanh between them), weights transposed to PyTorch's `[out, in]`;
+/// and its layer layout for `policy.json`.
+fn mlp_tensors(
+    prefix: &str,
+    mlp: &PlainMlp,
+    out: &mut Vec<(String, F32Tensor)>,
+) -> serde_json::Value {
+    let mut layers = Vec::new();
+    for (k, layer) in mlp.layers.iter().enumerate() {
+        let (d_in, d_out) = (layer.d_in, layer.d_out);
+        // The plain network stores `[in][out]` row-major.
+        let mut w = vec![0.0f32; d_in * d_out];
+        for i in 0..d_in {
+            for o in 0..d_out {
+                w[o * d_in + i] = layer.w[i * d_out + o];
+            }
+        }
+        let name = format!("{prefix}.{}", 2 * k);
+        out.push((
+            format!("{name}.weight"),
+            F32Tensor::new(vec![d_out, d_in], &w),
+        ));
+        out.push((
+            format!("{name}.bias"),
+            F32Tensor::new(vec![d_out], &layer.b),
+        ));
+        layers.push(json!({
+            "weight": format!("{name}.weight"),
+            "bias": format!("{name}.bias"),
+            "in": d_in,
+            "out": d_out,
+            "activation": if k + 1 < mlp.layers.len() { "tanh" } else { "none" },
+        }));
+    }
+    serde_json::Value::Array(layers)
+}
+
+/// The observation's components in order (`sim::observation`, paper eqs. 5–8), each divided
+/// by its scale from the experiment file.
+pub fn observation_components(exp: &Experiment) -> Vec<String> {
+    let mut names: Vec<String> = ["d_g", "v_x", "v_y"].map(String::from).to_vec();
+    if exp.observation.goal_vector {
+        names.extend(["g_x", "g_y"].map(String::from));
+    }
+    for k in 0..exp.obstacles.len() {
+        names.extend(["p_y", "d"].map(|c| format!("obstacle{k}.{c}")));
+    }
+    for j in 0..exp.intruders.len() {
+        names.extend(
+            ["p_x", "p_y", "v_x", "v_y", "d", "vref_x", "vref_y"]
+                .map(|c| format!("intruder{j}.{c}")),
+        );
+    }
+    names
+}
+
+/// Exports the policy of `run` (see [`checkpoint_of`]) into `out` (created; the two files
+/// are replaced atomically if there).
+pub fn export(run: &Path, out: &Path) -> Result<Exported> {
+    let (file, exp) = checkpoint_of(run)?;
+    let ck = checkpoint::load(&file, &exp, &Device::flex())?;
+    let net = ck.plain();
+    let mut tensors = Vec::new();
+    let actor = mlp_tensors("actor", &net.actor, &mut tensors);
+    let critic = mlp_tensors("critic", &net.critic, &mut tensors);
+    tensors.push((
+        "log_std".to_string(),
+        F32Tensor::new(vec![net.log_std.len()], &net.log_std),
+    ));
+    // One metadata entry, so that the header (a hash map in the writer) is the same bytes on
+    // every export of the same checkpoint.
+    let metadata = HashMap::from([(
+        "uas_workbench".to_string(),
+        json!({
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "experiment": exp.name,
+            "description": DESCRIPTION,
+        })
+        .to_string(),
+    )]);
+    let weights =
+        safetensors::serialize(tensors.iter().map(|(n, t)| (n.as_str(), t)), Some(metadata))
+            .map_err(|e| Error::Runtime(format!("serialising {WEIGHTS}: {e}")))?;
+
+    let norm = &ck.state.obs_norm;
+    let components = observation_components(&exp);
+    debug_assert_eq!(components.len(), exp.observation_dim());
+    let d = &exp.dynamics;
+    let mut action = vec![json!({
+        "name": "heading_change",
+        "meaning": "turn by a · max_turn_deg this step (a clipped to [-1, 1])",
+        "max_turn_deg": d.max_turn_deg,
+    })];
+    if d.speed_control {
+        action.push(json!({
+            "name": "speed",
+            "meaning": "fly at lo + (hi − lo) · (a + 1) / 2 m/s this step (a clipped to [-1, 1])",
+            "range_mps": d.speed_range_mps,
+        }));
+    }
+    let description = json!({
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "experiment": exp.name,
+        "source": file.display().to_string(),
+        "global_step": ck.state.global_step,
+        "seed": ck.state.seed,
+        "weights": WEIGHTS,
+        "weight_layout": "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
+                          float32; actor and critic are nn.Sequential(Linear, Tanh, Linear, Tanh, Linear)",
+        "observation": {
+            "dim": exp.observation_dim(),
+            "components": components,
+        },
+        "normalizer": {
+            "enabled": norm.enabled,
+            "mean": norm.stats.mean,
+            "var": norm.stats.var,
+            "epsilon": NORMALIZER_EPSILON,
+            "clip": norm.clip,
+            "formula": "float32(clip((float64(obs) − mean) / sqrt(var + epsilon), −clip, clip)); \
+                        the identity when enabled is false",
+        },
+        "actor": {
+            "layers": actor,
+            "output": "the Gaussian policy's mean: the deterministic action",
+        },
+        "critic": {
+            "layers": critic,
+            "output": "the state value (of the normalised observation, in scaled-reward units)",
+        },
+        "log_std": {
+            "tensor": "log_std",
+            "meaning": "the Gaussian's state-independent log standard deviation per action component",
+        },
+        "action": {
+            "dim": exp.action_dim(),
+            "clip": [-1.0, 1.0],
+            "components": action,
+        },
+    });
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let weights_path = out.join(WEIGHTS);
+    let description_path = out.join(DESCRIPTION);
+    atomic_write(&weights_path, &weights)?;
+    let text = serde_json::to_string_pretty(&description).expect("JSON value serialises");
+    atomic_write(&description_path, text.as_bytes())?;
+    Ok(Exported {
+        weights: weights_path,
+        description: description_path,
+        tensors: tensors.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agents::ppo::PpoPolicy;
+    use crate::sim::{Env, make_env};
+    use std::sync::Arc;
+
+    /// The exported tensors, read back with the safetensors crate, give the Rust policy's
+    /// actions (normaliser included) on observations the environment produces.
+    #[test]
+    fn export_round_trip() {
+        let run = Path::new("experiments/trained/static_circle/seed1");
+        let out = tempfile::tempdir().unwrap();
+        let written = export(run, out.path()).unwrap();
+        assert_eq!(written.tensors, 13);
+        let bytes = std::fs::read(&written.weights).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let f32s = |name: &str| -> (Vec<usize>, Vec<f32>) {
+            let t = st.tensor(name).unwrap();
+            assert_eq!(t.dtype(), Dtype::F32);
+            let v = t
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            (t.shape().to_vec(), v)
+        };
+        let desc: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&written.description).unwrap()).unwrap();
+        assert_eq!(desc["format"], FORMAT);
+        let mean: Vec<f64> = serde_json::from_value(desc["normalizer"]["mean"].clone()).unwrap();
+        let var: Vec<f64> = serde_json::from_value(desc["normalizer"]["var"].clone()).unwrap();
+        let clip = desc["normalizer"]["clip"].as_f64().unwrap();
+
+        let (_, exp) = checkpoint_of(run).unwrap();
+        let exp = Arc::new(exp);
+        let mut policy = PpoPolicy::load(&run.join(RunDir::CHECKPOINT), &exp).unwrap();
+        let mut env = make_env(&exp, 7);
+        let mut obs = vec![0.0f32; exp.observation_dim()];
+        env.reset(Some(7), &mut obs);
+        let mut worst = 0.0f32;
+        for _ in 0..200 {
+            // The exported network, evaluated naively in f64 from the files alone.
+            let mut x: Vec<f64> = obs
+                .iter()
+                .zip(mean.iter().zip(&var))
+                .map(|(&o, (&m, &v))| {
+                    (((o as f64 - m) / (v + NORMALIZER_EPSILON).sqrt()) as f32)
+                        .clamp(-clip as f32, clip as f32) as f64
+                })
+                .collect();
+            for k in [0, 2, 4] {
+                let (shape, w) = f32s(&format!("actor.{k}.weight"));
+                let (_, b) = f32s(&format!("actor.{k}.bias"));
+                let (d_out, d_in) = (shape[0], shape[1]);
+                x = (0..d_out)
+                    .map(|o| {
+                        let y = b[o] as f64
+                            + (0..d_in)
+                                .map(|i| w[o * d_in + i] as f64 * x[i])
+                                .sum::<f64>();
+                        if k < 4 { y.tanh() } else { y }
+                    })
+                    .collect();
+            }
+            let mut action = vec![0.0f32; exp.action_dim()];
+            policy.mean_action(&obs, &mut action);
+            for (a, e) in action.iter().zip(&x) {
+                worst = worst.max((a - *e as f32).abs());
+            }
+            if env.step(&action, &mut obs).done() {
+                env.reset(None, &mut obs);
+            }
+        }
+        assert!(worst < 1e-5, "exported network differs by {worst}");
+    }
+}
