@@ -419,3 +419,66 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     // The study's table is written.
     assert!(out.join("comparison.md").is_file());
 }
+
+/// Runs without a cluster: bad executor options stop the command with exit code 2
+/// before anything is trained or submitted.
+#[test]
+fn executor_options_are_checked_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--executor", "slurm", "--time", "1:2:3:4"], "--time"),
+        (
+            &[
+                "--executor",
+                "slurm",
+                "--time",
+                "1",
+                "--checkpoint-warning",
+                "90",
+            ],
+            "--checkpoint-warning",
+        ),
+        (&["--executor", "slurm", "--mem", "4GB"], "--mem"),
+        (
+            &["--executor", "slurm", "--cpus-per-task", "0"],
+            "--cpus-per-task",
+        ),
+        (
+            &["--executor", "slurm", "--sbatch-arg=--array=0-9"],
+            "sets this option itself",
+        ),
+        (&["--partition", "cpu"], "applies to --executor slurm only"),
+        (&["--executor", "cluster"], "invalid value 'cluster'"),
+    ];
+    for (extra, needle) in cases {
+        let o = compare(&out, extra);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{extra:?}: {}",
+            common::stderr(&o)
+        );
+        assert!(
+            common::stderr(&o).contains(needle),
+            "{extra:?}: {}",
+            common::stderr(&o)
+        );
+        assert!(!out.join("paper").exists(), "{extra:?} trained something");
+    }
+    // A single run takes no executor.
+    let o = workbench(&["run", "static_circle", "--executor", "slurm"]);
+    assert_eq!(o.status.code(), Some(2), "{}", common::stderr(&o));
+    assert!(
+        common::stderr(&o).contains("--seeds"),
+        "{}",
+        common::stderr(&o)
+    );
+    let o = workbench(&["run", "static_circle", "--seeds", "3-1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", common::stderr(&o));
+    assert!(
+        common::stderr(&o).contains("backwards"),
+        "{}",
+        common::stderr(&o)
+    );
+}
