@@ -46,8 +46,10 @@ def test_export_round_trip(name, workbench, tmp_path):
     obs = _observations(name, policy)
     rust = policy.act(obs)
     numpy_ = exported.act(obs)
-    assert np.max(np.abs(rust - numpy_)) <= 1e-6
-    assert np.array_equal(exported.act(obs[3]), numpy_[3])
+    assert np.array_equal(rust, numpy_)  # bit for bit
+    assert np.array_equal(exported.act(obs[3]), rust[3])
+    # Plain float64 matrix products and np.tanh, as any framework computes the network.
+    assert np.allclose(exported.act_reference(obs), rust, rtol=1e-6, atol=1e-6)
 
     desc = json.loads((tmp_path / "cli" / "policy.json").read_text())
     assert desc["experiment"] == name and desc["observation"]["dim"] == policy.obs_dim
@@ -66,6 +68,10 @@ def test_export_round_trip(name, workbench, tmp_path):
     assert reference["actor.4.weight"].shape == (policy.act_dim, 64)
     assert reference["log_std"].shape == (policy.act_dim,)
     assert exported.value(obs).shape == (len(obs),)
+
+    if uas_workbench.load_experiment(name).evaluation_actions == "mean":
+        # The exported files alone fly the protocol as the Rust policy does.
+        assert uas_workbench.evaluate(name, exported.act, name=policy.name) == uas_workbench.evaluate(name, policy)
 
     # The Python entry point writes the same files.
     uas_workbench.export_policy(run, tmp_path / "py")

@@ -10,6 +10,12 @@ The steps are those ``policy.json`` spells out:
 3. the output is the Gaussian's mean: the deterministic action, which the environment clips to
    [-1, 1].
 
+:meth:`ExportedPolicy.act` computes them as the Rust policy does — float32, each layer's sums
+in its order, and the rational tanh of ``agents::ppo::network::fast_tanh`` (Eigen's, within a
+few ulp of tanh) — and so gives its actions bit for bit (tested: the exported files alone
+reproduce ``workbench eval``'s summary). :meth:`ExportedPolicy.act_reference` is the same
+network in float64 with ``np.tanh``: what any framework computes, within about 1e-6 relative.
+
 The tensors are read with a few lines of numpy (the safetensors format: an 8-byte header
 length, a JSON header, raw little-endian data), so neither ``safetensors`` nor ``torch`` is
 needed; ``safetensors.numpy.load_file`` reads the same file.
@@ -84,25 +90,67 @@ class ExportedPolicy:
         z = (x.astype(np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)
         return np.clip(z.astype(np.float32), -np.float32(self.clip), np.float32(self.clip))
 
-    def _mlp(self, which: str, x: np.ndarray) -> np.ndarray:
-        h = x.astype(np.float64)
+    def _layers(self, which: str):
         for layer in self.description[which]["layers"]:
-            w = self.tensors[layer["weight"]].astype(np.float64)
-            b = self.tensors[layer["bias"]].astype(np.float64)
-            h = h @ w.T + b
-            if layer["activation"] == "tanh":
+            yield self.tensors[layer["weight"]], self.tensors[layer["bias"]], layer["activation"]
+
+    def _forward(self, which: str, obs) -> np.ndarray:
+        """float32, as the Rust forward pass: each output starts at its bias and adds
+        ``x_i · w_i`` input by input (no fused multiply-add), then the rational tanh."""
+        x = np.atleast_2d(self.normalize(obs))
+        for w, b, activation in self._layers(which):
+            # terms[:, 0] = bias, terms[:, 1 + i] = x_i · w_i; a running sum adds them in order.
+            terms = np.empty((x.shape[0], 1 + w.shape[1], w.shape[0]), np.float32)
+            terms[:, 0] = b
+            np.multiply(x[:, :, None], w.T[None, :, :], out=terms[:, 1:])
+            h = np.add.accumulate(terms, axis=1, dtype=np.float32)[:, -1]
+            x = _fast_tanh(h) if activation == "tanh" else h
+        return x
+
+    def _forward_reference(self, which: str, obs) -> np.ndarray:
+        h = np.asarray(self.normalize(obs), dtype=np.float64)
+        for w, b, activation in self._layers(which):
+            h = h @ w.astype(np.float64).T + b.astype(np.float64)
+            if activation == "tanh":
                 h = np.tanh(h)
         return h
 
     def act(self, obs) -> np.ndarray:
-        """Deterministic action(s) of raw observation(s) ``(obs_dim,)`` or ``(n, obs_dim)``."""
-        return self._mlp("actor", self.normalize(obs)).astype(np.float32)
+        """Deterministic action(s) of raw observation(s) ``(obs_dim,)`` or ``(n, obs_dim)``:
+        the Rust policy's, bit for bit."""
+        a = self._forward("actor", obs)
+        return a[0] if np.ndim(obs) == 1 else a
 
     __call__ = act
 
+    def act_reference(self, obs) -> np.ndarray:
+        """The same actions from float64 matrix products and ``np.tanh`` (float32 result)."""
+        return self._forward_reference("actor", obs).astype(np.float32)
+
     def value(self, obs) -> np.ndarray:
-        """The critic's value(s) of raw observation(s)."""
-        return self._mlp("critic", self.normalize(obs))[..., 0].astype(np.float32)
+        """The critic's value(s) of raw observation(s), as the Rust critic computes them."""
+        v = self._forward("critic", obs)[:, 0]
+        return v[0] if np.ndim(obs) == 1 else v
+
+
+# `agents::ppo::network::fast_tanh`: Eigen's rational approximation of tanh (degree 13/6 on
+# [-7.9, 7.9], clamped outside), float32 in the same operation order.
+_CLAMP = np.float32(7.905311)
+_A = [np.float32(c) for c in (-2.7607685e-16, 2.000188e-13, -8.604672e-11, 5.122297e-8, 1.4857224e-5, 6.3726193e-4, 4.8935246e-3)]
+_B = [np.float32(c) for c in (1.1982584e-6, 1.185347e-4, 2.2684346e-3, 4.893525e-3)]
+
+
+def _fast_tanh(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, -_CLAMP, _CLAMP)
+    x2 = x * x
+    p = x2 * _A[0] + _A[1]
+    for a in _A[2:]:
+        p = x2 * p + a
+    p = p * x
+    q = x2 * _B[0] + _B[1]
+    for b in _B[2:]:
+        q = x2 * q + b
+    return p / q
 
 
 def load_exported(directory: str | os.PathLike) -> ExportedPolicy:
