@@ -75,6 +75,12 @@ ownship is in the goal region; ``is_success``: goal reached with no conflict ste
 success; Stable-Baselines3 reads this key at the end of an episode)."""
 
 
+_MASK_KEYS = tuple("_" + k for k in INFO_KEYS)
+assert tuple(_native.FLAG_ROWS[2:]) == ("conflict", "goal_reached", "is_success")
+assert tuple(_native.FLOAT_ROWS) == ("goal_distance_m", "separation_m", "min_separation_m", "path_length_m")
+assert tuple(_native.COUNT_ROWS) == ("steps", "conflict_steps")
+
+
 def builtin_experiments() -> list[str]:
     """The six paper cases built into the library."""
     return list(_native.builtin_experiments())
@@ -294,21 +300,16 @@ class UasVectorEnv(VectorEnv):
             np.empty((2, n), np.int64),
         )
 
-    def _info(self, flags, floats, counts) -> dict[str, np.ndarray]:
-        b = flags.view(np.bool_)
-        info = {
-            "steps": counts[0],
-            "goal_distance_m": floats[0],
-            "separation_m": floats[1],
-            "min_separation_m": floats[2],
-            "conflict": b[2],
-            "conflict_steps": counts[1],
-            "goal_reached": b[3],
-            "path_length_m": floats[3],
-            "is_success": b[4],
-        }
-        for key in INFO_KEYS:
-            info["_" + key] = np.ones(self.num_envs, dtype=np.bool_)
+    def _info(self, b, floats, counts) -> dict[str, np.ndarray]:
+        # The rows of the native buffers (`_native.FLAG_ROWS`, `FLOAT_ROWS`, `COUNT_ROWS`), in
+        # INFO_KEYS order; every key is present for every environment (one mask row each).
+        info = dict(
+            zip(
+                INFO_KEYS,
+                (counts[0], floats[0], floats[1], floats[2], b[2], counts[1], b[3], floats[3], b[4]),
+            )
+        )
+        info.update(zip(_MASK_KEYS, np.ones((len(INFO_KEYS), self.num_envs), dtype=np.bool_)))
         return info
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -335,7 +336,7 @@ class UasVectorEnv(VectorEnv):
             self._seeded[i] = True
         obs, flags, floats, counts = self._buffers()
         self._env.reset(seeds, obs, flags, floats, counts, None if mask is None else mask.tolist())
-        return obs, self._info(flags, floats, counts)
+        return obs, self._info(flags.view(np.bool_), floats, counts)
 
     def step(self, actions):
         if not self._seeded.all():
@@ -344,7 +345,7 @@ class UasVectorEnv(VectorEnv):
         rewards = np.empty(self.num_envs, np.float32)
         self._env.step(np.asarray(actions, dtype=np.float32), obs, rewards, flags, floats, counts)
         b = flags.view(np.bool_)
-        return obs, rewards, b[0], b[1], self._info(flags, floats, counts)
+        return obs, rewards, b[0], b[1], self._info(b, floats, counts)
 
 
 def make(
