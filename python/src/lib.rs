@@ -119,6 +119,31 @@ impl PyExperiment {
     fn __repr__(&self) -> String {
         format!("Experiment({:?})", self.exp.name)
     }
+    /// Immutable: a copy is the same object.
+    fn __deepcopy__(slf: Py<Self>, _memo: &Bound<'_, PyAny>) -> Py<Self> {
+        slf
+    }
+    /// Pickles as its resolved TOML (validated again when loaded).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+        let f = slf
+            .py()
+            .import("uas_workbench._native")?
+            .getattr("experiment_from_toml")?;
+        let exp = &slf.get().exp;
+        Ok((f, (exp.to_toml(), exp.name.clone())))
+    }
+}
+
+/// An experiment from its TOML text (`Experiment.to_toml`), validated; `origin` names it in
+/// error messages.
+#[pyfunction]
+fn experiment_from_toml(text: String, origin: String) -> PyResult<PyExperiment> {
+    let source = experiment::Source {
+        origin: format!("experiment `{origin}`"),
+        text,
+    };
+    let exp = experiment::from_source(&source, &[]).map_err(to_py)?;
+    Ok(PyExperiment { exp: Arc::new(exp) })
 }
 
 /// Loads an experiment by name (`<experiments_dir>/<name>.toml`, else a built-in case) or
@@ -266,6 +291,15 @@ impl PyEnv {
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         state_dict(py, self.env.unwrapped())
     }
+
+    /// A copy in the same state (generator included): it continues as this one would.
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        PyEnv {
+            env: self.env.clone(),
+            obs: self.obs.clone(),
+            action: self.action.clone(),
+        }
+    }
 }
 
 /// Rows of the flag buffer of [`PyVecEnv`].
@@ -367,6 +401,22 @@ impl PyVecEnv {
     /// Number of environments.
     fn __len__(&self) -> usize {
         self.envs.len()
+    }
+
+    /// A copy in the same state (generators and pending autoresets included).
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        PyVecEnv {
+            envs: self.envs.clone(),
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            obs: self.obs.clone(),
+            actions: self.actions.clone(),
+            rewards: self.rewards.clone(),
+            flags: self.flags.clone(),
+            floats: self.floats.clone(),
+            counts: self.counts.clone(),
+            autoreset: self.autoreset.clone(),
+        }
     }
 
     /// Resets the environments where `mask` (default: all) is true, environment `i` with
@@ -721,6 +771,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVecEnv>()?;
     m.add_class::<PyPolicy>()?;
     m.add_function(wrap_pyfunction!(load_experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(experiment_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_experiments, m)?)?;
     m.add_function(wrap_pyfunction!(available_experiments, m)?)?;
     m.add_function(wrap_pyfunction!(baselines, m)?)?;

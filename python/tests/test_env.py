@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -143,3 +145,22 @@ def test_bad_keyword_override_and_unknown_experiment(workbench):
         uas_workbench.make("no_such_case")
     cli = workbench("eval", "no_such_case", "--policy", "straight", check=False)
     assert cli.stderr.strip() == f"error: {err.value}"
+
+
+def test_deepcopy_continues_alike_and_experiments_pickle():
+    env = uas_workbench.make("moving_stochastic", **{"reward.c_g": 0.02})
+    env.reset(seed=4)
+    for _ in range(10):
+        env.step(np.zeros(1, np.float32))
+    twin = copy.deepcopy(env)
+    act = np.full(1, 0.3, np.float32)
+    a = [env.step(act) for _ in range(60)] + [env.reset()]
+    b = [twin.step(act) for _ in range(60)] + [twin.reset()]
+    assert same(a, b)
+    exp = pickle.loads(pickle.dumps(env.experiment))
+    assert exp.to_toml() == env.experiment.to_toml() and "c_g = 0.02" in exp.to_toml()
+    vec = uas_workbench.make_vec("static_circle_noisy_position", 3)
+    vec.reset(seed=2)
+    vtwin = copy.deepcopy(vec)
+    acts = np.zeros((3, 1), np.float32)
+    assert all(same(vec.step(acts)[0], vtwin.step(acts)[0]) for _ in range(30))
