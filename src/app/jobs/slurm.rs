@@ -554,6 +554,9 @@ fn failure(job: &Job) -> String {
 impl Runner for SlurmRunner {
     fn run(&self, jobs: Vec<Job>) -> Result<Outcome> {
         self.opts.validate()?;
+        if jobs.is_empty() {
+            return Ok(Outcome::Finished);
+        }
         let mut subs = self.read_submissions()?;
         let known: BTreeSet<String> = subs
             .submissions
