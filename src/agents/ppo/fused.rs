@@ -1,8 +1,8 @@
 //! The PPO minibatch loss (paper §3.5, eqs. 15–18) and its gradient, derived by hand for the
 //! fixed network shape: two 3-layer tanh MLPs (actor mean, critic) and a state-independent
 //! log-std. One pass over the rows computes both networks' forward, the loss terms and
-//! every parameter's gradient, with fixed-order matrix products (the same bits on every CPU)
-//! and no tensor allocation per operation.
+//! every parameter's gradient, with matrix products on `gemm` (the crate burn-flex runs its
+//! matmuls on) and no tensor allocation per operation.
 //!
 //! The same function as [`crate::agents::ppo::update::losses`], which is written with burn's
 //! tensor ops and autodiff; a test checks the two gradients against each other. The rows are
@@ -208,17 +208,17 @@ impl<'a> View<'a> {
             (self.rows, self.cols)
         }
     }
+    /// (column stride, row stride) as read, in elements.
+    fn strides(&self) -> (isize, isize) {
+        if self.transposed {
+            (self.cols as isize, 1)
+        } else {
+            (1, self.cols as isize)
+        }
+    }
 }
 
 /// `c = a · b`, or `c += a · b` when `acc`; `c` is row-major `m × n`.
-///
-/// Every element is summed in one fixed order — its start value, then the products over
-/// `k` ascending, no fused multiply-add — by a loop compiled for the CPU's widest SIMD
-/// ([`product`]). The vector width changes how many elements are computed at once, never
-/// the operations on one element, so training is bit for bit the same on every CPU.
-/// (`gemm`, used before, picks kernels per instruction set whose sums run in other
-/// orders: a run trained with its AVX-512 kernels did not retrain bit for bit on an
-/// AVX2-only CPU.)
 fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
     let ((m, k), (k2, n)) = (a.shape(), b.shape());
     assert!(
@@ -228,118 +228,31 @@ fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
             && c.len() >= m * n,
         "matrix shapes"
     );
-    let c = &mut c[..m * n];
-    if !acc {
-        c.fill(0.0);
-    }
-    // `b` row-major `k × n`: a transposed view is copied (it is a layer's weights, small).
-    let copy;
-    let b_rows: &[f32] = if b.transposed {
-        let (rows, cols) = (b.rows, b.cols);
-        let mut t = vec![0.0f32; rows * cols];
-        for r in 0..rows {
-            for (q, &v) in b.data[r * cols..(r + 1) * cols].iter().enumerate() {
-                t[q * rows + r] = v;
-            }
-        }
-        copy = t;
-        &copy
-    } else {
-        &b.data[..k * n]
-    };
-    // Element (i, kk) of `a` as read is `a.data[i * a_row + kk * a_k]`.
-    let (a_row, a_k) = if a.transposed { (1, m) } else { (k, 1) };
-    product(&a.data[..m * k], a_row, a_k, b_rows, c, m, k, n);
-}
-
-/// `c += a · b` with `b` row-major `k × n`, `a`'s element (i, kk) at `a[i * a_row + kk *
-/// a_k]`: blocks of 4 rows × 16 columns kept in registers over the whole `k` loop, then
-/// single rows; the last `n % 16` columns 16 rows at a time (independent sums). Every
-/// element in the same order whichever path computes it.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl",
-    "x86_64+avx2+fma",
-    "x86_64+sse4.1",
-    "aarch64+neon"
-))]
-#[allow(clippy::too_many_arguments)]
-fn product(
-    a: &[f32],
-    a_row: usize,
-    a_k: usize,
-    b: &[f32],
-    c: &mut [f32],
-    m: usize,
-    k: usize,
-    n: usize,
-) {
-    const R: usize = 4;
-    const L: usize = 16;
-    const Q: usize = 16;
-    let full = n - n % L;
-    // Columns in blocks of L: 4 rows at a time, then single rows, in registers over `k`.
-    for j in (0..full).step_by(L) {
-        let mut i = 0;
-        while i + R <= m {
-            let at = |r: usize| (i + r) * n + j;
-            let mut c0: [f32; L] = c[at(0)..at(0) + L].try_into().expect("L columns");
-            let mut c1: [f32; L] = c[at(1)..at(1) + L].try_into().expect("L columns");
-            let mut c2: [f32; L] = c[at(2)..at(2) + L].try_into().expect("L columns");
-            let mut c3: [f32; L] = c[at(3)..at(3) + L].try_into().expect("L columns");
-            let (a0, a1, a2, a3) = (i * a_row, (i + 1) * a_row, (i + 2) * a_row, (i + 3) * a_row);
-            for kk in 0..k {
-                let off = kk * n + j;
-                let bk: [f32; L] = b[off..off + L].try_into().expect("L columns");
-                let ka = kk * a_k;
-                let (x0, x1, x2, x3) = (a[a0 + ka], a[a1 + ka], a[a2 + ka], a[a3 + ka]);
-                for l in 0..L {
-                    c0[l] += x0 * bk[l];
-                    c1[l] += x1 * bk[l];
-                    c2[l] += x2 * bk[l];
-                    c3[l] += x3 * bk[l];
-                }
-            }
-            c[at(0)..at(0) + L].copy_from_slice(&c0);
-            c[at(1)..at(1) + L].copy_from_slice(&c1);
-            c[at(2)..at(2) + L].copy_from_slice(&c2);
-            c[at(3)..at(3) + L].copy_from_slice(&c3);
-            i += R;
-        }
-        while i < m {
-            let at = i * n + j;
-            let mut c0: [f32; L] = c[at..at + L].try_into().expect("L columns");
-            for kk in 0..k {
-                let off = kk * n + j;
-                let bk: [f32; L] = b[off..off + L].try_into().expect("L columns");
-                let x = a[i * a_row + kk * a_k];
-                for l in 0..L {
-                    c0[l] += x * bk[l];
-                }
-            }
-            c[at..at + L].copy_from_slice(&c0);
-            i += 1;
-        }
-    }
-    // The last n % L columns (a network's outputs): Q rows at a time, Q independent sums.
-    for j in full..n {
-        let mut i = 0;
-        while i < m {
-            let rows = (m - i).min(Q);
-            let mut acc = [0.0f32; Q];
-            for (r, s) in acc.iter_mut().enumerate().take(rows) {
-                *s = c[(i + r) * n + j];
-            }
-            for kk in 0..k {
-                let w = b[kk * n + j];
-                for (r, s) in acc.iter_mut().enumerate().take(rows) {
-                    *s += a[(i + r) * a_row + kk * a_k] * w;
-                }
-            }
-            for (r, s) in acc.iter().enumerate().take(rows) {
-                c[(i + r) * n + j] = *s;
-            }
-            i += rows;
-        }
+    let ((a_cs, a_rs), (b_cs, b_rs)) = (a.strides(), b.strides());
+    // SAFETY: the assertion above keeps every element gemm reads or writes inside the
+    // slices, at the strides `View` gives.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            acc,
+            a.data.as_ptr(),
+            a_cs,
+            a_rs,
+            b.data.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
     }
 }
 
@@ -633,85 +546,4 @@ pub fn loss_and_grads(
     total.total = total.policy_loss - mb.ent_coef as f64 * total.entropy
         + mb.vf_coef as f64 * total.value_loss;
     total
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The reference: each element from its start value, products over `k` ascending.
-    fn naive(
-        a: &[f32],
-        a_row: usize,
-        a_k: usize,
-        b: &[f32],
-        c: &mut [f32],
-        m: usize,
-        k: usize,
-        n: usize,
-    ) {
-        for i in 0..m {
-            for j in 0..n {
-                let mut s = c[i * n + j];
-                for kk in 0..k {
-                    s += a[i * a_row + kk * a_k] * b[kk * n + j];
-                }
-                c[i * n + j] = s;
-            }
-        }
-    }
-
-    #[test]
-    fn products_are_bit_for_bit_the_fixed_order_sum_at_every_shape() {
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-        };
-        // Block shapes, edges and the network's own (26 inputs, 64 hidden, 2 / 1 outputs).
-        for &(m, k, n) in &[
-            (1, 1, 1),
-            (4, 3, 16),
-            (5, 26, 64),
-            (7, 64, 2),
-            (64, 512, 64),
-            (26, 33, 17),
-        ] {
-            for transposed in [false, true] {
-                let a: Vec<f32> = (0..m * k).map(|_| next()).collect();
-                let b: Vec<f32> = (0..k * n).map(|_| next()).collect();
-                let c0: Vec<f32> = (0..m * n).map(|_| next()).collect();
-                let (a_row, a_k) = if transposed { (1, m) } else { (k, 1) };
-                let mut fast = c0.clone();
-                product(&a, a_row, a_k, &b, &mut fast, m, k, n);
-                let mut slow = c0.clone();
-                naive(&a, a_row, a_k, &b, &mut slow, m, k, n);
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(&fast),
-                    bits(&slow),
-                    "{m}×{k}×{n}, transposed {transposed}"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn matmul_reads_transposed_views() {
-        // a = [[1, 2], [3, 4]], b = [[5, 6], [7, 8]].
-        let a = [1.0, 2.0, 3.0, 4.0];
-        let b = [5.0, 6.0, 7.0, 8.0];
-        let mut c = [0.0; 4];
-        matmul(View::n(&a, 2, 2), View::n(&b, 2, 2), &mut c, false);
-        assert_eq!(c, [19.0, 22.0, 43.0, 50.0]);
-        matmul(View::t(&a, 2, 2), View::n(&b, 2, 2), &mut c, false);
-        assert_eq!(c, [26.0, 30.0, 38.0, 44.0]);
-        matmul(View::n(&a, 2, 2), View::t(&b, 2, 2), &mut c, false);
-        assert_eq!(c, [17.0, 23.0, 39.0, 53.0]);
-        let mut c = [1.0; 4];
-        matmul(View::n(&a, 2, 2), View::n(&b, 2, 2), &mut c, true);
-        assert_eq!(c, [20.0, 23.0, 44.0, 51.0]);
-    }
 }
