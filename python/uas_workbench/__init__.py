@@ -289,6 +289,10 @@ class UasVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._obs_dim = self.experiment.observation_dim
         self._seeded = np.zeros(self.num_envs, dtype=bool)
+        self._ready = False
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        mask.flags.writeable = False
+        self._masks = dict.fromkeys(_MASK_KEYS, mask)
         self.render_mode = None
 
     def _buffers(self):
@@ -302,14 +306,15 @@ class UasVectorEnv(VectorEnv):
 
     def _info(self, b, floats, counts) -> dict[str, np.ndarray]:
         # The rows of the native buffers (`_native.FLAG_ROWS`, `FLOAT_ROWS`, `COUNT_ROWS`), in
-        # INFO_KEYS order; every key is present for every environment (one mask row each).
+        # INFO_KEYS order. Every key is present for every environment: its `_key` mask is one
+        # read-only all-true array, shared.
         info = dict(
             zip(
                 INFO_KEYS,
                 (counts[0], floats[0], floats[1], floats[2], b[2], counts[1], b[3], floats[3], b[4]),
             )
         )
-        info.update(zip(_MASK_KEYS, np.ones((len(INFO_KEYS), self.num_envs), dtype=np.bool_)))
+        info.update(self._masks)
         return info
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -334,12 +339,13 @@ class UasVectorEnv(VectorEnv):
             if seeds[i] is None and not self._seeded[i]:
                 seeds[i] = _random_seed()
             self._seeded[i] = True
+        self._ready = bool(self._seeded.all())
         obs, flags, floats, counts = self._buffers()
         self._env.reset(seeds, obs, flags, floats, counts, None if mask is None else mask.tolist())
         return obs, self._info(flags.view(np.bool_), floats, counts)
 
     def step(self, actions):
-        if not self._seeded.all():
+        if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         obs, flags, floats, counts = self._buffers()
         rewards = np.empty(self.num_envs, np.float32)
