@@ -173,3 +173,53 @@ fn bad_variants_stop_before_any_training() {
         }
     }
 }
+
+#[test]
+fn run_seeds_is_a_study_of_one_configuration() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("study");
+    let mut args = vec![
+        "-q",
+        "run",
+        "static_circle",
+        "--seeds",
+        "2,5",
+        "--steps",
+        "1024",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "evaluation.protocol.spacing_m=1000",
+    ];
+    args.extend(common::short_set_args());
+    let o = workbench(&args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("2 runs trained, 0 already complete"),
+        "{stdout}"
+    );
+    for s in [2, 5] {
+        common::assert_complete_run(&out.join(format!("seed{s}")));
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("seed{s}/run_summary.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["seed"], s);
+    }
+    assert!(!out.join("seed1").exists());
+    let csv = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    assert!(
+        csv.lines().nth(1).unwrap().starts_with("static_circle,"),
+        "{csv}"
+    );
+    // The dry run of the same study: everything complete, nothing to run.
+    args.push("--dry-run");
+    let o = workbench(&args);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("2 complete already; 0 to train"),
+        "{stdout}"
+    );
+}
