@@ -21,6 +21,9 @@ fi
 echo "== cargo build --release (the binary the tests compare with)"
 cargo build --release -q
 
+echo "== cargo clippy -p uas_workbench (the binding's crate; the root's are linted by .ci/run)"
+cargo clippy --release -q -p uas_workbench --all-targets -- -D warnings
+
 echo "== maturin develop --release (uas_workbench into the venv)"
 (
     cd python
