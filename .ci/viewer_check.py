@@ -179,6 +179,18 @@ def light_path(px):
     return (b >= 180) & (r >= 110) & (b - r >= 12) & (b - g >= 8)
 
 
+def light_failure_path(px):
+    """The failed test trajectories: thin translucent red over the light map."""
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    return (r >= 180) & (r - g >= 40) & (r - b >= 40)
+
+
+def any_path(px):
+    """Test trajectories of either outcome: a barely trained policy may fail every one
+    (how it fails depends on the CPU's rounding), and its paths must still be drawn."""
+    return light_path(px) | light_failure_path(px)
+
+
 def find(img, box, mask):
     """Pixels matching `mask` inside `box` (fractions x0, y0, x1, y1 of the window): their
     count and the fraction of the box's width their x positions span."""
@@ -203,7 +215,7 @@ CHECKS = {
     "run": [
         ("airspace: goal region", AIRSPACE, near(GOAL), 30, 0.0),
         ("airspace: obstacles", AIRSPACE, obstacle, 2000, 0.2),
-        ("airspace: test trajectories", AIRSPACE, light_path, 300, 0.15),
+        ("airspace: test trajectories", AIRSPACE, any_path, 300, 0.15),
         ("min separation: yardstick line", MIN_SEP, near(YARDSTICK), 50, 0.45),
         ("plot: training return", SERIES, near(TRAIN_RETURN), 40, 0.6),
         ("plot: training success", SERIES, near(TRAIN_SUCCESS), 40, 0.6),

@@ -245,6 +245,28 @@ fn slurm_compare_equals_local_and_a_second_invocation_submits_nothing() {
         "{stdout}"
     );
     assert_eq!(submissions(&slurm), 1);
+
+    // A run that did not complete (here: its summary lost) is the only one resubmitted,
+    // and it resumes from its checkpoint: its training log stays as it was.
+    let run = slurm.join("goal_term/seed2");
+    let log_before = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
+    std::fs::remove_file(run.join("run_summary.json")).unwrap();
+    let stdout = ok(&compare(&slurm, &["--executor", "slurm"]));
+    assert!(
+        stdout.contains("submitted array job") && stdout.contains("(1 tasks)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("1 runs trained, 3 already complete"),
+        "{stdout}"
+    );
+    assert_eq!(submissions(&slurm), 2);
+    assert_eq!(
+        std::fs::read_to_string(run.join("train_log.csv")).unwrap(),
+        log_before
+    );
+    let log = std::fs::read_to_string(slurm.join("goal_term/seed2.log")).unwrap();
+    assert!(log.contains("from its checkpoint"), "{log}");
 }
 
 #[test]
