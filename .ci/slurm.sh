@@ -8,7 +8,8 @@
 #   .ci/slurm.sh stop    stops the daemons
 #   .ci/slurm.sh logs    prints the daemons' logs
 #
-# No cgroups are assumed (proctrack/linuxproc, task/none), root is the SlurmUser, and there
+# No cgroups are assumed (proctrack/linuxproc, task/none), root is the SlurmUser, the
+# daemons talk over 127.0.0.1 (no name resolution of the host needed), and there
 # is no slurmdbd (no sacct): the executor follows its tasks through squeue and the files the
 # tasks write. Everything lives under $SLURM_CI_DIR (default /tmp/workbench-slurm).
 set -euo pipefail
@@ -61,7 +62,7 @@ start() {
     cat > "$conf_dir/slurm.conf" << EOF
 # Written by .ci/slurm.sh: a single-node cluster on $host.
 ClusterName=workbench-ci
-SlurmctldHost=$host
+SlurmctldHost=$host(127.0.0.1)
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
@@ -85,7 +86,7 @@ KillWait=30
 MinJobAge=30
 SlurmctldTimeout=30
 SlurmdTimeout=30
-NodeName=$host CPUs=$cpus RealMemory=$mem_mb State=UNKNOWN
+NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=$mem_mb State=UNKNOWN
 PartitionName=ci Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
     if [ ! -s /etc/munge/munge.key ]; then
