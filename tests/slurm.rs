@@ -97,20 +97,12 @@ fn compare(out: &Path, extra: &[&str]) -> Output {
     workbench(&args)
 }
 
-/// A training log without its wall-clock columns.
-fn log_without_wall_clock(path: &Path) -> Vec<Vec<String>> {
+/// The cells of a CSV file without the columns `drop` names (asserting there is one).
+fn csv_without(path: &Path, drop: impl Fn(&str) -> bool) -> Vec<Vec<String>> {
     let mut r = csv::Reader::from_path(path).unwrap();
     let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
-    let keep: Vec<usize> = header
-        .iter()
-        .enumerate()
-        .filter(|(_, h)| !METRICS.iter().any(|m| m.name == h.as_str() && m.wall_clock))
-        .map(|(i, _)| i)
-        .collect();
-    assert!(
-        keep.len() < header.len(),
-        "no wall-clock column in {header:?}"
-    );
+    let keep: Vec<usize> = (0..header.len()).filter(|&i| !drop(&header[i])).collect();
+    assert!(keep.len() < header.len(), "no column to drop in {header:?}");
     let mut rows = vec![keep.iter().map(|&i| header[i].clone()).collect()];
     for rec in r.records() {
         let rec = rec.unwrap();
@@ -119,23 +111,16 @@ fn log_without_wall_clock(path: &Path) -> Vec<Vec<String>> {
     rows
 }
 
+/// A training log without its wall-clock columns.
+fn log_without_wall_clock(path: &Path) -> Vec<Vec<String>> {
+    csv_without(path, |h| {
+        METRICS.iter().any(|m| m.name == h && m.wall_clock)
+    })
+}
+
 /// `comparison.csv` without its wall-time column.
 fn table_without_wall_time(path: &Path) -> Vec<Vec<String>> {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
-    let keep: Vec<usize> = (0..header.len())
-        .filter(|&i| !header[i].contains("wall"))
-        .collect();
-    assert!(
-        keep.len() < header.len(),
-        "no wall-time column in {header:?}"
-    );
-    let mut rows = vec![keep.iter().map(|&i| header[i].clone()).collect()];
-    for rec in r.records() {
-        let rec = rec.unwrap();
-        rows.push(keep.iter().map(|&i| rec[i].to_string()).collect());
-    }
-    rows
+    csv_without(path, |h| h.contains("wall"))
 }
 
 /// Releases requeued tasks from the hold Slurm puts them in (about two minutes,

@@ -23,7 +23,7 @@ use workbench::Error;
 use workbench::agents::ppo::PpoPolicy;
 use workbench::agents::{self, Policy};
 use workbench::app::export;
-use workbench::app::run_dir::RunDir;
+use workbench::app::run_dir;
 use workbench::protocol;
 use workbench::sim::experiment::{self, ActionMode, Experiment};
 use workbench::sim::{Env, MadeEnv, StepInfo, UasEnv, make_env};
@@ -696,7 +696,9 @@ fn evaluate(
         Box::new(p)
     } else {
         let spec: String = policy.extract()?;
-        resolve_policy(&spec, exp, name.clone()).map_err(to_py)?
+        run_dir::resolve_policy(&spec, exp, name.clone())
+            .map_err(to_py)?
+            .0
     };
     let stop = || {
         if error.borrow().is_some() {
@@ -717,39 +719,6 @@ fn evaluate(
             .into_inner()
             .unwrap_or_else(|| PyRuntimeError::new_err("evaluation stopped"))),
     }
-}
-
-/// A policy named as `workbench eval --policy` takes it: a baseline, a run directory or a
-/// checkpoint file (checked against `exp`), named as the CLI names it.
-fn resolve_policy(
-    spec: &str,
-    exp: &Experiment,
-    name: Option<String>,
-) -> workbench::Result<Box<dyn Policy>> {
-    if let Some(b) = agents::find_baseline(spec) {
-        if name.is_some() {
-            return Err(Error::Usage(format!(
-                "a baseline keeps its name (`{}`)",
-                b.name
-            )));
-        }
-        return Ok((b.make)(exp));
-    }
-    let path = Path::new(spec);
-    let file = if path.is_dir() {
-        RunDir::at(path).checkpoint()
-    } else {
-        path.to_path_buf()
-    };
-    if !file.is_file() {
-        return Err(Error::Usage(format!(
-            "unknown policy `{spec}`: neither a baseline ({}) nor a checkpoint file or run directory",
-            agents::baseline_names()
-        )));
-    }
-    let mut p = PpoPolicy::load(&file, exp)?;
-    p.set_name(name.unwrap_or_else(|| format!("ppo ({spec})")));
-    Ok(Box::new(p))
 }
 
 /// `workbench export`: writes `policy.safetensors` and `policy.json` for the policy of `run`

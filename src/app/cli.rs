@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::agents::ppo::{PpoPolicy, Trainer};
-use crate::agents::{self, Policy};
+use crate::agents;
+use crate::agents::ppo::Trainer;
 use crate::app::jobs::Executor;
 use crate::app::recording::{EpisodeSelection, Recorder};
 use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
@@ -467,7 +467,7 @@ fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
         } => {
             let exp = experiment::load(experiment, &cli.experiments_dir, &[]).map(Arc::new)?;
             let chosen = policy_or_shipped(policy.as_deref(), &exp)?;
-            let (mut p, _) = resolve_policy(&chosen, &exp)?;
+            let (mut p, _) = run_dir::resolve_policy(&chosen, &exp, None)?;
             let b = bench::record(&exp, p.as_mut(), (*repeats).max(1))?;
             println!("{}", b.report());
         }
@@ -502,29 +502,6 @@ fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
     Ok(exit::OK)
 }
 
-/// A policy named on the command line: a baseline, a run directory or a checkpoint file.
-/// Returns it with its label for folder names.
-fn resolve_policy(spec: &str, exp: &Experiment) -> Result<(Box<dyn Policy>, String)> {
-    if let Some(b) = agents::find_baseline(spec) {
-        return Ok(((b.make)(exp), b.name.to_string()));
-    }
-    let path = Path::new(spec);
-    let file = if path.is_dir() {
-        RunDir::at(path).checkpoint()
-    } else {
-        path.to_path_buf()
-    };
-    if !file.is_file() {
-        return Err(Error::Usage(format!(
-            "unknown policy `{spec}`: neither a baseline ({}) nor a checkpoint file or run directory",
-            agents::baseline_names()
-        )));
-    }
-    let mut p = PpoPolicy::load(&file, exp)?;
-    p.set_name(format!("ppo ({spec})"));
-    Ok((Box::new(p), "ppo".into()))
-}
-
 /// The policy named on the command line, or the experiment's shipped one.
 fn policy_or_shipped(spec: Option<&str>, exp: &Experiment) -> Result<String> {
     match spec {
@@ -551,7 +528,7 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
         None => EpisodeSelection::All,
     };
     let live = args.viewer.live()?;
-    let (mut policy, label) = resolve_policy(&chosen, &exp)?;
+    let (mut policy, label) = run_dir::resolve_policy(&chosen, &exp, None)?;
     let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
     let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
     println!("{}", summary.table());

@@ -10,6 +10,7 @@ pub mod export;
 pub mod figures;
 pub mod jobs;
 pub mod output;
+pub mod ranges;
 pub mod recording;
 pub mod results;
 pub mod run_dir;

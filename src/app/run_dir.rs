@@ -432,6 +432,42 @@ pub fn shipped_runs(root: &Path, experiment: &str) -> Vec<RunDir> {
     runs.into_iter().map(RunDir::at).collect()
 }
 
+/// A policy named as `eval --policy` takes it: a baseline, a run directory or a checkpoint
+/// file (checked against `exp`). `name` renames a trained policy (default `ppo (<spec>)`;
+/// a baseline keeps its own). Returns it with its label for folder names (`ppo` or the
+/// baseline's name).
+pub fn resolve_policy(
+    spec: &str,
+    exp: &Experiment,
+    name: Option<String>,
+) -> Result<(Box<dyn crate::agents::Policy>, String)> {
+    use crate::agents;
+    if let Some(b) = agents::find_baseline(spec) {
+        if name.is_some() {
+            return Err(Error::Usage(format!(
+                "a baseline keeps its name (`{}`)",
+                b.name
+            )));
+        }
+        return Ok(((b.make)(exp), b.name.to_string()));
+    }
+    let path = Path::new(spec);
+    let file = if path.is_dir() {
+        RunDir::at(path).checkpoint()
+    } else {
+        path.to_path_buf()
+    };
+    if !file.is_file() {
+        return Err(Error::Usage(format!(
+            "unknown policy `{spec}`: neither a baseline ({}) nor a checkpoint file or run directory",
+            agents::baseline_names()
+        )));
+    }
+    let mut p = crate::agents::ppo::PpoPolicy::load(&file, exp)?;
+    p.set_name(name.unwrap_or_else(|| format!("ppo ({spec})")));
+    Ok((Box::new(p), "ppo".into()))
+}
+
 /// The shipped policy (the seed run holding a checkpoint) of `experiment` under `root`.
 pub fn shipped_policy(root: &Path, experiment: &str) -> Option<RunDir> {
     shipped_runs(root, experiment)

@@ -61,36 +61,16 @@ pub enum Executor {
     Slurm,
 }
 
-/// Parses a seed list: `3`, `1-10`, `1,3,5-7` → ascending, distinct seeds.
+/// Parses a seed list: `3`, `1-10`, `1,3,5-7` → ascending, distinct seeds (at most 10,000).
 pub fn parse_seeds(spec: &str) -> std::result::Result<Vec<u64>, String> {
-    let bad = |m: &str| format!("`{spec}`: {m} (e.g. 1-10 or 1,3,5-7)");
     let num = |p: &str| {
         p.trim()
             .parse::<u64>()
-            .map_err(|_| bad(&format!("`{}` is not a seed", p.trim())))
+            .map_err(|_| format!("`{}` is not a seed", p.trim()))
     };
-    let mut seeds = std::collections::BTreeSet::new();
-    for part in spec.split(',') {
-        match part.split_once('-') {
-            Some((a, b)) => {
-                let (a, b) = (num(a)?, num(b)?);
-                if a > b {
-                    return Err(bad(&format!("range {a}-{b} runs backwards")));
-                }
-                if b - a >= 10_000 {
-                    return Err(bad("more than 10,000 seeds"));
-                }
-                seeds.extend(a..=b);
-            }
-            None => {
-                seeds.insert(num(part)?);
-            }
-        }
-        if seeds.len() > 10_000 {
-            return Err(bad("more than 10,000 seeds"));
-        }
-    }
-    Ok(seeds.into_iter().collect())
+    crate::app::ranges::parse(spec, num, 10_000)
+        .map(|s| s.into_iter().collect())
+        .map_err(|m| format!("`{spec}`: {m} (e.g. 1-10 or 1,3,5-7)"))
 }
 
 /// A seed list written back compactly: `1-3,7`.

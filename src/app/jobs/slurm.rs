@@ -285,16 +285,14 @@ impl SlurmRunner {
                 continue;
             }
             // A pending array not yet split is one line `<id>_[0-3]`.
-            let tasks: Vec<usize> = match task.strip_prefix('[') {
-                Some(range) => {
-                    expand_ranges(range.trim_end_matches(']').split('%').next().unwrap_or(""))
-                }
-                None => task.parse().into_iter().collect(),
-            };
+            let list = task.trim_start_matches('[').trim_end_matches(']');
+            let list = list.split('%').next().unwrap_or("");
+            let num = |p: &str| p.trim().parse::<u64>().map_err(|e| e.to_string());
+            let tasks = crate::app::ranges::parse(list, num, u64::MAX).unwrap_or_default();
             for t in tasks {
                 queued.push(Queued {
                     array_id: array.to_string(),
-                    task: t,
+                    task: t as usize,
                     state: state.to_string(),
                 });
             }
@@ -302,24 +300,23 @@ impl SlurmRunner {
         Ok(queued)
     }
 
-    /// The run directories of the queued tasks, with their task ids.
-    fn queued_dirs(
-        &self,
-        subs: &Submissions,
-        queued: &[Queued],
-    ) -> BTreeMap<PathBuf, (String, String)> {
+    /// The run directories of the submitted tasks still in the queue, with their task ids
+    /// and states.
+    fn queued_dirs(&self, subs: &Submissions) -> Result<BTreeMap<PathBuf, (String, String)>> {
+        let known: BTreeSet<String> = subs
+            .submissions
+            .iter()
+            .map(|s| s.array_id.clone())
+            .collect();
         let mut dirs = BTreeMap::new();
-        for q in queued {
+        for q in self.queued(&known)? {
             if let Some(s) = subs.submissions.iter().find(|s| s.array_id == q.array_id)
                 && let Some(d) = s.tasks.get(q.task)
             {
-                dirs.insert(
-                    d.clone(),
-                    (format!("{}_{}", q.array_id, q.task), q.state.clone()),
-                );
+                dirs.insert(d.clone(), (format!("{}_{}", q.array_id, q.task), q.state));
             }
         }
-        dirs
+        Ok(dirs)
     }
 
     /// The `sbatch` arguments of an array of `n` tasks whose script is `script`.
@@ -518,22 +515,6 @@ fn trained_steps(dir: &RunDir) -> u64 {
         .unwrap_or(0)
 }
 
-/// `0-3,5,7-8` → [0, 1, 2, 3, 5, 7, 8] (Slurm's task ranges; malformed parts are skipped).
-fn expand_ranges(s: &str) -> Vec<usize> {
-    let mut out = Vec::new();
-    for part in s.split(',') {
-        match part.split_once('-') {
-            Some((a, b)) => {
-                if let (Ok(a), Ok(b)) = (a.parse::<usize>(), b.parse::<usize>()) {
-                    out.extend(a..=b);
-                }
-            }
-            None => out.extend(part.parse::<usize>().ok()),
-        }
-    }
-    out
-}
-
 /// Why a job that left the queue did not complete, from its run directory.
 fn failure(job: &Job) -> String {
     let why = match job.dir.read_summary() {
@@ -558,13 +539,7 @@ impl Runner for SlurmRunner {
             return Ok(Outcome::Finished);
         }
         let mut subs = self.read_submissions()?;
-        let known: BTreeSet<String> = subs
-            .submissions
-            .iter()
-            .map(|s| s.array_id.clone())
-            .collect();
-        let queued = self.queued(&known)?;
-        let in_queue = self.queued_dirs(&subs, &queued);
+        let in_queue = self.queued_dirs(&subs)?;
         let (waiting, fresh): (Vec<&Job>, Vec<&Job>) = jobs
             .iter()
             .partition(|j| in_queue.contains_key(j.dir.path()));
@@ -625,14 +600,8 @@ impl Runner for SlurmRunner {
     fn plan(&self, jobs: &[Job]) -> Result<String> {
         self.opts.validate()?;
         let subs = self.read_submissions()?;
-        let known: BTreeSet<String> = subs
-            .submissions
-            .iter()
-            .map(|s| s.array_id.clone())
-            .collect();
         // A dry run on a machine without Slurm still shows the script.
-        let queued = self.queued(&known).unwrap_or_default();
-        let in_queue = self.queued_dirs(&subs, &queued);
+        let in_queue = self.queued_dirs(&subs).unwrap_or_default();
         let fresh: Vec<Job> = jobs
             .iter()
             .filter(|j| !in_queue.contains_key(j.dir.path()))
@@ -699,12 +668,6 @@ mod tests {
         for bad in ["", "G", "0", "4GB", "1.5G", "-1G"] {
             assert!(check_mem(bad).is_err(), "{bad}");
         }
-    }
-
-    #[test]
-    fn task_ranges() {
-        assert_eq!(expand_ranges("0-3"), vec![0, 1, 2, 3]);
-        assert_eq!(expand_ranges("1,4-5,9"), vec![1, 4, 5, 9]);
     }
 
     #[test]

@@ -273,7 +273,7 @@ impl EpisodeSelection {
             "failures" => return Ok(EpisodeSelection::Failures),
             _ => {}
         }
-        let index = |t: &str| -> std::result::Result<usize, String> {
+        let index = |t: &str| -> std::result::Result<u64, String> {
             let k: usize = t.trim().parse().map_err(|_| {
                 format!("`{t}` is not an episode index (use e.g. 3,17,200-210 or failures)")
             })?;
@@ -283,23 +283,12 @@ impl EpisodeSelection {
                     episodes.saturating_sub(1)
                 ));
             }
-            Ok(k)
+            Ok(k as u64)
         };
-        let mut set = std::collections::BTreeSet::new();
-        for item in spec.split(',') {
-            match item.split_once('-') {
-                Some((a, b)) => {
-                    let (a, b) = (index(a)?, index(b)?);
-                    if a > b {
-                        return Err(format!("empty range `{item}`"));
-                    }
-                    set.extend(a..=b);
-                }
-                None => {
-                    set.insert(index(item)?);
-                }
-            }
-        }
+        let set = crate::app::ranges::parse(spec, index, episodes as u64)?
+            .into_iter()
+            .map(|k| k as usize)
+            .collect();
         Ok(EpisodeSelection::Indices(set))
     }
 
