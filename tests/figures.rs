@@ -70,6 +70,20 @@ fn figures_of_static_circle_from_a_run_directory() {
     // Four circles of 200–300 m radius cover ≈ 7 % of the 4 km map.
     let b = blue_share(&figs.join("fig01a_env_circle.png"));
     assert!((0.03..0.12).contains(&b), "obstacle blue share {b}");
+    // The failed test episodes, flown again: the barely trained policy fails most starts,
+    // each track ending in a red × (the only red of a map without separation rings).
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("eval_summary.json")).unwrap()).unwrap();
+    let failed = eval["episodes"].as_u64().unwrap() - eval["successes"].as_u64().unwrap();
+    assert!(failed > 10, "{failed} failed episodes");
+    let fail_png = figs.join("failures_static_circle.png");
+    check_png(&fail_png, Some((1010, 1020)));
+    let img = image::open(&fail_png).unwrap().to_rgb8();
+    let red = img
+        .pixels()
+        .filter(|p| p.0[0] > 190 && p.0[1] < 80 && p.0[2] < 80)
+        .count();
+    assert!(red > 100, "{red} red pixels for {failed} failures");
     let gif = std::fs::read(figs.join("anim_static_circle.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
     let frames = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(gif)).unwrap();
@@ -189,6 +203,7 @@ fn a_new_scenario_is_one_toml_file() {
         written,
         [
             "anim_my_case.gif",
+            "failures_my_case.png",
             "my_case_env.png",
             "my_case_heading.png",
             "my_case_min_distance.png",

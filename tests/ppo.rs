@@ -427,21 +427,27 @@ fn a_training_log_lacking_newer_columns_still_reads_by_name() {
 }
 
 /// A random minibatch for `model`: ratios spread around 1 (some clipped), values off their
-/// returns, some value updates beyond the clip.
+/// returns, some value updates beyond the clip. Every row keeps a margin from the
+/// objective's kinks — a ratio at 1 ± ε, a value change at ±ε, equal clipped and unclipped
+/// value errors — where two correct implementations rounding differently take different
+/// branches and so different gradients (one such row moved the critic's gradient by 1 %).
 /// (observations, actions, old log-probabilities, advantages, returns, old values).
 type Rows = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
 
 fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, StandardNormal};
+    const EPS: f32 = 0.2;
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
     let mut plain = PlainActorCritic::from_module(model);
     let (d, a) = (plain.obs_dim(), plain.act_dim());
-    let mut n = || StandardNormal.sample(&mut rng);
-    let obs: Vec<f32> = (0..m * d).map(|_| n()).collect();
+    let obs: Vec<f32> = (0..m * d)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
     let mut actions = vec![0.0f32; m * a];
     let mut old_lp = Vec::new();
     let mut old_v = Vec::new();
+    let mut ret = Vec::new();
     let mut mean = vec![0.0f32; a];
     for i in 0..m {
         plain.mean(&obs[i * d..(i + 1) * d], &mut mean);
@@ -450,8 +456,31 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
             actions[i * a + k] = mean[k] + plain.log_std[k].exp() * noise;
         }
         let lp = gaussian::log_prob(&actions[i * a..(i + 1) * a], &mean, &plain.log_std);
-        old_lp.push(lp as f32 + rng.random_range(-0.4..0.4));
-        old_v.push(plain.value(&obs[i * d..(i + 1) * d]) + rng.random_range(-0.5..0.5));
+        // The ratio is exp(-u).
+        let u = loop {
+            let u: f32 = rng.random_range(-0.4..0.4);
+            let r = (-u).exp();
+            if (r - (1.0 + EPS)).abs() > 0.01 && (r - (1.0 - EPS)).abs() > 0.01 {
+                break u;
+            }
+        };
+        old_lp.push(lp as f32 + u);
+        let v = plain.value(&obs[i * d..(i + 1) * d]);
+        let dv = loop {
+            let dv: f32 = rng.random_range(-0.5..0.5);
+            if (dv.abs() - EPS).abs() > 0.01 {
+                break dv;
+            }
+        };
+        let ov = v + dv;
+        old_v.push(ov);
+        let clipped = ov + (v - ov).clamp(-EPS, EPS);
+        ret.push(loop {
+            let r: f32 = StandardNormal.sample(&mut rng);
+            if dv.abs() < EPS || ((v - r).powi(2) - (clipped - r).powi(2)).abs() > 1e-2 {
+                break r;
+            }
+        });
     }
     let adv: Vec<f32> = (0..m)
         .map(|_| {
@@ -459,7 +488,6 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
             2.0 * x + 0.3
         })
         .collect();
-    let ret: Vec<f32> = (0..m).map(|_| StandardNormal.sample(&mut rng)).collect();
     (obs, actions, old_lp, adv, ret, old_v)
 }
 

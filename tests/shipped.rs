@@ -8,7 +8,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use workbench::agents::ppo::log::{METRICS, to_csv};
+use workbench::agents::ppo::log::to_csv;
 use workbench::agents::ppo::{PpoPolicy, Trainer};
 use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs};
 use workbench::protocol::{Summary, evaluate};
@@ -74,42 +74,12 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
     }
 }
 
-/// Whether this CPU runs the matrix-product kernels the shipped runs were trained with.
-/// The update's and the rollout's matrix products are `gemm`'s, which picks its kernels by
-/// instruction set and sums in a different order in each: the shipped runs were trained
-/// where it ran its AVX-512 kernels (x86-64-v4, as `gemm` detects it). Elsewhere (an
-/// AVX2-only CPU such as an AMD EPYC without AVX-512, an ARM laptop) a retrain agrees with
-/// the shipped log to rounding at first and drifts apart over training.
-fn same_kernels_as_the_shipped_runs() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        ["avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl"]
-            .iter()
-            .all(|f| match *f {
-                "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
-                "avx512bw" => std::arch::is_x86_feature_detected!("avx512bw"),
-                "avx512cd" => std::arch::is_x86_feature_detected!("avx512cd"),
-                "avx512dq" => std::arch::is_x86_feature_detected!("avx512dq"),
-                _ => std::arch::is_x86_feature_detected!("avx512vl"),
-            })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
+/// Bit for bit on every CPU: the update's and the rollout's matrix products sum each
+/// element in one fixed order whatever the instruction set (`src/agents/ppo/fused.rs`), so
+/// a run trained on an AVX-512 machine retrains to the same bits on an AVX2-only one.
 #[test]
 fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
     const ITERATIONS: usize = 4;
-    let exact = same_kernels_as_the_shipped_runs();
-    if !exact {
-        eprintln!(
-            "this CPU lacks AVX-512: gemm runs other kernels than the shipped runs were \
-             trained with, so their first iteration is checked to rounding (rollout) and 2 % \
-             (update statistics), not bit for bit"
-        );
-    }
     for (name, r) in all_runs() {
         let exp = common::exp(name, &[]);
         let seed = r.read_summary().unwrap().seed;
@@ -118,44 +88,15 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
             .iter()
             .map(|row| row.without_wall_clock())
             .collect();
-        if exact {
-            let fresh: Vec<_> = (0..ITERATIONS)
-                .map(|_| t.iterate().unwrap().without_wall_clock())
-                .collect();
-            assert_eq!(
-                to_csv(&fresh),
-                to_csv(&shipped),
-                "{}: the training log differs from a fresh run of its command",
-                r.path().display()
-            );
-        } else {
-            // Other kernels: the same computation summed in another order. The first
-            // rollout (initial networks) agrees to rounding; the update's statistics, over
-            // 10 epochs of minibatches, to about 1 %; those of thresholds (clip fraction,
-            // approx. KL) can move by more and are not compared.
-            let fresh = t.iterate().unwrap();
-            let rollout = ["episode_return_mean", "episode_length_mean", "success_rate"];
-            for m in METRICS
-                .iter()
-                .filter(|m| !m.wall_clock && !["clip_fraction", "approx_kl"].contains(&m.name))
-            {
-                let (a, b) = ((m.get)(&fresh), (m.get)(&shipped[0]));
-                let tol = if rollout.contains(&m.name) {
-                    1e-4
-                } else {
-                    2e-2
-                };
-                if a.is_nan() && b.is_nan() {
-                    continue; // no episode ended in the first rollout
-                }
-                assert!(
-                    (a - b).abs() <= tol * b.abs().max(1e-3),
-                    "{}: first iteration's {}: {a} against the shipped {b}",
-                    r.path().display(),
-                    m.name
-                );
-            }
-        }
+        let fresh: Vec<_> = (0..ITERATIONS)
+            .map(|_| t.iterate().unwrap().without_wall_clock())
+            .collect();
+        assert_eq!(
+            to_csv(&fresh),
+            to_csv(&shipped),
+            "{}: the training log differs from a fresh run of its command",
+            r.path().display()
+        );
     }
 }
 

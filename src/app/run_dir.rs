@@ -5,7 +5,7 @@
 //! | file | written |
 //! | --- | --- |
 //! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
-//! | `train_log.csv` | after every iteration (atomically), columns = `agents::ppo::log::METRICS` |
+//! | `train_log.csv` | with every checkpoint and validation point (atomically), columns = `agents::ppo::log::METRICS` |
 //! | `checkpoint.ckpt` | every `ppo.checkpoint_every` iterations and at the end |
 //! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
 //! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |

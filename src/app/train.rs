@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::agents::ppo::log::{LogRow, to_csv};
+use crate::agents::ppo::log::{CsvText, LogRow};
 use crate::agents::ppo::{PpoPolicy, Trainer};
 use crate::app::eval_log::{self, EvalRow};
 use crate::app::output::{atomic_write, write_json};
@@ -60,8 +60,8 @@ pub struct History {
 
 impl History {
     /// The rows of a resumed run that its checkpoint at `global_step` covers (the logs are
-    /// written every iteration or evaluation, the checkpoint every few: later rows are
-    /// trained again).
+    /// written with every checkpoint and at every evaluation, so they may run ahead of the
+    /// checkpoint: later rows are trained again).
     pub fn until(mut self, global_step: u64) -> Self {
         self.log.retain(|r| r.step <= global_step);
         self.evals.retain(|r| r.step <= global_step);
@@ -131,6 +131,10 @@ fn train_and_evaluate(
     install_interrupt_handler();
     let ckpt = dir.checkpoint();
     let History { mut log, mut evals } = history;
+    // `train_log.csv` is written with every checkpoint (before it, so that the log always
+    // covers the checkpoint), at every validation point and at the end.
+    let mut log_csv = CsvText::new(&log);
+    let write_log = |text: &CsvText| atomic_write(&dir.log(), text.as_str().as_bytes());
     let mut best = eval_log::best(&evals).copied();
     let mut eval_time = std::time::Duration::ZERO;
     let mut last_save = std::time::Instant::now();
@@ -192,6 +196,7 @@ fn train_and_evaluate(
                     )),
                     false => Error::Runtime(format!("{e}; no checkpoint had been written yet")),
                 };
+                write_log(&log_csv)?;
                 write_json(
                     &dir.summary(),
                     &summary(trainer, &log, Status::Failed, Some(e.to_string()), None),
@@ -201,7 +206,7 @@ fn train_and_evaluate(
         };
         let before = log.last().map_or(0, |r| r.step);
         log.push(row);
-        atomic_write(&dir.log(), to_csv(&log).as_bytes())?;
+        log_csv.push(&row);
         recorder.log_training_row(&row)?;
         let every = trainer.config().eval_every;
         if every > 0 && before / every < row.step / every {
@@ -216,6 +221,7 @@ fn train_and_evaluate(
             let test = test.as_ref().map(|(s, t)| (s, *t));
             let e = EvalRow::new(row.step, trainer.wall_time_s(), &v, test);
             evals.push(e);
+            write_log(&log_csv)?;
             atomic_write(&dir.eval_log(), eval_log::to_csv(&evals).as_bytes())?;
             recorder.log_eval_row(&e)?;
             if best.is_none_or(|b| e.beats(&b)) {
@@ -252,10 +258,12 @@ fn train_and_evaluate(
             .is_multiple_of(trainer.config().checkpoint_every)
             || last_save.elapsed().as_secs_f64() >= trainer.config().checkpoint_every_s
         {
+            write_log(&log_csv)?;
             trainer.save(&ckpt)?;
             last_save = std::time::Instant::now();
         }
         if INTERRUPTED.load(Ordering::SeqCst) {
+            write_log(&log_csv)?;
             trainer.save(&ckpt)?;
             bar.abandon_with_message("interrupted: checkpoint written");
             recorder.finish()?;
@@ -269,6 +277,7 @@ fn train_and_evaluate(
             });
         }
     }
+    write_log(&log_csv)?;
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
     let mut policy = trainer.policy();

@@ -1,8 +1,8 @@
 //! The PPO minibatch loss (paper §3.5, eqs. 15–18) and its gradient, derived by hand for the
 //! fixed network shape: two 3-layer tanh MLPs (actor mean, critic) and a state-independent
 //! log-std. One pass over the rows computes both networks' forward, the loss terms and
-//! every parameter's gradient, with matrix products on `gemm` (the crate burn-flex runs its
-//! matmuls on) and no tensor allocation per operation.
+//! every parameter's gradient, with fixed-order matrix products (the same bits on every CPU)
+//! and no tensor allocation per operation.
 //!
 //! The same function as [`crate::agents::ppo::update::losses`], which is written with burn's
 //! tensor ops and autodiff; a test checks the two gradients against each other. The rows are
@@ -208,17 +208,18 @@ impl<'a> View<'a> {
             (self.rows, self.cols)
         }
     }
-    /// (column stride, row stride) as read, in elements.
-    fn strides(&self) -> (isize, isize) {
-        if self.transposed {
-            (self.cols as isize, 1)
-        } else {
-            (1, self.cols as isize)
-        }
-    }
 }
 
 /// `c = a · b`, or `c += a · b` when `acc`; `c` is row-major `m × n`.
+///
+/// Every element is computed in one fixed order — its start value, then one fused
+/// multiply-add per product over `k` ascending — by a loop compiled for the CPU's widest
+/// SIMD ([`product`]). The vector width changes how many elements are computed at once,
+/// never the operations on one element, and a fused multiply-add is exactly rounded
+/// wherever it runs, so training is bit for bit the same on every CPU. (`gemm`, used
+/// before, picks kernels and block sizes per instruction set and cache size whose sums run
+/// in other orders: a run trained with its AVX-512 kernels did not retrain bit for bit on an
+/// AVX2-only CPU.)
 fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
     let ((m, k), (k2, n)) = (a.shape(), b.shape());
     assert!(
@@ -228,31 +229,359 @@ fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
             && c.len() >= m * n,
         "matrix shapes"
     );
-    let ((a_cs, a_rs), (b_cs, b_rs)) = (a.strides(), b.strides());
-    // SAFETY: the assertion above keeps every element gemm reads or writes inside the
-    // slices, at the strides `View` gives.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            a.data.as_ptr(),
-            a_cs,
-            a_rs,
-            b.data.as_ptr(),
-            b_cs,
-            b_rs,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
+    let c = &mut c[..m * n];
+    if !acc {
+        c.fill(0.0);
+    }
+    // `b` row-major `k × n`: a transposed view is copied (it is a layer's weights, small).
+    let copy;
+    let b_rows: &[f32] = if b.transposed {
+        let (rows, cols) = (b.rows, b.cols);
+        let mut t = vec![0.0f32; rows * cols];
+        for r in 0..rows {
+            for (q, &v) in b.data[r * cols..(r + 1) * cols].iter().enumerate() {
+                t[q * rows + r] = v;
+            }
+        }
+        copy = t;
+        &copy
+    } else {
+        &b.data[..k * n]
+    };
+    // Element (i, kk) of `a` as read is `a.data[i * a_row + kk * a_k]`.
+    let (a_row, a_k) = if a.transposed { (1, m) } else { (k, 1) };
+    product(&a.data[..m * k], a_row, a_k, b_rows, c, m, k, n);
+}
+
+/// Columns per register block of [`product`] (two AVX2 vectors, one AVX-512 vector).
+const L: usize = 16;
+
+/// `R` rows × [`L`] columns of `c` starting at row `i`, column `j`: `c += a · b` over the
+/// whole `k` loop with the block in registers.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block<const R: usize>(
+    a: &[f32],
+    a_row: usize,
+    a_k: usize,
+    b: &[f32],
+    c: &mut [f32],
+    i: usize,
+    j: usize,
+    k: usize,
+    n: usize,
+) {
+    let mut acc = [[0.0f32; L]; R];
+    for (r, row) in acc.iter_mut().enumerate() {
+        let at = (i + r) * n + j;
+        row.copy_from_slice(&c[at..at + L]);
+    }
+    // The same operations on every path; the paths only differ in how `a` is indexed, so
+    // that the hot loops carry no per-element bounds checks.
+    let step = |row: &mut [f32; L], x: f32, bk: &[f32; L]| {
+        for l in 0..L {
+            row[l] = x.mul_add(bk[l], row[l]);
+        }
+    };
+    let b_at = |kk: usize| -> &[f32; L] {
+        let off = kk * n + j;
+        b[off..off + L].try_into().expect("L columns")
+    };
+    if a_k == 1 {
+        // `a` row-major: R contiguous rows of length k.
+        let rows: [&[f32]; R] = std::array::from_fn(|r| &a[(i + r) * a_row..][..k]);
+        for kk in 0..k {
+            let bk = b_at(kk);
+            for (row, ar) in acc.iter_mut().zip(&rows) {
+                step(row, ar[kk], bk);
+            }
+        }
+    } else {
+        // `a` read transposed (`a_row == 1`, the only other layout [`matmul`] passes): the R
+        // values of step kk are contiguous.
+        debug_assert_eq!(a_row, 1, "a row-major or transposed");
+        for kk in 0..k {
+            let bk = b_at(kk);
+            let xs: &[f32; R] = a[kk * a_k + i..][..R].try_into().expect("R rows");
+            for (row, &x) in acc.iter_mut().zip(xs) {
+                step(row, x, bk);
+            }
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        let at = (i + r) * n + j;
+        c[at..at + L].copy_from_slice(row);
+    }
+}
+
+/// The first `n - n % L` columns of [`product`]: blocks of `R` rows × [`L`] columns, then
+/// single rows.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn full_columns<const R: usize>(
+    a: &[f32],
+    a_row: usize,
+    a_k: usize,
+    b: &[f32],
+    c: &mut [f32],
+    m: usize,
+    k: usize,
+    n: usize,
+) {
+    for j in (0..n - n % L).step_by(L) {
+        let mut i = 0;
+        while i + R <= m {
+            block::<R>(a, a_row, a_k, b, c, i, j, k, n);
+            i += R;
+        }
+        while i < m {
+            block::<1>(a, a_row, a_k, b, c, i, j, k, n);
+            i += 1;
+        }
+    }
+}
+
+/// [`product`] written with AVX2 intrinsics: the same fused multiply-adds in the same order
+/// (`_mm256_fmadd_ps(x, b, c)` is `x.mul_add(b, c)` on 8 lanes), with each step's columns of
+/// `b` loaded once into registers. Left to itself the compiler folds those loads into every
+/// multiply-add instead — 18 loads per 12 multiply-adds, which made the loop load-bound on an
+/// AMD EPYC. The last `n % 16` columns (a network's 1 or 2 outputs) run as blocks of 8
+/// columns over zero-padded copies: lanes past `n` compute unused sums, and the used ones
+/// get the same operations as every other element.
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::L;
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// The CPU has AVX2 and FMA; `a`, `b`, `c` hold `m × k`, `k × n`, `m × n` elements and
+    /// `(a_row, a_k)` is `(k, 1)` or `(1, m)`.
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn product(
+        a: &[f32],
+        a_row: usize,
+        a_k: usize,
+        b: &[f32],
+        c: &mut [f32],
+        m: usize,
+        k: usize,
+        n: usize,
+    ) {
+        let full = n - n % L;
+        // SAFETY: as the caller promises.
+        unsafe { full_columns::<6>(a, a_row, a_k, b, c, m, k, n) };
+        if full == n {
+            return;
+        }
+        // The last columns, padded to 8 or 16.
+        let w = n - full;
+        let cols = if w <= 8 { 8 } else { 16 };
+        let mut bp = vec![0.0f32; k * cols];
+        for kk in 0..k {
+            bp[kk * cols..kk * cols + w].copy_from_slice(&b[kk * n + full..kk * n + n]);
+        }
+        let mut cp = vec![0.0f32; m * cols];
+        for i in 0..m {
+            cp[i * cols..i * cols + w].copy_from_slice(&c[i * n + full..i * n + n]);
+        }
+        // SAFETY: the padded copies hold `k × cols` and `m × cols` elements.
+        unsafe {
+            if cols == 8 {
+                rows::<12, 1>(a, a_row, a_k, &bp, &mut cp, m, k, cols, 0);
+            } else {
+                rows::<6, 2>(a, a_row, a_k, &bp, &mut cp, m, k, cols, 0);
+            }
+        }
+        for i in 0..m {
+            c[i * n + full..i * n + n].copy_from_slice(&cp[i * cols..i * cols + w]);
+        }
+    }
+
+    /// Blocks of `R` rows × [`L`] columns over the first `n - n % L` columns, then single
+    /// rows.
+    ///
+    /// # Safety
+    /// As [`product`].
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn full_columns<const R: usize>(
+        a: &[f32],
+        a_row: usize,
+        a_k: usize,
+        b: &[f32],
+        c: &mut [f32],
+        m: usize,
+        k: usize,
+        n: usize,
+    ) {
+        for j in (0..n - n % L).step_by(L) {
+            // SAFETY: as the caller promises.
+            unsafe { rows::<R, 2>(a, a_row, a_k, b, c, m, k, n, j) };
+        }
+    }
+
+    /// Every row of the `8 V` columns from `j`: `R` rows at a time, then single rows.
+    ///
+    /// # Safety
+    /// As [`product`], with columns `j..j + 8 V` inside `n`.
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows<const R: usize, const V: usize>(
+        a: &[f32],
+        a_row: usize,
+        a_k: usize,
+        b: &[f32],
+        c: &mut [f32],
+        m: usize,
+        k: usize,
+        n: usize,
+        j: usize,
+    ) {
+        let mut i = 0;
+        while i + R <= m {
+            // SAFETY: as the caller promises, rows i..i + R exist.
+            unsafe { block::<R, V>(a, a_row, a_k, b, c, i, j, k, n) };
+            i += R;
+        }
+        while i < m {
+            // SAFETY: as above, row i exists.
+            unsafe { block::<1, V>(a, a_row, a_k, b, c, i, j, k, n) };
+            i += 1;
+        }
+    }
+
+    /// `R` rows × `8 V` columns of `c` from row `i`, column `j`, in registers over the whole
+    /// `k` loop.
+    ///
+    /// # Safety
+    /// As [`rows`], with rows `i..i + R` inside `m`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn block<const R: usize, const V: usize>(
+        a: &[f32],
+        a_row: usize,
+        a_k: usize,
+        b: &[f32],
+        c: &mut [f32],
+        i: usize,
+        j: usize,
+        k: usize,
+        n: usize,
+    ) {
+        let (a, b, c) = (a.as_ptr(), b.as_ptr(), c.as_mut_ptr());
+        // SAFETY (whole body): every offset is below the lengths the caller promises.
+        unsafe {
+            let mut acc = [[_mm256_setzero_ps(); V]; R];
+            for (r, row) in acc.iter_mut().enumerate() {
+                let p = c.add((i + r) * n + j);
+                for (v, x) in row.iter_mut().enumerate() {
+                    *x = _mm256_loadu_ps(p.add(8 * v));
+                }
+            }
+            for kk in 0..k {
+                let bp = b.add(kk * n + j);
+                let mut bv = [_mm256_setzero_ps(); V];
+                for (v, x) in bv.iter_mut().enumerate() {
+                    *x = _mm256_loadu_ps(bp.add(8 * v));
+                }
+                let ap = a.add(i * a_row + kk * a_k);
+                for (r, row) in acc.iter_mut().enumerate() {
+                    let x = _mm256_broadcast_ss(&*ap.add(r * a_row));
+                    for (acc, &bv) in row.iter_mut().zip(&bv) {
+                        *acc = _mm256_fmadd_ps(x, bv, *acc);
+                    }
+                }
+            }
+            for (r, row) in acc.iter().enumerate() {
+                let p = c.add((i + r) * n + j);
+                for (v, x) in row.iter().enumerate() {
+                    _mm256_storeu_ps(p.add(8 * v), *x);
+                }
+            }
+        }
+    }
+}
+
+/// `c += a · b` with `b` row-major `k × n`, `a`'s element (i, kk) at `a[i * a_row + kk *
+/// a_k]`: blocks of 6 rows × [`L`] columns kept in registers over the whole `k` loop, then
+/// single rows; the last `n % L` columns 16 rows at a time (independent sums). Every
+/// element gets the same operations in the same order whichever path computes it.
+/// (`bench train`, one update thread, on a 2-vCPU AMD EPYC with AVX2: 2.1–2.6 µs per
+/// sample per epoch with these 6 × 16 blocks of fused multiply-adds, 3.0–3.5 with 4 × 16
+/// blocks of separate multiplies and adds and bounds-checked indexing, 1.5–2.4 with
+/// `gemm`.) A CPU without FMA instructions gets the same bits from the library's exactly
+/// rounded `fmaf`, slowly.
+#[allow(clippy::too_many_arguments)]
+fn product(
+    a: &[f32],
+    a_row: usize,
+    a_k: usize,
+    b: &[f32],
+    c: &mut [f32],
+    m: usize,
+    k: usize,
+    n: usize,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        assert!(
+            a.len() >= m * k
+                && b.len() >= k * n
+                && c.len() >= m * n
+                && ((a_row, a_k) == (k, 1) || (a_row, a_k) == (1, m)),
+            "product layout"
         );
+        // SAFETY: the CPU has AVX2 and FMA (checked above), and with the layouts asserted
+        // every index the blocks read or write is below the lengths asserted.
+        unsafe { x86::product(a, a_row, a_k, b, c, m, k, n) };
+        return;
+    }
+    portable(a, a_row, a_k, b, c, m, k, n);
+}
+
+/// [`product`] without intrinsics, compiled for the CPU's widest SIMD.
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl",
+    "x86_64+avx2+fma",
+    "aarch64+neon"
+))]
+#[allow(clippy::too_many_arguments)]
+fn portable(
+    a: &[f32],
+    a_row: usize,
+    a_k: usize,
+    b: &[f32],
+    c: &mut [f32],
+    m: usize,
+    k: usize,
+    n: usize,
+) {
+    const R: usize = 6;
+    const Q: usize = 16;
+    let full = n - n % L;
+    full_columns::<R>(a, a_row, a_k, b, c, m, k, n);
+    // The last n % L columns (a network's outputs): Q rows at a time, Q independent sums.
+    for j in full..n {
+        let mut i = 0;
+        while i < m {
+            let rows = (m - i).min(Q);
+            let mut acc = [0.0f32; Q];
+            for (r, s) in acc.iter_mut().enumerate().take(rows) {
+                *s = c[(i + r) * n + j];
+            }
+            for kk in 0..k {
+                let w = b[kk * n + j];
+                for (r, s) in acc.iter_mut().enumerate().take(rows) {
+                    *s = a[(i + r) * a_row + kk * a_k].mul_add(w, *s);
+                }
+            }
+            for (r, s) in acc.iter().enumerate().take(rows) {
+                c[(i + r) * n + j] = *s;
+            }
+            i += rows;
+        }
     }
 }
 
@@ -546,4 +875,140 @@ pub fn loss_and_grads(
     total.total = total.policy_loss - mb.ent_coef as f64 * total.entropy
         + mb.vf_coef as f64 * total.value_loss;
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference: each element from its start value, one fused multiply-add per product
+    /// over `k` ascending.
+    #[allow(clippy::too_many_arguments)]
+    fn naive(
+        a: &[f32],
+        a_row: usize,
+        a_k: usize,
+        b: &[f32],
+        c: &mut [f32],
+        m: usize,
+        k: usize,
+        n: usize,
+    ) {
+        for i in 0..m {
+            for j in 0..n {
+                let mut s = c[i * n + j];
+                for kk in 0..k {
+                    s = a[i * a_row + kk * a_k].mul_add(b[kk * n + j], s);
+                }
+                c[i * n + j] = s;
+            }
+        }
+    }
+
+    #[test]
+    fn products_are_bit_for_bit_the_fixed_order_sum_at_every_shape() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        // Block shapes, edges and the network's own (26 inputs, 64 hidden, 2 / 1 outputs).
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (4, 3, 16),
+            (5, 26, 64),
+            (7, 64, 2),
+            (64, 512, 64),
+            (26, 33, 17),
+            (13, 70, 48),
+            (26, 5, 64),
+            (3, 26, 64),
+            (64, 7, 64),
+            (7, 64, 64),
+            (64, 7, 1),
+            (2, 64, 64),
+        ] {
+            for transposed in [false, true] {
+                let a: Vec<f32> = (0..m * k).map(|_| next()).collect();
+                let b: Vec<f32> = (0..k * n).map(|_| next()).collect();
+                let c0: Vec<f32> = (0..m * n).map(|_| next()).collect();
+                let (a_row, a_k) = if transposed { (1, m) } else { (k, 1) };
+                let mut fast = c0.clone();
+                product(&a, a_row, a_k, &b, &mut fast, m, k, n);
+                let mut slow = c0.clone();
+                naive(&a, a_row, a_k, &b, &mut slow, m, k, n);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&fast),
+                    bits(&slow),
+                    "{m}×{k}×{n}, transposed {transposed}"
+                );
+            }
+        }
+    }
+
+    /// The portable loops and, on x86-64 with AVX2 and FMA, the intrinsics give the same
+    /// bits (the dispatching [`product`] above runs only one of them on a given CPU).
+    #[test]
+    fn every_block_path_gives_the_same_bits() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        for &(m, k, n) in &[
+            (13, 70, 48),
+            (64, 256, 64),
+            (26, 256, 64),
+            (7, 2, 16),
+            (256, 64, 2),
+            (256, 64, 1),
+            (64, 256, 2),
+            (25, 13, 30),
+            (1, 5, 3),
+        ] {
+            for transposed in [false, true] {
+                let a: Vec<f32> = (0..m * k).map(|_| next()).collect();
+                let b: Vec<f32> = (0..k * n).map(|_| next()).collect();
+                let c0: Vec<f32> = (0..m * n).map(|_| next()).collect();
+                let (a_row, a_k) = if transposed { (1, m) } else { (k, 1) };
+                let mut reference = c0.clone();
+                naive(&a, a_row, a_k, &b, &mut reference, m, k, n);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let mut p = c0.clone();
+                portable(&a, a_row, a_k, &b, &mut p, m, k, n);
+                assert_eq!(bits(&p), bits(&reference), "portable {m}×{k}×{n}");
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    let mut simd = c0.clone();
+                    // SAFETY: AVX2 and FMA checked; the slices have the layout's lengths.
+                    unsafe { x86::product(&a, a_row, a_k, &b, &mut simd, m, k, n) };
+                    assert_eq!(bits(&simd), bits(&reference), "AVX2 {m}×{k}×{n}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn matmul_reads_transposed_views() {
+        // a = [[1, 2], [3, 4]], b = [[5, 6], [7, 8]].
+        let a = [1.0, 2.0, 3.0, 4.0];
+        let b = [5.0, 6.0, 7.0, 8.0];
+        let mut c = [0.0; 4];
+        matmul(View::n(&a, 2, 2), View::n(&b, 2, 2), &mut c, false);
+        assert_eq!(c, [19.0, 22.0, 43.0, 50.0]);
+        matmul(View::t(&a, 2, 2), View::n(&b, 2, 2), &mut c, false);
+        assert_eq!(c, [26.0, 30.0, 38.0, 44.0]);
+        matmul(View::n(&a, 2, 2), View::t(&b, 2, 2), &mut c, false);
+        assert_eq!(c, [17.0, 23.0, 39.0, 53.0]);
+        let mut c = [1.0; 4];
+        matmul(View::n(&a, 2, 2), View::n(&b, 2, 2), &mut c, true);
+        assert_eq!(c, [20.0, 23.0, 44.0, 51.0]);
+    }
 }

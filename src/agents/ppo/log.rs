@@ -166,10 +166,32 @@ impl<'de> Deserialize<'de> for LogRow {
 /// as the shortest text of their f32 (7 significant digits are plenty for a training log
 /// and halve its size).
 pub fn to_csv(rows: &[LogRow]) -> String {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let header = std::iter::once("step").chain(METRICS.iter().map(|m| m.name));
-    w.write_record(header).expect("in-memory CSV");
-    for r in rows {
+    CsvText::new(rows).0
+}
+
+/// A training log's CSV text ([`to_csv`]) grown one row at a time, each row formatted once:
+/// a run writes it with every checkpoint. (Formatting and rewriting the whole log after
+/// every iteration took 15 % of a 30 M-step run's time by its second half: perf.)
+#[derive(Debug, Clone)]
+pub struct CsvText(String);
+
+impl CsvText {
+    /// The header and `rows`.
+    pub fn new(rows: &[LogRow]) -> Self {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let header = std::iter::once("step").chain(METRICS.iter().map(|m| m.name));
+        w.write_record(header).expect("in-memory CSV");
+        let mut text =
+            CsvText(String::from_utf8(w.into_inner().expect("in-memory CSV")).expect("UTF-8 CSV"));
+        for r in rows {
+            text.push(r);
+        }
+        text
+    }
+
+    /// Appends one row.
+    pub fn push(&mut self, r: &LogRow) {
+        let mut w = csv::Writer::from_writer(Vec::new());
         let cells = std::iter::once(r.step.to_string()).chain(METRICS.iter().map(|m| {
             let v = (m.get)(r);
             if v.is_nan() {
@@ -179,8 +201,15 @@ pub fn to_csv(rows: &[LogRow]) -> String {
             }
         }));
         w.write_record(cells).expect("in-memory CSV");
+        self.0.push_str(
+            std::str::from_utf8(&w.into_inner().expect("in-memory CSV")).expect("UTF-8 CSV"),
+        );
     }
-    String::from_utf8(w.into_inner().expect("in-memory CSV")).expect("UTF-8 CSV")
+
+    /// The text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
 }
 
 /// Parses a training log by header name: `step` is required; metrics the file lacks are

@@ -40,6 +40,25 @@ pub fn view_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (f64
     ((x0 - pad, x1 + pad), (y0 - pad, y1 + pad))
 }
 
+/// Data bounds of [`failures`]: the map for static cases; for intruder cases the ownship
+/// tracks, the goal region and a separation's margin around them (intruder tracks run far
+/// outside and are cut at the edge).
+pub fn failure_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (f64, f64)) {
+    if exp.intruders.is_empty() {
+        return view_bounds(exp, &[]);
+    }
+    let (g, r) = (exp.goal.position_m, exp.goal.radius_m);
+    let (mut x0, mut x1, mut y0, mut y1) = (g[0] - r, g[0] + r, g[1] - r, g[1] + r);
+    for o in episodes.iter().flat_map(|e| &e.trajectory.ownship) {
+        x0 = x0.min(o[0] as f64);
+        x1 = x1.max(o[0] as f64);
+        y0 = y0.min(o[1] as f64);
+        y1 = y1.max(o[1] as f64);
+    }
+    let pad = exp.safety.separation_m + 0.03 * (x1 - x0).max(y1 - y0);
+    ((x0 - pad, x1 + pad), (y0 - pad, y1 + pad))
+}
+
 /// Figure size (px) for an equal-aspect map whose plot area is `plot_w` wide.
 pub fn map_size(bounds: ((f64, f64), (f64, f64)), plot_w: u32) -> (u32, u32) {
     let ((x0, x1), (y0, y1)) = bounds;
@@ -368,4 +387,101 @@ pub fn demo<'a, 'b: 'a>(
         .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.stroke_width(2)));
     star(chart, (g[0], g[1]), 13.0, OWN_BLUE)?;
     Ok(())
+}
+
+/// Colours of the policies in [`failures`], in order.
+const POLICY_COLOURS: [RGBColor; 4] = [
+    OWN_BLUE,
+    RGBColor(230, 120, 20),
+    RGBColor(140, 60, 170),
+    RGBColor(20, 150, 150),
+];
+
+/// The failed test episodes of several policies, one colour per policy (`label` and its
+/// episodes): each ownship track, and a red × where the first conflict step ended — or,
+/// without a conflict, where the episode ended (truncated). For intruder cases the
+/// intruder nearest there is marked with its separation ring, and its track drawn thin.
+pub fn failures<'a, 'b: 'a>(
+    chart: &mut MapChart<'a, 'b>,
+    exp: &Experiment,
+    sets: &[(String, Vec<Episode>)],
+) -> Result<(), String> {
+    let sep = exp.safety.separation_m;
+    for (k, (label, episodes)) in sets.iter().enumerate() {
+        let colour = POLICY_COLOURS[k % POLICY_COLOURS.len()];
+        let style = colour.mix(0.85).stroke_width(2);
+        // The legend entry, even for a policy without failures.
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(draw_err)?
+            .label(format!("{label}: {} failed", episodes.len()))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        for ep in episodes {
+            let tr = &ep.trajectory;
+            let own: Vec<(f64, f64)> = tr
+                .ownship
+                .iter()
+                .map(|o| (o[0] as f64, o[1] as f64))
+                .collect();
+            let at = tr
+                .conflict
+                .iter()
+                .position(|&c| c)
+                .unwrap_or(own.len().saturating_sub(1));
+            let n = tr.intruder_count;
+            if n > 0 {
+                let row = &tr.intruders[at * n..(at + 1) * n];
+                let near = nearest(row, own[at]);
+                for j in 0..n {
+                    let pts: Vec<(f64, f64)> = tr
+                        .intruders
+                        .iter()
+                        .skip(j)
+                        .step_by(n)
+                        .map(|p| (p[0] as f64, p[1] as f64))
+                        .collect();
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(
+                            pts,
+                            GREY.mix(0.7).stroke_width(1),
+                        )))
+                        .map_err(draw_err)?;
+                }
+                let c = (row[near][0] as f64, row[near][1] as f64);
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        circle_points(c, sep, 64),
+                        SEP_RED.mix(0.8).stroke_width(1),
+                    )))
+                    .map_err(draw_err)?;
+                chart
+                    .draw_series(std::iter::once(Circle::new(c, 4, BLACK.filled())))
+                    .map_err(draw_err)?;
+            }
+            // Segment by segment: a wide polyline's mitred joins spike far out at the
+            // position noise's near-reversals.
+            chart
+                .draw_series(
+                    own.windows(2)
+                        .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+                )
+                .map_err(draw_err)?;
+            chart
+                .draw_series(std::iter::once(Cross::new(
+                    own[at],
+                    7,
+                    SEP_RED.stroke_width(3),
+                )))
+                .map_err(draw_err)?;
+        }
+    }
+    Ok(())
+}
+
+/// Index of the position in `row` nearest to `p`.
+fn nearest(row: &[[f32; 2]], p: (f64, f64)) -> usize {
+    let d = |q: &[f32; 2]| (q[0] as f64 - p.0).hypot(q[1] as f64 - p.1);
+    (0..row.len())
+        .min_by(|&a, &b| d(&row[a]).total_cmp(&d(&row[b])))
+        .unwrap_or(0)
 }

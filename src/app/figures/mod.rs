@@ -21,7 +21,7 @@ use crate::agents::ppo::PpoPolicy;
 use crate::agents::ppo::log::LogRow;
 use crate::app::output::prepare_dir;
 use crate::app::run_dir::RunDir;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::protocol::{self, Episode, EpisodeSpec, Summary};
 use crate::sim::experiment::{self, ActionMode};
 use crate::sim::{Experiment, make_env};
@@ -257,8 +257,86 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
             };
             gif::animate(path, exp, &ev.demo)?;
         }
+        Kind::Failures => {
+            let Some(case) = ctx.case else {
+                return Ok(Err(format!("no runs of `{}` given", exp.name)));
+            };
+            let sets = failed_episodes(exp, case)?;
+            if sets.is_empty() {
+                return Ok(Err(format!("no evaluated run of `{}` given", exp.name)));
+            }
+            let all: Vec<&Episode> = sets.iter().flat_map(|(_, e)| e).collect();
+            let b = map::failure_bounds(exp, &all);
+            let (w, h) = map::map_size(b, 900);
+            let episodes = protocol::episodes(exp).len();
+            let caption = format!(
+                "{} — failed test episodes of {} final policies (of {episodes} each)",
+                exp.name,
+                sets.len()
+            );
+            save_png(path, w, h, |root| {
+                let mut chart = map::map_chart(root, &caption, b)?;
+                map::draw_world(&mut chart, exp, true)?;
+                map::failures(&mut chart, exp, &sets)?;
+                legend(&mut chart)
+            })?;
+        }
     }
     Ok(Ok(()))
+}
+
+/// Each evaluated run's failed test episodes ("seed k" and its episodes), flown again with
+/// its final policy from the indices its `eval_summary.json` records. The episodes are
+/// seeded by the protocol, so they fly as recorded; one that does not is an error (the
+/// checkpoint and the summary disagree).
+fn failed_episodes(exp: &Arc<Experiment>, case: &Case) -> Result<Vec<(String, Vec<Episode>)>> {
+    let specs = protocol::episodes(exp);
+    let mut sets = Vec::new();
+    for (dir, _) in &case.logs {
+        let run = RunDir::at(dir.clone());
+        if !run.has_checkpoint() || !run.eval().is_file() {
+            continue;
+        }
+        let recorded = run.read_eval()?;
+        let mismatch = |what: String| {
+            Error::Runtime(format!(
+                "{}: {what}: the checkpoint and eval_summary.json disagree",
+                dir.display()
+            ))
+        };
+        let mut failed = Vec::new();
+        for m in recorded.per_episode.iter().filter(|m| !m.success) {
+            match specs.get(m.index) {
+                Some(s) if s.seed == m.seed => failed.push(*s),
+                _ => {
+                    return Err(mismatch(format!(
+                        "test episode {} is not in the protocol",
+                        m.index
+                    )));
+                }
+            }
+        }
+        let mut episodes = Vec::new();
+        if !failed.is_empty() {
+            let mut policy = PpoPolicy::load(&run.checkpoint(), exp)?;
+            let (_, flown) =
+                protocol::evaluate_episodes(exp, &mut policy, &failed, String::new(), &|| false)
+                    .expect("never stopped");
+            if let Some(e) = flown.iter().find(|e| e.metrics.success) {
+                return Err(mismatch(format!(
+                    "test episode {} is recorded as failed and succeeds when flown again",
+                    e.metrics.index
+                )));
+            }
+            episodes = flown;
+        }
+        let label = match run.read_summary() {
+            Ok(s) => format!("seed {}", s.seed),
+            Err(_) => dir.display().to_string(),
+        };
+        sets.push((label, episodes));
+    }
+    Ok(sets)
 }
 
 fn legend<'a, 'b: 'a>(chart: &mut map::MapChart<'a, 'b>) -> std::result::Result<(), String> {

@@ -35,6 +35,9 @@ pub enum Kind {
     MinDistance,
     /// An animated GIF of the protocol's first scenario.
     Animation,
+    /// Every failed test episode of every seed run's final policy, flown again from the
+    /// indices its `eval_summary.json` records: where and how the runs fall short.
+    Failures,
 }
 
 impl Kind {
@@ -197,7 +200,7 @@ pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
 }
 
 /// Every figure of `exp`: the paper's if it has any, else the generic set; plus the
-/// animation `anim_<experiment>`.
+/// animation `anim_<experiment>` and the failed test episodes `failures_<experiment>`.
 pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
     let paper: Vec<(String, Kind)> = PAPER
         .iter()
@@ -210,6 +213,7 @@ pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
         paper
     };
     list.push((format!("anim_{}", exp.name), Kind::Animation));
+    list.push((format!("failures_{}", exp.name), Kind::Failures));
     list.into_iter()
         .map(|(stem, kind)| Figure {
             stem,
