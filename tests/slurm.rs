@@ -365,8 +365,10 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("study");
-    // About 45 s of training here: more than the 1-minute limit of a task.
-    let steps = (common::SHORT_BATCH * 4000).to_string();
+    // About 26 s of training on a 2-vCPU AMD EPYC (4,000 iterations took 13 s): longer than
+    // the 15 s before the warning, so the first start is signalled and requeued; a slower
+    // machine requeues more often, which the test allows.
+    let steps = (common::SHORT_BATCH * 8000).to_string();
     let mut args: Vec<String> = [
         "-q",
         "run",
@@ -422,7 +424,7 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     assert!(log.contains("from its checkpoint"), "{log}");
     common::assert_complete_run(&out.join("seed1"));
     let rows = log_without_wall_clock(&out.join("seed1/train_log.csv"));
-    assert_eq!(rows.len() - 1, 4000);
+    assert_eq!(rows.len() - 1, 8000);
     // The study's table is written.
     assert!(out.join("comparison.md").is_file());
 }
