@@ -7,6 +7,7 @@ use burn::prelude::*;
 use workbench::agents::Policy;
 use workbench::agents::ppo::gae::{GaeInput, gae};
 use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
+use workbench::agents::ppo::log::to_csv;
 use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
 use workbench::agents::ppo::team::with_team;
 use workbench::agents::ppo::update::{Minibatch, clip_global_norm, losses};
@@ -319,6 +320,40 @@ fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
 }
 
 #[test]
+fn a_resumed_training_continues_bit_for_bit() {
+    // Episodes run across iteration boundaries: the checkpoint carries the environments
+    // mid-episode, the generators, the normalisers and Adam, so a resumed run logs what an
+    // uninterrupted one does (three resumes in a row here).
+    for name in [
+        "static_circle",
+        "moving_stochastic",
+        "static_circle_noisy_position",
+    ] {
+        let exp = common::short_exp(name, &[]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("checkpoint.ckpt");
+        let mut whole = Trainer::new(exp.clone(), 9);
+        let straight: Vec<_> = (0..6)
+            .map(|_| whole.iterate().unwrap().without_wall_clock())
+            .collect();
+        let mut t = Trainer::new(exp.clone(), 9);
+        let mut resumed = Vec::new();
+        for _ in 0..3 {
+            resumed.extend((0..2).map(|_| t.iterate().unwrap().without_wall_clock()));
+            t.save(&path).unwrap();
+            t = Trainer::resume(exp.clone(), &path).unwrap();
+        }
+        assert_eq!(to_csv(&resumed), to_csv(&straight), "{name}");
+        // And the resumed trainer's next iteration is the uninterrupted one's.
+        assert_eq!(
+            to_csv(&[t.iterate().unwrap().without_wall_clock()]),
+            to_csv(&[whole.iterate().unwrap().without_wall_clock()]),
+            "{name}"
+        );
+    }
+}
+
+#[test]
 fn corrupt_and_mismatched_checkpoints_are_errors() {
     let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
@@ -356,14 +391,14 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     let body = &bytes[8..bytes.len() - 4];
     let json_len = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
     let json = std::str::from_utf8(&body[8..8 + json_len]).unwrap();
-    let json = json.replace("\"format_version\":3", "\"format_version\":2");
+    let json = json.replace("\"format_version\":4", "\"format_version\":2");
     let mut legacy = b"UASWBCK1".to_vec();
     legacy.extend_from_slice(&(json.len() as u64).to_le_bytes());
     legacy.extend_from_slice(json.as_bytes());
     legacy.extend_from_slice(&body[8 + json_len..]);
     std::fs::write(&path, &legacy).unwrap();
     PpoPolicy::load(&path, &exp).expect("format 2 loads");
-    // …but a format-3 state behind the old magic (a checksum stripped off) does not.
+    // …but a format-4 state behind the old magic (a checksum stripped off) does not.
     let mut stripped = b"UASWBCK1".to_vec();
     stripped.extend_from_slice(body);
     std::fs::write(&path, &stripped).unwrap();

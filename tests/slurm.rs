@@ -427,6 +427,33 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     assert_eq!(rows.len() - 1, 8000);
     // The study's table is written.
     assert!(out.join("comparison.md").is_file());
+    // Requeued and resumed, the run is bit for bit the same command run once, locally.
+    let local = dir.path().join("local");
+    let mut once: Vec<String> = [
+        "-q",
+        "run",
+        "static_circle",
+        "--seed",
+        "1",
+        "--out",
+        local.to_str().unwrap(),
+        "--steps",
+        &steps,
+        "--set",
+        "ppo.threads=1",
+        "--set",
+        "evaluation.protocol.spacing_m=1000",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    once.extend(common::short_set_args().iter().map(|s| s.to_string()));
+    ok(&Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(&once)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap());
+    assert_eq!(rows, log_without_wall_clock(&local.join("train_log.csv")));
 }
 
 /// Runs without a cluster: bad executor options stop the command with exit code 2

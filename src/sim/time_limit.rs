@@ -21,6 +21,14 @@ impl<E: Env> TimeLimit<E> {
             elapsed: 0,
         }
     }
+    /// Steps of the current episode.
+    pub fn elapsed(&self) -> u32 {
+        self.elapsed
+    }
+    /// Sets the steps of the current episode (restoring a checkpointed episode).
+    pub fn set_elapsed(&mut self, elapsed: u32) {
+        self.elapsed = elapsed;
+    }
     /// The wrapped environment.
     pub fn inner(&self) -> &E {
         &self.env

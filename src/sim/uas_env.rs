@@ -16,6 +16,22 @@ use crate::sim::observation::ObservationInput;
 use crate::sim::reward::RewardInput;
 use crate::sim::spawn;
 
+/// An environment's episode state, exactly: what a checkpoint carries so that a resumed run
+/// continues its episodes bit for bit. Floats are kept as their bits (a JSON round trip of a
+/// float text is not guaranteed exact).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EnvState {
+    rng: Pcg64Mcg,
+    /// Start, position, heading, speed, the step info's distances, then each intruder's
+    /// position and velocity.
+    floats: Vec<u32>,
+    /// Steps and conflict steps of the episode.
+    counts: [u32; 2],
+    /// Conflict now, goal reached.
+    flags: [bool; 2],
+    next_start: Option<[u32; 2]>,
+}
+
 /// An intruder's state: constant velocity within an episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intruder {
@@ -61,6 +77,74 @@ pub fn wrap_angle(a: f32) -> f32 {
 
 fn v2(p: [f64; 2]) -> Vector {
     Vector::new(p[0] as f32, p[1] as f32)
+}
+
+impl UasEnv {
+    /// The episode state ([`EnvState`]).
+    pub fn state(&self) -> EnvState {
+        let v = |p: Vector| [p.x.to_bits(), p.y.to_bits()];
+        let i = &self.info;
+        let mut floats: Vec<u32> = [v(self.start), v(self.position)].concat();
+        floats.extend(
+            [
+                self.heading,
+                self.speed,
+                i.goal_distance_m,
+                i.separation_m,
+                i.min_separation_m,
+                i.path_length_m,
+            ]
+            .map(f32::to_bits),
+        );
+        for o in &self.intruders {
+            floats.extend(v(o.position));
+            floats.extend(v(o.velocity));
+        }
+        EnvState {
+            rng: self.rng.clone(),
+            floats,
+            counts: [i.steps, i.conflict_steps],
+            flags: [i.conflict, i.goal_reached],
+            next_start: self.next_start.map(v),
+        }
+    }
+
+    /// Puts back a state taken by [`UasEnv::state`] from an environment of the same
+    /// experiment; an error when its intruder count differs.
+    pub fn restore(&mut self, s: &EnvState) -> Result<(), String> {
+        const OWN: usize = 10;
+        let n = self.exp.intruders.len();
+        if s.floats.len() != OWN + 4 * n {
+            return Err(format!(
+                "environment state of {} values, this experiment's has {}",
+                s.floats.len(),
+                OWN + 4 * n
+            ));
+        }
+        let f = |k: usize| f32::from_bits(s.floats[k]);
+        let v = |k: usize| Vector::new(f(k), f(k + 1));
+        self.rng = s.rng.clone();
+        self.start = v(0);
+        self.position = v(2);
+        self.heading = f(4);
+        self.speed = f(5);
+        self.info.goal_distance_m = f(6);
+        self.info.separation_m = f(7);
+        self.info.min_separation_m = f(8);
+        self.info.path_length_m = f(9);
+        [self.info.steps, self.info.conflict_steps] = s.counts;
+        [self.info.conflict, self.info.goal_reached] = s.flags;
+        self.intruders = (0..n)
+            .map(|j| Intruder {
+                position: v(OWN + 4 * j),
+                velocity: v(OWN + 4 * j + 2),
+            })
+            .collect();
+        self.next_start = s
+            .next_start
+            .map(|[x, y]| Vector::new(f32::from_bits(x), f32::from_bits(y)));
+        Ok(())
+    }
 }
 
 impl UasEnv {

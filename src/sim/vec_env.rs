@@ -82,6 +82,19 @@ impl<E: Env> VecEnv<E> {
         &self.envs[i]
     }
 
+    /// Environment `i`, mutably.
+    pub fn env_mut(&mut self, i: usize) -> &mut E {
+        &mut self.envs[i]
+    }
+    /// The running (unscaled) return of each environment's current episode.
+    pub fn episode_returns(&self) -> &[f64] {
+        &self.returns
+    }
+    /// Restores the running returns (a checkpointed rollout); lengths must match.
+    pub fn set_episode_returns(&mut self, returns: &[f64]) {
+        self.returns.copy_from_slice(returns);
+    }
+
     /// Reseeds and resets every environment (`seed + i` for environment `i`).
     pub fn reset(&mut self, seed: u64) {
         let d = self.obs_dim;

@@ -23,13 +23,15 @@ use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::app::output::atomic_write;
 use crate::error::{Error, Result};
 use crate::sim::experiment::Experiment;
+use crate::sim::uas_env::EnvState;
 
 const MAGIC: &[u8; 8] = b"UASWBCK3";
 /// The magic of formats 1 and 2, which carry no checksum.
 const LEGACY_MAGIC: &[u8; 8] = b"UASWBCK1";
 /// Bumped when the layout changes. Version 1 also embedded the training log (now ignored
-/// when read); version 2 does not; version 3 adds the checksum.
-pub const FORMAT_VERSION: u32 = 3;
+/// when read); version 2 does not; version 3 adds the checksum; version 4 the rollout state
+/// (a run resumed from version 1–3 starts fresh episodes).
+pub const FORMAT_VERSION: u32 = 4;
 /// The oldest format version this build reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -60,6 +62,28 @@ pub struct TrainerState {
     pub reward_scaler: RewardScaler,
     /// The trainer's generator (action sampling, shuffling).
     pub rng: Pcg64Mcg,
+    /// The environments mid-episode (format 4 on), so that a resumed run continues bit for
+    /// bit as an uninterrupted one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollout: Option<RolloutState>,
+}
+
+/// The rollout between two iterations: every environment's episode, the observations the
+/// next step starts from and the episodes the log averages. Floats as their bits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutState {
+    /// Each environment's episode.
+    pub envs: Vec<EnvState>,
+    /// Steps of each environment's episode (the time limit's count).
+    pub elapsed: Vec<u32>,
+    /// Each episode's running return (f64 bits).
+    pub returns: Vec<u64>,
+    /// The raw current observations, `num_envs × obs_dim` (f32 bits).
+    pub obs: Vec<u32>,
+    /// The same, normalised: what the next step's policy pass reads (f32 bits).
+    pub next_obs: Vec<u32>,
+    /// The recent finished episodes: (return bits, length, success).
+    pub recent: Vec<(u64, u32, bool)>,
 }
 
 /// A loaded checkpoint.

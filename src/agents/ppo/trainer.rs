@@ -13,7 +13,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
-use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, TrainerState};
+use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, MlpParams};
 use crate::agents::ppo::gae::{GaeInput, gae};
@@ -25,7 +25,7 @@ use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::error::{Error, Result};
 use crate::sim::experiment::Experiment;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
-use crate::sim::{MadeEnv, make_env};
+use crate::sim::{Env, MadeEnv, make_env};
 
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
@@ -120,12 +120,13 @@ impl Trainer {
             global_step: 0,
             wall_before: 0.0,
         };
-        Self::assemble(exp, cfg, device, model, optim, progress)
+        Self::assemble(exp, cfg, device, model, optim, progress, true)
     }
 
-    /// Continues the run saved in `path`. The environments start fresh episodes (their seed
-    /// mixes the run seed and the iteration); model, optimizer, normalisers, RNG, step count
-    /// and log continue.
+    /// Continues the run saved in `path`: model, optimizer, normalisers, RNG, step count,
+    /// log and (checkpoint format 4 on) every environment's episode continue, so the run goes
+    /// on bit for bit as an uninterrupted one. From formats 1–3 the environments start fresh
+    /// episodes (their seed mixes the run seed and the iteration).
     pub fn resume(exp: Arc<Experiment>, path: &Path) -> Result<Self> {
         let cfg = exp.ppo.clone();
         let device = Device::flex().autodiff();
@@ -160,7 +161,83 @@ impl Trainer {
             global_step: s.global_step,
             wall_before: s.wall_time_s,
         };
-        Ok(Self::assemble(exp, cfg, device, ck.model, optim, progress))
+        let mut t = Self::assemble(
+            exp,
+            cfg,
+            device,
+            ck.model,
+            optim,
+            progress,
+            s.rollout.is_none(),
+        );
+        if let Some(r) = &s.rollout {
+            t.restore_rollout(r).map_err(|message| Error::Checkpoint {
+                path: path.to_path_buf(),
+                message,
+            })?;
+        }
+        Ok(t)
+    }
+
+    /// Puts the environments back mid-episode as a checkpoint saw them.
+    fn restore_rollout(&mut self, r: &RolloutState) -> std::result::Result<(), String> {
+        let n = self.envs.len();
+        let d = self.envs.observation_dim();
+        if r.envs.len() != n
+            || r.elapsed.len() != n
+            || r.returns.len() != n
+            || r.obs.len() != n * d
+            || r.next_obs.len() != n * d
+        {
+            return Err(format!(
+                "rollout state of {} environments × {} observations, the experiment has {n} × {d}",
+                r.envs.len(),
+                r.obs.len() / r.envs.len().max(1)
+            ));
+        }
+        for (i, (state, &elapsed)) in r.envs.iter().zip(&r.elapsed).enumerate() {
+            let env = self.envs.env_mut(i);
+            env.unwrapped_mut().restore(state)?;
+            env.set_elapsed(elapsed);
+        }
+        let returns: Vec<f64> = r.returns.iter().map(|&b| f64::from_bits(b)).collect();
+        self.envs.set_episode_returns(&returns);
+        self.envs.obs = r.obs.iter().map(|&b| f32::from_bits(b)).collect();
+        self.next_obs = r.next_obs.iter().map(|&b| f32::from_bits(b)).collect();
+        self.recent = r
+            .recent
+            .iter()
+            .map(|&(ret, length, success)| EpisodeStats {
+                return_: f64::from_bits(ret),
+                length,
+                success,
+            })
+            .collect();
+        Ok(())
+    }
+
+    /// The rollout state a checkpoint carries ([`RolloutState`]).
+    fn rollout_state(&self) -> RolloutState {
+        let n = self.envs.len();
+        RolloutState {
+            envs: (0..n)
+                .map(|i| self.envs.env(i).unwrapped().state())
+                .collect(),
+            elapsed: (0..n).map(|i| self.envs.env(i).elapsed()).collect(),
+            returns: self
+                .envs
+                .episode_returns()
+                .iter()
+                .map(|r| r.to_bits())
+                .collect(),
+            obs: self.envs.obs.iter().map(|o| o.to_bits()).collect(),
+            next_obs: self.next_obs.iter().map(|o| o.to_bits()).collect(),
+            recent: self
+                .recent
+                .iter()
+                .map(|e| (e.return_.to_bits(), e.length, e.success))
+                .collect(),
+        }
     }
 
     fn assemble(
@@ -170,6 +247,7 @@ impl Trainer {
         model: ActorCritic,
         optim: ModuleOptimizer,
         progress: Progress,
+        fresh_episodes: bool,
     ) -> Self {
         let envs = VecEnv::new(
             cfg.num_envs,
@@ -191,9 +269,11 @@ impl Trainer {
             recent: VecDeque::with_capacity(RECENT_EPISODES),
             timings: Timings::default(),
         };
-        let mut obs = std::mem::take(&mut t.next_obs);
-        t.p.obs_norm.update_and_apply(&mut obs);
-        t.next_obs = obs;
+        if fresh_episodes {
+            let mut obs = std::mem::take(&mut t.next_obs);
+            t.p.obs_norm.update_and_apply(&mut obs);
+            t.next_obs = obs;
+        }
         t
     }
 
@@ -414,6 +494,7 @@ impl Trainer {
             obs_norm: self.p.obs_norm.clone(),
             reward_scaler: self.p.reward_scaler.clone(),
             rng: self.p.rng.clone(),
+            rollout: Some(self.rollout_state()),
         };
         checkpoint::save(path, &state, &self.model, &self.optim)
     }
