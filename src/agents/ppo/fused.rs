@@ -444,10 +444,23 @@ mod x86 {
             unsafe { block::<R, V>(a, a_row, a_k, b, c, i, j, k, n) };
             i += R;
         }
-        while i < m {
-            // SAFETY: as above, row i exists.
-            unsafe { block::<1, V>(a, a_row, a_k, b, c, i, j, k, n) };
-            i += 1;
+        // The last rows as one block, not one by one: a single row's two multiply-add chains
+        // wait on their own latency (64 = 10 × 6 + 4 rows of a layer's weights).
+        while m - i >= 6 {
+            // SAFETY: as above, rows i..i + 6 exist.
+            unsafe { block::<6, V>(a, a_row, a_k, b, c, i, j, k, n) };
+            i += 6;
+        }
+        // SAFETY: as above, rows i..m exist.
+        unsafe {
+            match m - i {
+                0 => {}
+                1 => block::<1, V>(a, a_row, a_k, b, c, i, j, k, n),
+                2 => block::<2, V>(a, a_row, a_k, b, c, i, j, k, n),
+                3 => block::<3, V>(a, a_row, a_k, b, c, i, j, k, n),
+                4 => block::<4, V>(a, a_row, a_k, b, c, i, j, k, n),
+                _ => block::<5, V>(a, a_row, a_k, b, c, i, j, k, n),
+            }
         }
     }
 
@@ -505,14 +518,12 @@ mod x86 {
 }
 
 /// `c += a · b` with `b` row-major `k × n`, `a`'s element (i, kk) at `a[i * a_row + kk *
-/// a_k]`: blocks of 6 rows × [`L`] columns kept in registers over the whole `k` loop, then
-/// single rows; the last `n % L` columns 16 rows at a time (independent sums). Every
-/// element gets the same operations in the same order whichever path computes it.
-/// (`bench train`, one update thread, on a 2-vCPU AMD EPYC with AVX2: 2.1–2.6 µs per
-/// sample per epoch with these 6 × 16 blocks of fused multiply-adds, 3.0–3.5 with 4 × 16
-/// blocks of separate multiplies and adds and bounds-checked indexing, 1.5–2.4 with
-/// `gemm`.) A CPU without FMA instructions gets the same bits from the library's exactly
-/// rounded `fmaf`, slowly.
+/// a_k]`: the AVX2 intrinsics ([`x86`]) where the CPU has AVX2 and FMA, else [`portable`].
+/// Every element gets the same operations in the same order whichever path computes it.
+/// (`bench train`, one update thread, `moving_stochastic`'s schedule, on a 2-vCPU AMD EPYC
+/// with AVX2: 1.28–1.38 µs per sample per epoch with the intrinsics, 2.1–2.6 with the
+/// portable loop, 1.5–2.3 with `gemm`, used before.) A CPU without FMA instructions gets
+/// the same bits from the library's exactly rounded `fmaf`, slowly.
 #[allow(clippy::too_many_arguments)]
 fn product(
     a: &[f32],
@@ -541,7 +552,9 @@ fn product(
     portable(a, a_row, a_k, b, c, m, k, n);
 }
 
-/// [`product`] without intrinsics, compiled for the CPU's widest SIMD.
+/// [`product`] without intrinsics, compiled for the CPU's widest SIMD: blocks of 6 rows ×
+/// [`L`] columns kept in registers over the whole `k` loop, then single rows; the last
+/// `n % L` columns 16 rows at a time (independent sums).
 #[multiversion(targets(
     "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl",
     "x86_64+avx2+fma",

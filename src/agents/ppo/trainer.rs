@@ -82,7 +82,8 @@ fn new_optimizer(cfg: &PpoConfig) -> ModuleOptimizer {
     AdamConfig::new().with_epsilon(cfg.adam_eps as f32).init()
 }
 
-/// The environments' seed for iteration `it`: fresh episodes after a resume.
+/// The environments' seed for iteration `it` (a resumed run's environments are then put
+/// back mid-episode from a format-4 checkpoint, or start fresh episodes from an older one).
 fn env_seed(seed: u64, iteration: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add(iteration as u64)
