@@ -297,10 +297,10 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
     let args = run_args(
         "moving_stochastic",
         out.to_str().unwrap(),
-        &["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"],
+        &["--steps", "50000000", "--set", "ppo.checkpoint_every=1000"],
     );
     let mut child = spawn_workbench(&args);
-    // Wait for the first logged iteration, then press Ctrl-C.
+    // Wait for the log's first write (the first validation point), then press Ctrl-C.
     let log = out.join("train_log.csv");
     let t0 = std::time::Instant::now();
     while !log.exists() {
@@ -316,7 +316,7 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
     assert_eq!(summary["status"], "interrupted");
     let steps = summary["steps"].as_u64().unwrap();
     assert!(
-        steps > 0 && steps.is_multiple_of(512) && steps < 1_000_000,
+        steps > 0 && steps.is_multiple_of(512) && steps < 50_000_000,
         "{steps}"
     );
     assert!(out.join("checkpoint.ckpt").is_file());
@@ -407,7 +407,9 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
     // Not quiet: progress is wanted, and standard error is a pipe.
     let mut args = vec!["run", "moving_stochastic", "--out", out.to_str().unwrap()];
     args.extend(short_set_args());
-    args.extend(["--steps", "1000000", "--set", "ppo.checkpoint_every=1000"]);
+    // A budget far beyond the first progress line (the training is stopped there): 1 M
+    // short steps finished inside 10 s once the update got faster.
+    args.extend(["--steps", "50000000", "--set", "ppo.checkpoint_every=1000"]);
     let mut child = spawn_workbench(&args);
     // Standard error is a pipe, not a terminal: a plain progress line every 10 s.
     let stderr = child.stderr.take().unwrap();
@@ -430,7 +432,7 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
         }
     };
     assert!(
-        line.contains("/1000000") && line.contains("success") && line.contains("steps/s"),
+        line.contains("/50000000") && line.contains("success") && line.contains("steps/s"),
         "{line}"
     );
     signal(&child, "-TERM");
@@ -443,7 +445,7 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
     let run = workbench::app::run_dir::RunDir::at(&out);
     let summary = run.read_summary().unwrap();
     assert_eq!(summary.status, workbench::app::run_dir::Status::Interrupted);
-    assert!(summary.steps > 0 && summary.steps < 1_000_000);
+    assert!(summary.steps > 0 && summary.steps < 50_000_000);
     // The checkpoint holds every logged iteration: nothing trained is lost.
     let rows = run.read_log().unwrap();
     assert_eq!(rows.last().unwrap().step, summary.steps);

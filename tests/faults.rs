@@ -62,7 +62,9 @@ fn sigkill_loses_at_most_the_time_checkpoint_interval_and_resume_completes() {
     // Iteration checkpoints off in effect (every 100,000 iterations): only the clock saves.
     let mut child = spawn(&run_args(
         o,
-        "400000",
+        // Longer than the 3.5 s before the kill on any machine in sight (400,000 short
+        // steps took about 3 s here once the update got faster).
+        "2000000",
         &[
             "--set",
             "ppo.checkpoint_every=100000",
@@ -92,7 +94,7 @@ fn sigkill_loses_at_most_the_time_checkpoint_interval_and_resume_completes() {
     assert!(o2.status.success(), "{}", stderr(&o2));
     let s = run.read_summary().unwrap();
     assert_eq!(s.status, Status::Completed);
-    assert!(s.steps >= 400_000);
+    assert!(s.steps >= 2_000_000);
     assert!(run.run_recording().is_file());
     assert_eq!(
         temp_files(&out),
