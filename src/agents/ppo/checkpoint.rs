@@ -1,9 +1,10 @@
 //! Checkpoints: one file holding the trainer's state as JSON (step count, normaliser
-//! statistics, RNG state) and the model and optimizer as burnpack records. The training log
+//! statistics, RNG state and, from format 4, the environments mid-episode) and the model
+//! and optimizer as burnpack records. The training log
 //! is not in it: it lives in the run directory's `train_log.csv`.
 //! Written atomically; a truncated, corrupt or mismatched file is a clear error.
 //!
-//! Layout (format 3): `UASWBCK3` magic, three length-prefixed (u64 little-endian) sections
+//! Layout (formats 3 and 4): `UASWBCK3` magic, three length-prefixed (u64 little-endian) sections
 //! — state JSON, model burnpack, optimizer burnpack — and the CRC-32 (little-endian) of
 //! everything before it, checked before anything is parsed: a flipped bit anywhere is
 //! reported as corruption. Formats 1 and 2 (magic `UASWBCK1`, no checksum) still load.
