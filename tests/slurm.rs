@@ -369,6 +369,19 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     // the 15 s before the warning, so the first start is signalled and requeued; a slower
     // machine requeues more often, which the test allows.
     let steps = (common::SHORT_BATCH * 8000).to_string();
+    // The training, the same on the cluster and in the local run it is compared with below.
+    let mut training: Vec<String> = [
+        "--steps",
+        &steps,
+        "--set",
+        "ppo.threads=1",
+        "--set",
+        "evaluation.protocol.spacing_m=1000",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    training.extend(common::short_set_args().iter().map(|s| s.to_string()));
     let mut args: Vec<String> = [
         "-q",
         "run",
@@ -383,17 +396,11 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
         "45",
         "--out",
         out.to_str().unwrap(),
-        "--steps",
-        &steps,
-        "--set",
-        "ppo.threads=1",
-        "--set",
-        "evaluation.protocol.spacing_m=1000",
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
-    args.extend(common::short_set_args().iter().map(|s| s.to_string()));
+    args.extend(training.iter().cloned());
     let mut child = Command::new(env!("CARGO_BIN_EXE_workbench"))
         .args(&args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -429,27 +436,10 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     assert!(out.join("comparison.md").is_file());
     // Requeued and resumed, the run is bit for bit the same command run once, locally.
     let local = dir.path().join("local");
-    let mut once: Vec<String> = [
-        "-q",
-        "run",
-        "static_circle",
-        "--seed",
-        "1",
-        "--out",
-        local.to_str().unwrap(),
-        "--steps",
-        &steps,
-        "--set",
-        "ppo.threads=1",
-        "--set",
-        "evaluation.protocol.spacing_m=1000",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    once.extend(common::short_set_args().iter().map(|s| s.to_string()));
     ok(&Command::new(env!("CARGO_BIN_EXE_workbench"))
-        .args(&once)
+        .args(["-q", "run", "static_circle", "--seed", "1", "--out"])
+        .arg(&local)
+        .args(&training)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap());

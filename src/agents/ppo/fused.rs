@@ -918,8 +918,12 @@ mod tests {
         }
     }
 
+    /// Every path — the dispatching [`product`], the portable loops and, on x86-64 with AVX2
+    /// and FMA, the intrinsics (a CPU runs only one of them through [`product`]) — gives the
+    /// bits of the scalar loop, at block shapes, edges and the networks' own (26 inputs, 64
+    /// hidden, 2 / 1 outputs).
     #[test]
-    fn products_are_bit_for_bit_the_fixed_order_sum_at_every_shape() {
+    fn every_product_path_is_bit_for_bit_the_fixed_order_sum() {
         let mut state = 0x2545_F491_4F6C_DD1Du64;
         let mut next = || {
             state ^= state << 13;
@@ -927,7 +931,7 @@ mod tests {
             state ^= state << 17;
             (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
         };
-        // Block shapes, edges and the network's own (26 inputs, 64 hidden, 2 / 1 outputs).
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for &(m, k, n) in &[
             (1, 1, 1),
             (4, 3, 16),
@@ -942,39 +946,6 @@ mod tests {
             (7, 64, 64),
             (64, 7, 1),
             (2, 64, 64),
-        ] {
-            for transposed in [false, true] {
-                let a: Vec<f32> = (0..m * k).map(|_| next()).collect();
-                let b: Vec<f32> = (0..k * n).map(|_| next()).collect();
-                let c0: Vec<f32> = (0..m * n).map(|_| next()).collect();
-                let (a_row, a_k) = if transposed { (1, m) } else { (k, 1) };
-                let mut fast = c0.clone();
-                product(&a, a_row, a_k, &b, &mut fast, m, k, n);
-                let mut slow = c0.clone();
-                naive(&a, a_row, a_k, &b, &mut slow, m, k, n);
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(&fast),
-                    bits(&slow),
-                    "{m}×{k}×{n}, transposed {transposed}"
-                );
-            }
-        }
-    }
-
-    /// The portable loops and, on x86-64 with AVX2 and FMA, the intrinsics give the same
-    /// bits (the dispatching [`product`] above runs only one of them on a given CPU).
-    #[test]
-    fn every_block_path_gives_the_same_bits() {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-        };
-        for &(m, k, n) in &[
-            (13, 70, 48),
             (64, 256, 64),
             (26, 256, 64),
             (7, 2, 16),
@@ -989,12 +960,15 @@ mod tests {
                 let b: Vec<f32> = (0..k * n).map(|_| next()).collect();
                 let c0: Vec<f32> = (0..m * n).map(|_| next()).collect();
                 let (a_row, a_k) = if transposed { (1, m) } else { (k, 1) };
+                let what = format!("{m}×{k}×{n}, transposed {transposed}");
                 let mut reference = c0.clone();
                 naive(&a, a_row, a_k, &b, &mut reference, m, k, n);
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let mut dispatched = c0.clone();
+                product(&a, a_row, a_k, &b, &mut dispatched, m, k, n);
+                assert_eq!(bits(&dispatched), bits(&reference), "{what}");
                 let mut p = c0.clone();
                 portable(&a, a_row, a_k, &b, &mut p, m, k, n);
-                assert_eq!(bits(&p), bits(&reference), "portable {m}×{k}×{n}");
+                assert_eq!(bits(&p), bits(&reference), "portable {what}");
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
@@ -1002,7 +976,7 @@ mod tests {
                     let mut simd = c0.clone();
                     // SAFETY: AVX2 and FMA checked; the slices have the layout's lengths.
                     unsafe { x86::product(&a, a_row, a_k, &b, &mut simd, m, k, n) };
-                    assert_eq!(bits(&simd), bits(&reference), "AVX2 {m}×{k}×{n}");
+                    assert_eq!(bits(&simd), bits(&reference), "AVX2 {what}");
                 }
             }
         }

@@ -7,6 +7,7 @@ use plotters::prelude::*;
 
 use super::canvas::{FONT, arrow_px, circle_points, draw_err, text};
 use crate::protocol::Episode;
+use crate::protocol::episodes::Trajectory;
 use crate::sim::experiment::{Experiment, Obstacle};
 
 pub type MapChart<'a, 'b> =
@@ -224,6 +225,24 @@ pub fn star<'a, 'b: 'a>(
     Ok(())
 }
 
+/// The ownship's track of a trajectory, in data coordinates.
+fn own_track(tr: &Trajectory) -> Vec<(f64, f64)> {
+    tr.ownship
+        .iter()
+        .map(|o| (o[0] as f64, o[1] as f64))
+        .collect()
+}
+
+/// Intruder `j`'s track of a trajectory, in data coordinates.
+fn intruder_track(tr: &Trajectory, j: usize) -> Vec<(f64, f64)> {
+    tr.intruders
+        .iter()
+        .skip(j)
+        .step_by(tr.intruder_count)
+        .map(|p| (p[0] as f64, p[1] as f64))
+        .collect()
+}
+
 /// Pixel coordinates of a data point.
 pub fn px(chart: &MapChart<'_, '_>, x: f64, y: f64) -> (i32, i32) {
     chart.backend_coord(&(x, y))
@@ -238,15 +257,9 @@ pub fn heading_field(
     every: usize,
 ) -> Result<(), String> {
     for ep in episodes {
-        let pts: Vec<(f64, f64)> = ep
-            .trajectory
-            .ownship
-            .iter()
-            .map(|o| (o[0] as f64, o[1] as f64))
-            .collect();
         chart
             .draw_series(std::iter::once(PathElement::new(
-                pts,
+                own_track(&ep.trajectory),
                 GREY.mix(0.6).stroke_width(1),
             )))
             .map_err(draw_err)?;
@@ -293,24 +306,12 @@ pub fn demo<'a, 'b: 'a>(
     let n = tr.intruder_count;
     let track =
         |pts: Vec<(f64, f64)>, c: RGBColor| PathElement::new(pts, c.mix(0.5).stroke_width(1));
-    let own: Vec<(f64, f64)> = tr
-        .ownship
-        .iter()
-        .map(|o| (o[0] as f64, o[1] as f64))
-        .collect();
     chart
-        .draw_series(std::iter::once(track(own.clone(), OWN_BLUE)))
+        .draw_series(std::iter::once(track(own_track(tr), OWN_BLUE)))
         .map_err(draw_err)?;
     for j in 0..n {
-        let pts: Vec<(f64, f64)> = tr
-            .intruders
-            .iter()
-            .skip(j)
-            .step_by(n)
-            .map(|p| (p[0] as f64, p[1] as f64))
-            .collect();
         chart
-            .draw_series(std::iter::once(track(pts, BLACK)))
+            .draw_series(std::iter::once(track(intruder_track(tr, j), BLACK)))
             .map_err(draw_err)?;
     }
     for t in (0..tr.ownship.len()).step_by(every) {
@@ -418,11 +419,7 @@ pub fn failures<'a, 'b: 'a>(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         for ep in episodes {
             let tr = &ep.trajectory;
-            let own: Vec<(f64, f64)> = tr
-                .ownship
-                .iter()
-                .map(|o| (o[0] as f64, o[1] as f64))
-                .collect();
+            let own = own_track(tr);
             let at = tr
                 .conflict
                 .iter()
@@ -433,16 +430,9 @@ pub fn failures<'a, 'b: 'a>(
                 let row = &tr.intruders[at * n..(at + 1) * n];
                 let near = nearest(row, own[at]);
                 for j in 0..n {
-                    let pts: Vec<(f64, f64)> = tr
-                        .intruders
-                        .iter()
-                        .skip(j)
-                        .step_by(n)
-                        .map(|p| (p[0] as f64, p[1] as f64))
-                        .collect();
                     chart
                         .draw_series(std::iter::once(PathElement::new(
-                            pts,
+                            intruder_track(tr, j),
                             GREY.mix(0.7).stroke_width(1),
                         )))
                         .map_err(draw_err)?;
