@@ -12,13 +12,13 @@
 use std::path::Path;
 
 use burn::module::Module;
-use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::app::output::atomic_write;
@@ -102,7 +102,7 @@ pub fn save(
     path: &Path,
     state: &TrainerState,
     model: &ActorCritic,
-    optim: &ModuleOptimizer,
+    optim: &Adam,
 ) -> Result<()> {
     let fail = |m: String| Error::Checkpoint {
         path: path.to_path_buf(),
@@ -115,8 +115,8 @@ pub fn save(
         .into_bytes()
         .map_err(|e| fail(format!("serialising model: {e:?}")))?;
     let optim_bytes = optim
-        .into_bytes()
-        .map_err(|e| fail(format!("serialising optimizer: {e:?}")))?;
+        .to_bytes(&model.slots())
+        .map_err(|e| fail(format!("serialising optimizer: {e}")))?;
     let mut out = Vec::with_capacity(8 + 24 + json.len() + model_bytes.len() + optim_bytes.len());
     out.extend_from_slice(MAGIC);
     for section in [&json[..], &model_bytes[..], &optim_bytes[..]] {
@@ -232,17 +232,13 @@ pub fn load(path: &Path, exp: &Experiment, device: &Device) -> Result<Checkpoint
 }
 
 impl Checkpoint {
-    /// Applies the saved optimizer state to a fresh optimizer.
-    pub fn restore_optimizer(
-        &self,
-        optim: ModuleOptimizer,
-        path: &Path,
-    ) -> Result<ModuleOptimizer> {
+    /// The saved optimizer state, on `optim`'s hyper-parameters.
+    pub fn restore_optimizer(&self, optim: Adam, path: &Path) -> Result<Adam> {
         optim
-            .from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
+            .from_bytes(&self.optimizer, &self.model.slots())
             .map_err(|e| Error::Checkpoint {
                 path: path.to_path_buf(),
-                message: format!("corrupt optimizer section: {e:?}"),
+                message: format!("corrupt optimizer section: {e}"),
             })
     }
 

@@ -16,7 +16,7 @@ use burn::prelude::*;
 use multiversion::multiversion;
 
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
-use crate::agents::ppo::network::{Mlp, fast_tanh};
+use crate::agents::ppo::network::{ActorCritic, Mlp, fast_tanh};
 use crate::agents::ppo::team::Team;
 
 /// Row chunks of a minibatch (computed in parallel when there are threads for them).
@@ -71,6 +71,18 @@ impl MlpParams {
         }
     }
 
+    /// The tensors layer by layer: weight, bias.
+    pub fn tensors(&self) -> [&Vec<f32>; 6] {
+        [&self.w[0], &self.b[0], &self.w[1], &self.b[1], &self.w[2], &self.b[2]]
+    }
+
+    /// The tensors layer by layer, mutable.
+    pub fn tensors_mut(&mut self) -> [&mut Vec<f32>; 6] {
+        let [w0, w1, w2] = &mut self.w;
+        let [b0, b1, b2] = &mut self.b;
+        [w0, b0, w1, b1, w2, b2]
+    }
+
     /// Every value, for norms and scaling.
     pub fn values_mut(&mut self) -> impl Iterator<Item = &mut f32> {
         self.w
@@ -82,6 +94,52 @@ impl MlpParams {
     /// Every value.
     pub fn values(&self) -> impl Iterator<Item = &f32> {
         self.w.iter().chain(self.b.iter()).flat_map(|v| v.iter())
+    }
+}
+
+/// Every trained tensor of the actor-critic as flat buffers, in the fixed order of
+/// [`ActorCritic::slots`]: the actor's layers (weight, bias), the critic's, the log-std.
+/// The update steps these with [`crate::agents::ppo::adam::Adam`] and writes them back
+/// into the burn model once per update.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    /// Actor (policy mean).
+    pub actor: MlpParams,
+    /// Critic (value).
+    pub critic: MlpParams,
+    /// State-independent log-std.
+    pub log_std: Vec<f32>,
+}
+
+impl Params {
+    /// The current weights of a burn [`ActorCritic`].
+    pub fn from_model(m: &ActorCritic) -> Self {
+        Params {
+            actor: MlpParams::from_module(&m.actor),
+            critic: MlpParams::from_module(&m.critic),
+            log_std: m
+                .log_std
+                .val()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("f32 log-std"),
+        }
+    }
+
+    /// The tensors in [`ActorCritic::slots`] order.
+    pub fn tensors(&self) -> Vec<&Vec<f32>> {
+        let mut out: Vec<&Vec<f32>> = self.actor.tensors().into_iter().collect();
+        out.extend(self.critic.tensors());
+        out.push(&self.log_std);
+        out
+    }
+
+    /// The tensors in [`ActorCritic::slots`] order, mutable.
+    pub fn tensors_mut(&mut self) -> Vec<&mut Vec<f32>> {
+        let mut out: Vec<&mut Vec<f32>> = self.actor.tensors_mut().into_iter().collect();
+        out.extend(self.critic.tensors_mut());
+        out.push(&mut self.log_std);
+        out
     }
 }
 
@@ -149,6 +207,14 @@ impl LossGrads {
             + sq(&mut self.critic.values())
             + sq(&mut self.log_std.iter()))
         .sqrt()
+    }
+
+    /// The gradients in [`Params::tensors`] order.
+    pub fn tensors(&self) -> Vec<&Vec<f32>> {
+        let mut out: Vec<&Vec<f32>> = self.actor.tensors().into_iter().collect();
+        out.extend(self.critic.tensors());
+        out.push(&self.log_std);
+        out
     }
 
     /// Multiplies every gradient by `f`.

@@ -3,6 +3,7 @@
 //! observation and reward normalisation. Networks and optimisation on burn; rollouts and
 //! deployment on a plain-Rust forward pass of the same weights.
 
+pub mod adam;
 pub mod checkpoint;
 pub mod config;
 pub mod fused;

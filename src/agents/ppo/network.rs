@@ -10,6 +10,9 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::agents::ppo::adam::Slot;
+use crate::agents::ppo::fused::{MlpParams, Params};
+
 /// A 3-layer MLP: in → hidden (tanh) → hidden (tanh) → out.
 #[derive(Module, Debug)]
 pub struct Mlp {
@@ -167,6 +170,67 @@ impl ActorCritic {
             actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, &mut rng, device),
             critic: Mlp::new(obs_dim, hidden, 1, 1.0, &mut rng, device),
             log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
+        }
+    }
+
+    /// Every trained tensor — id, shape, module path — in the order of [`Params`]: the
+    /// actor's layers (weight, bias), the critic's, the log-std.
+    pub fn slots(&self) -> Vec<Slot> {
+        let mut out = Vec::with_capacity(13);
+        for (net, m) in [("actor", &self.actor), ("critic", &self.critic)] {
+            for (name, l) in [("l1", &m.l1), ("l2", &m.l2), ("l3", &m.l3)] {
+                let bias = l.bias.as_ref().expect("biased layers");
+                out.push(Slot {
+                    id: l.weight.id,
+                    shape: l.weight.val().dims().to_vec(),
+                    path: format!("{net}.{name}.weight"),
+                });
+                out.push(Slot {
+                    id: bias.id,
+                    shape: bias.val().dims().to_vec(),
+                    path: format!("{net}.{name}.bias"),
+                });
+            }
+        }
+        out.push(Slot {
+            id: self.log_std.id,
+            shape: self.log_std.val().dims().to_vec(),
+            path: "log_std".to_string(),
+        });
+        out
+    }
+
+    /// This model with the weights of `p`, each parameter keeping its id (so the optimizer
+    /// state stays attached) and whether it requires a gradient.
+    pub fn with_params(self, p: &Params) -> Self {
+        fn set<const D: usize>(param: Param<Tensor<D>>, values: &[f32]) -> Param<Tensor<D>> {
+            param.map(|old| {
+                let fresh = Tensor::<D>::from_data(
+                    TensorData::new(values.to_vec(), old.dims()),
+                    &old.device(),
+                );
+                if old.is_require_grad() {
+                    fresh.require_grad()
+                } else {
+                    fresh
+                }
+            })
+        }
+        fn set_mlp(m: Mlp, p: &MlpParams) -> Mlp {
+            let layer = |l: Linear, k: usize| Linear {
+                weight: set(l.weight, &p.w[k]),
+                bias: l.bias.map(|b| set(b, &p.b[k])),
+            };
+            Mlp {
+                l1: layer(m.l1, 0),
+                l2: layer(m.l2, 1),
+                l3: layer(m.l3, 2),
+            }
+        }
+        ActorCritic {
+            actor: set_mlp(self.actor, &p.actor),
+            critic: set_mlp(self.critic, &p.critic),
+            log_std: set(self.log_std, &p.log_std),
         }
     }
 }

@@ -7,12 +7,12 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, MlpParams};
@@ -48,9 +48,8 @@ pub struct Timings {
 pub struct Trainer {
     exp: Arc<Experiment>,
     cfg: PpoConfig,
-    device: Device,
     model: ActorCritic,
-    optim: ModuleOptimizer,
+    optim: Adam,
     plain: PlainActorCritic,
     envs: VecEnv<MadeEnv>,
     /// Normalisers, generator and counters: what a checkpoint carries besides tensors.
@@ -78,8 +77,8 @@ struct Progress {
 /// Episodes averaged in the log's return / length / success columns.
 const RECENT_EPISODES: usize = 100;
 
-fn new_optimizer(cfg: &PpoConfig) -> ModuleOptimizer {
-    AdamConfig::new().with_epsilon(cfg.adam_eps as f32).init()
+fn new_optimizer(cfg: &PpoConfig) -> Adam {
+    Adam::new(cfg.adam_eps as f32)
 }
 
 /// The environments' seed for iteration `it` (a resumed run's environments are then put
@@ -121,7 +120,7 @@ impl Trainer {
             global_step: 0,
             wall_before: 0.0,
         };
-        Self::assemble(exp, cfg, device, model, optim, progress, true)
+        Self::assemble(exp, cfg, model, optim, progress, true)
     }
 
     /// Continues the run saved in `path`: model, optimizer, normalisers, RNG, step count,
@@ -165,7 +164,6 @@ impl Trainer {
         let mut t = Self::assemble(
             exp,
             cfg,
-            device,
             ck.model,
             optim,
             progress,
@@ -244,9 +242,8 @@ impl Trainer {
     fn assemble(
         exp: Arc<Experiment>,
         cfg: PpoConfig,
-        device: Device,
         model: ActorCritic,
-        optim: ModuleOptimizer,
+        optim: Adam,
         progress: Progress,
         fresh_episodes: bool,
     ) -> Self {
@@ -260,7 +257,6 @@ impl Trainer {
             next_obs: envs.obs.clone(),
             exp,
             cfg,
-            device,
             model,
             optim,
             plain,
@@ -426,7 +422,6 @@ impl Trainer {
             cfg,
             lr,
             &mut self.p.rng,
-            &self.device,
             cfg.update_threads(),
             &mut self.timings.phases,
         );

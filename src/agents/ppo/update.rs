@@ -4,19 +4,20 @@
 //!
 //! The gradient comes from [`fused::loss_and_grads`], derived by hand for this network;
 //! [`losses`] is the same objective in burn's tensor ops, the reference it is tested against.
-//! The parameters stay burn `Param`s and the optimizer is burn's Adam.
+//! The parameters stay burn `Param`s between updates; within one, Adam ([`Adam`], burn's
+//! arithmetic bit for bit) steps flat copies of them.
 
 use std::time::{Duration, Instant};
 
-use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
 use crate::agents::ppo::config::PpoConfig;
-use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, MlpParams};
+use crate::agents::ppo::adam::Adam;
+use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, Params};
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
-use crate::agents::ppo::network::{ActorCritic, Mlp};
+use crate::agents::ppo::network::ActorCritic;
 use crate::agents::ppo::team::{self, Team};
 
 /// A rollout flattened for the update, all rows in the same order.
@@ -191,66 +192,52 @@ pub struct UpdateTimings {
     pub backward: Duration,
     /// The global gradient-norm clip.
     pub clip: Duration,
-    /// Adam (burn's optimizer) and handing it the gradients.
+    /// Adam, and writing the weights back into the burn model.
     pub optimizer: Duration,
-}
-
-fn register_mlp(grads: &mut GradientsParams, m: &Mlp, g: MlpParams, device: &Device) {
-    let layers = [&m.l1, &m.l2, &m.l3];
-    for (k, (w, b)) in g.w.into_iter().zip(g.b).enumerate() {
-        let (d_in, d_out) = (g.dims[k], g.dims[k + 1]);
-        grads.register::<2>(
-            layers[k].weight.id,
-            Tensor::from_data(TensorData::new(w, [d_in, d_out]), device),
-        );
-        grads.register::<1>(
-            layers[k].bias.as_ref().expect("biased layers").id,
-            Tensor::from_data(TensorData::new(b, [d_out]), device),
-        );
-    }
 }
 
 /// Runs the epochs of one PPO update and returns the updated model: per minibatch, the
 /// hand-derived loss gradient ([`fused::loss_and_grads`], on `threads` threads), the
-/// global-norm clip, and one step of burn's Adam on the burn parameters.
+/// global-norm clip, and one Adam step ([`Adam`], burn's arithmetic) on flat copies of the
+/// weights, which go back into the burn parameters at the end.
 #[allow(clippy::too_many_arguments)]
 pub fn update(
     model: ActorCritic,
-    optim: &mut ModuleOptimizer,
+    adam: &mut Adam,
     batch: &Batch,
     cfg: &PpoConfig,
     lr: f64,
     rng: &mut Pcg64Mcg,
-    device: &Device,
     threads: usize,
     timings: &mut UpdateTimings,
 ) -> Result<(ActorCritic, UpdateStats), NonFinite> {
     // More threads than row chunks would only spin.
     team::with_team(threads.clamp(1, fused::CHUNKS), |team| {
-        update_with(model, optim, batch, cfg, lr, rng, device, team, timings)
+        update_with(model, adam, batch, cfg, lr, rng, team, timings)
     })
 }
 
 #[allow(clippy::too_many_arguments)]
 fn update_with(
-    mut model: ActorCritic,
-    optim: &mut ModuleOptimizer,
+    model: ActorCritic,
+    adam: &mut Adam,
     batch: &Batch,
     cfg: &PpoConfig,
     lr: f64,
     rng: &mut Pcg64Mcg,
-    device: &Device,
     team: &Team,
     timings: &mut UpdateTimings,
 ) -> Result<(ActorCritic, UpdateStats), NonFinite> {
     let n = batch.len();
     let mb_size = cfg.minibatch_size().max(1);
     let (d, a) = (batch.obs_dim, batch.act_dim);
-    let grad_device = device.clone().inner();
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats::default();
     let mut grad_norm_sum = 0.0;
     let mut steps = 0usize;
+    let t_read = Instant::now();
+    let mut params = Params::from_model(&model);
+    timings.gather += t_read.elapsed();
     // Minibatch buffers, reused.
     let mut obs = Vec::with_capacity(mb_size * d);
     let mut actions = Vec::with_capacity(mb_size * a);
@@ -283,14 +270,6 @@ fn update_with(
             if cfg.norm_adv {
                 normalize_advantages(&mut adv);
             }
-            let actor = MlpParams::from_module(&model.actor);
-            let critic = MlpParams::from_module(&model.critic);
-            let log_std: Vec<f32> = model
-                .log_std
-                .val()
-                .into_data()
-                .try_into_vec::<f32>()
-                .expect("f32 log-std");
             let mb = MinibatchData {
                 obs_dim: d,
                 act_dim: a,
@@ -307,7 +286,13 @@ fn update_with(
             };
             let tg = Instant::now();
             timings.gather += tg - t0;
-            let mut g = fused::loss_and_grads(&actor, &critic, &log_std, &mb, team);
+            let mut g = fused::loss_and_grads(
+                &params.actor,
+                &params.critic,
+                &params.log_std,
+                &mb,
+                team,
+            );
             timings.gradient += tg.elapsed();
             timings.forward += g.forward;
             timings.backward += g.backward;
@@ -322,14 +307,11 @@ fn update_with(
             steps += 1;
             let t2 = Instant::now();
             timings.clip += t2 - t1;
-            let mut grads = GradientsParams::new();
-            register_mlp(&mut grads, &model.actor, g.actor, &grad_device);
-            register_mlp(&mut grads, &model.critic, g.critic, &grad_device);
-            grads.register::<1>(
-                model.log_std.id,
-                Tensor::from_data(TensorData::new(g.log_std, [a]), &grad_device),
-            );
-            model = optim.step(lr, model, grads);
+            let grads = g.tensors();
+            let grads: Vec<&[f32]> = grads.iter().map(|v| &v[..]).collect();
+            let mut views: Vec<&mut [f32]> =
+                params.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
+            adam.step(lr, &mut views, &grads);
             timings.optimizer += t2.elapsed();
             sums[0] += g.policy_loss;
             sums[1] += g.value_loss;
@@ -355,6 +337,9 @@ fn update_with(
         }
     }
     stats.grad_norm = grad_norm_sum / steps.max(1) as f64;
+    let t_write = Instant::now();
+    let model = model.with_params(&params);
+    timings.optimizer += t_write.elapsed();
     Ok((model, stats))
 }
 
