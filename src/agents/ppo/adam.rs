@@ -2,7 +2,7 @@
 //! parameter buffers: the arithmetic of burn's `Adam` (burn-optim 0.22.1), element for
 //! element and operation for operation, so a training gives the same bits as with
 //! `burn::optim::Adam` — without building a tensor graph per parameter and minibatch, which
-//! cost 0.22 µs per sample per epoch at minibatch 512 (`workbench bench train`).
+//! cost 0.22–0.27 µs per sample per epoch at minibatch 512, now 0.01 (`workbench bench train`).
 //!
 //! Its state is stored in checkpoints as burn's optimizer record (burnpack, one entry per
 //! parameter id: `{id}.momentum.moment_1`, `.moment_2`, `.time`, `{id}.__rank`), so
