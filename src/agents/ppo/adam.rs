@@ -114,7 +114,11 @@ impl Adam {
     /// One step over every tensor: `params[k] -= …(grads[k])`, with learning rate `lr`
     /// (burn's `LearningRate` is f64 and multiplies in f32).
     pub fn step(&mut self, lr: f64, params: &mut [&mut [f32]], grads: &[&[f32]]) {
-        assert_eq!(params.len(), grads.len(), "one gradient per parameter tensor");
+        assert_eq!(
+            params.len(),
+            grads.len(),
+            "one gradient per parameter tensor"
+        );
         let first = self.time == 0;
         if first {
             self.m = grads.iter().map(|g| vec![0.0; g.len()]).collect();
@@ -193,8 +197,8 @@ impl Adam {
     /// Adam state of the same step count, or none has (a record written before the first
     /// update).
     pub fn from_bytes(&self, bytes: &[u8], slots: &[Slot]) -> Result<Adam, String> {
-        let reader =
-            Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| format!("{e:?}"))?;
+        let reader = Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
+            .map_err(|e| format!("{e:?}"))?;
         let scalars = reader.scalars().clone();
         let mut by_name = BTreeMap::new();
         for t in reader.into_tensors().map_err(|e| format!("{e:?}"))? {
@@ -213,8 +217,8 @@ impl Adam {
             let Some(time) = scalars.get(&format!("{prefix}.time")) else {
                 continue;
             };
-            let time = usize::try_from(*time)
-                .map_err(|_| format!("{prefix}.time is not a step count"))?;
+            let time =
+                usize::try_from(*time).map_err(|_| format!("{prefix}.time is not a step count"))?;
             times.push(time);
             for (leaf, dest) in [("moment_1", &mut out.m), ("moment_2", &mut out.v)] {
                 let data = by_name
@@ -264,7 +268,8 @@ mod tests {
     fn random_grads(p: &Params, rng: &mut Pcg64Mcg, scale: f32) -> Params {
         let mut g = p.clone();
         for t in g.tensors_mut() {
-            t.iter_mut().for_each(|x| *x = rng.random_range(-scale..scale));
+            t.iter_mut()
+                .for_each(|x| *x = rng.random_range(-scale..scale));
         }
         g
     }
@@ -290,7 +295,10 @@ mod tests {
     }
 
     fn bits(p: &Params) -> Vec<u32> {
-        p.tensors().iter().flat_map(|t| t.iter().map(|x| x.to_bits())).collect()
+        p.tensors()
+            .iter()
+            .flat_map(|t| t.iter().map(|x| x.to_bits()))
+            .collect()
     }
 
     #[test]
@@ -309,10 +317,15 @@ mod tests {
             let g = random_grads(&p, &mut rng, scale);
             let lr = 3e-4 * (1.0 - step as f64 / 24.0);
             burn_model = burn_step(&mut burn_optim, burn_model, &g, lr);
-            let mut views: Vec<&mut [f32]> = p.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
+            let mut views: Vec<&mut [f32]> =
+                p.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
             let gv: Vec<&[f32]> = g.tensors().into_iter().map(|v| &v[..]).collect();
             ours.step(lr, &mut views, &gv);
-            assert_eq!(bits(&p), bits(&Params::from_model(&burn_model)), "step {step}");
+            assert_eq!(
+                bits(&p),
+                bits(&Params::from_model(&burn_model)),
+                "step {step}"
+            );
             if step == 5 {
                 // Ours → burn: burn continues from our record.
                 let bytes = ours.to_bytes(&slots).unwrap();
@@ -332,12 +345,14 @@ mod tests {
                 let again = ours.from_bytes(&mine, &slots).unwrap();
                 assert_eq!(again, ours);
                 // The same entries as burn's own record: names, scalars, module paths.
-                let read = |b: &[u8]| Reader::from_bytes(Bytes::from_bytes_vec(b.to_vec())).unwrap();
+                let read =
+                    |b: &[u8]| Reader::from_bytes(Bytes::from_bytes_vec(b.to_vec())).unwrap();
                 let (theirs, mine) = (read(&bytes), read(&mine));
                 assert_eq!(theirs.scalars(), mine.scalars());
                 assert_eq!(theirs.metadata(), mine.metadata());
                 let names = |r: &Reader| {
-                    let mut n: Vec<String> = r.tensor_names().iter().map(|s| s.to_string()).collect();
+                    let mut n: Vec<String> =
+                        r.tensor_names().iter().map(|s| s.to_string()).collect();
                     n.sort();
                     n
                 };

@@ -98,12 +98,7 @@ pub struct Checkpoint {
 }
 
 /// Writes a checkpoint atomically.
-pub fn save(
-    path: &Path,
-    state: &TrainerState,
-    model: &ActorCritic,
-    optim: &Adam,
-) -> Result<()> {
+pub fn save(path: &Path, state: &TrainerState, model: &ActorCritic, optim: &Adam) -> Result<()> {
     let fail = |m: String| Error::Checkpoint {
         path: path.to_path_buf(),
         message: m,

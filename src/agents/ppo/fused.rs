@@ -73,7 +73,9 @@ impl MlpParams {
 
     /// The tensors layer by layer: weight, bias.
     pub fn tensors(&self) -> [&Vec<f32>; 6] {
-        [&self.w[0], &self.b[0], &self.w[1], &self.b[1], &self.w[2], &self.b[2]]
+        [
+            &self.w[0], &self.b[0], &self.w[1], &self.b[1], &self.w[2], &self.b[2],
+        ]
     }
 
     /// The tensors layer by layer, mutable.

@@ -161,14 +161,7 @@ impl Trainer {
             global_step: s.global_step,
             wall_before: s.wall_time_s,
         };
-        let mut t = Self::assemble(
-            exp,
-            cfg,
-            ck.model,
-            optim,
-            progress,
-            s.rollout.is_none(),
-        );
+        let mut t = Self::assemble(exp, cfg, ck.model, optim, progress, s.rollout.is_none());
         if let Some(r) = &s.rollout {
             t.restore_rollout(r).map_err(|message| Error::Checkpoint {
                 path: path.to_path_buf(),

@@ -13,8 +13,8 @@ use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
-use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::adam::Adam;
+use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, Params};
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
 use crate::agents::ppo::network::ActorCritic;
@@ -286,13 +286,8 @@ fn update_with(
             };
             let tg = Instant::now();
             timings.gather += tg - t0;
-            let mut g = fused::loss_and_grads(
-                &params.actor,
-                &params.critic,
-                &params.log_std,
-                &mb,
-                team,
-            );
+            let mut g =
+                fused::loss_and_grads(&params.actor, &params.critic, &params.log_std, &mb, team);
             timings.gradient += tg.elapsed();
             timings.forward += g.forward;
             timings.backward += g.backward;
@@ -309,8 +304,11 @@ fn update_with(
             timings.clip += t2 - t1;
             let grads = g.tensors();
             let grads: Vec<&[f32]> = grads.iter().map(|v| &v[..]).collect();
-            let mut views: Vec<&mut [f32]> =
-                params.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
+            let mut views: Vec<&mut [f32]> = params
+                .tensors_mut()
+                .into_iter()
+                .map(|v| &mut v[..])
+                .collect();
             adam.step(lr, &mut views, &grads);
             timings.optimizer += t2.elapsed();
             sums[0] += g.policy_loss;
