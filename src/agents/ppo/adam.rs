@@ -106,11 +106,6 @@ impl Adam {
         }
     }
 
-    /// Steps taken.
-    pub fn time(&self) -> usize {
-        self.time
-    }
-
     /// One step over every tensor: `params[k] -= …(grads[k])`, with learning rate `lr`
     /// (burn's `LearningRate` is f64 and multiplies in f32).
     pub fn step(&mut self, lr: f64, params: &mut [&mut [f32]], grads: &[&[f32]]) {
@@ -206,10 +201,10 @@ impl Adam {
             by_name.insert(name, TensorData::from_bytes(bytes, shape, dtype));
         }
         let mut out = Adam {
-            time: 0,
-            m: Vec::new(),
-            v: Vec::new(),
-            ..self.clone()
+            beta_1: self.beta_1,
+            beta_2: self.beta_2,
+            epsilon: self.epsilon,
+            ..Adam::default()
         };
         let mut times = Vec::new();
         for s in slots {
@@ -317,10 +312,7 @@ mod tests {
             let g = random_grads(&p, &mut rng, scale);
             let lr = 3e-4 * (1.0 - step as f64 / 24.0);
             burn_model = burn_step(&mut burn_optim, burn_model, &g, lr);
-            let mut views: Vec<&mut [f32]> =
-                p.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
-            let gv: Vec<&[f32]> = g.tensors().into_iter().map(|v| &v[..]).collect();
-            ours.step(lr, &mut views, &gv);
+            ours.step(lr, &mut p.tensors_mut(), &g.tensors());
             assert_eq!(
                 bits(&p),
                 bits(&Params::from_model(&burn_model)),
@@ -376,9 +368,7 @@ mod tests {
         let mut a = fresh.clone();
         let mut p = Params::from_model(&model);
         let g = p.clone();
-        let mut views: Vec<&mut [f32]> = p.tensors_mut().into_iter().map(|v| &mut v[..]).collect();
-        let gv: Vec<&[f32]> = g.tensors().into_iter().map(|v| &v[..]).collect();
-        a.step(1e-3, &mut views, &gv);
+        a.step(1e-3, &mut p.tensors_mut(), &g.tensors());
         let bytes = a.to_bytes(&slots[..3]).unwrap_err();
         assert!(bytes.contains("moment tensors"), "{bytes}");
         let partial = {

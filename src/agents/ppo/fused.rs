@@ -72,14 +72,14 @@ impl MlpParams {
     }
 
     /// The tensors layer by layer: weight, bias.
-    pub fn tensors(&self) -> [&Vec<f32>; 6] {
+    pub fn tensors(&self) -> [&[f32]; 6] {
         [
             &self.w[0], &self.b[0], &self.w[1], &self.b[1], &self.w[2], &self.b[2],
         ]
     }
 
     /// The tensors layer by layer, mutable.
-    pub fn tensors_mut(&mut self) -> [&mut Vec<f32>; 6] {
+    pub fn tensors_mut(&mut self) -> [&mut [f32]; 6] {
         let [w0, w1, w2] = &mut self.w;
         let [b0, b1, b2] = &mut self.b;
         [w0, b0, w1, b1, w2, b2]
@@ -119,30 +119,35 @@ impl Params {
         Params {
             actor: MlpParams::from_module(&m.actor),
             critic: MlpParams::from_module(&m.critic),
-            log_std: m
-                .log_std
-                .val()
-                .into_data()
-                .try_into_vec::<f32>()
-                .expect("f32 log-std"),
+            log_std: m.log_std_values(),
         }
     }
 
     /// The tensors in [`ActorCritic::slots`] order.
-    pub fn tensors(&self) -> Vec<&Vec<f32>> {
-        let mut out: Vec<&Vec<f32>> = self.actor.tensors().into_iter().collect();
-        out.extend(self.critic.tensors());
-        out.push(&self.log_std);
-        out
+    pub fn tensors(&self) -> Vec<&[f32]> {
+        in_slot_order(&self.actor, &self.critic, &self.log_std)
     }
 
     /// The tensors in [`ActorCritic::slots`] order, mutable.
-    pub fn tensors_mut(&mut self) -> Vec<&mut Vec<f32>> {
-        let mut out: Vec<&mut Vec<f32>> = self.actor.tensors_mut().into_iter().collect();
+    pub fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        let mut out: Vec<&mut [f32]> = self.actor.tensors_mut().into_iter().collect();
         out.extend(self.critic.tensors_mut());
         out.push(&mut self.log_std);
         out
     }
+}
+
+/// Actor, critic and log-std tensors in [`ActorCritic::slots`] order: the order of
+/// [`Params::tensors`] and [`LossGrads::tensors`].
+fn in_slot_order<'a>(
+    actor: &'a MlpParams,
+    critic: &'a MlpParams,
+    log_std: &'a [f32],
+) -> Vec<&'a [f32]> {
+    let mut out: Vec<&[f32]> = actor.tensors().into_iter().collect();
+    out.extend(critic.tensors());
+    out.push(log_std);
+    out
 }
 
 /// The minibatch and the loss's coefficients.
@@ -212,11 +217,8 @@ impl LossGrads {
     }
 
     /// The gradients in [`Params::tensors`] order.
-    pub fn tensors(&self) -> Vec<&Vec<f32>> {
-        let mut out: Vec<&Vec<f32>> = self.actor.tensors().into_iter().collect();
-        out.extend(self.critic.tensors());
-        out.push(&self.log_std);
-        out
+    pub fn tensors(&self) -> Vec<&[f32]> {
+        in_slot_order(&self.actor, &self.critic, &self.log_std)
     }
 
     /// Multiplies every gradient by `f`.

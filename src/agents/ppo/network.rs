@@ -173,6 +173,15 @@ impl ActorCritic {
         }
     }
 
+    /// The log-std's values.
+    pub fn log_std_values(&self) -> Vec<f32> {
+        self.log_std
+            .val()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32 log-std")
+    }
+
     /// Every trained tensor — id, shape, module path — in the order of [`Params`]: the
     /// actor's layers (weight, bias), the critic's, the log-std.
     pub fn slots(&self) -> Vec<Slot> {
@@ -351,12 +360,7 @@ impl PlainActorCritic {
         let critic = PlainMlp::from_module(&m.critic);
         let scratch = vec![0.0; 2 * actor.hidden().max(critic.hidden())];
         PlainActorCritic {
-            log_std: m
-                .log_std
-                .val()
-                .into_data()
-                .try_into_vec::<f32>()
-                .expect("f32 log-std"),
+            log_std: m.log_std_values(),
             actor,
             critic,
             scratch,

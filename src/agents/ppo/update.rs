@@ -302,14 +302,7 @@ fn update_with(
             steps += 1;
             let t2 = Instant::now();
             timings.clip += t2 - t1;
-            let grads = g.tensors();
-            let grads: Vec<&[f32]> = grads.iter().map(|v| &v[..]).collect();
-            let mut views: Vec<&mut [f32]> = params
-                .tensors_mut()
-                .into_iter()
-                .map(|v| &mut v[..])
-                .collect();
-            adam.step(lr, &mut views, &grads);
+            adam.step(lr, &mut params.tensors_mut(), &g.tensors());
             timings.optimizer += t2.elapsed();
             sums[0] += g.policy_loss;
             sums[1] += g.value_loss;
