@@ -166,6 +166,90 @@ fn eval_writes_a_summary_matching_the_table() {
     assert_eq!(summary["per_episode"].as_array().unwrap().len(), 160);
 }
 
+#[test]
+fn eval_draws_repeat_the_protocol_with_fresh_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("draws");
+    let base = [
+        "eval",
+        "moving_stochastic",
+        "--policy",
+        "straight",
+        "--set",
+        "evaluation.protocol.episodes=60",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--draws", "4", "--out", out.to_str().unwrap()]);
+    let o = workbench(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let d = read(&out.join("eval_draws.json"));
+    let summary = read(&out.join("eval_summary.json"));
+    let draws = d["draws"].as_array().unwrap();
+    assert_eq!(draws.len(), 4);
+    assert_eq!(d["episodes"], 60);
+    // Draw 1 is the test protocol itself; draw k has seed 100000 + (k-1)·2⁴⁰.
+    assert_eq!(draws[0]["successes"], summary["successes"]);
+    for (k, dr) in draws.iter().enumerate() {
+        assert_eq!(dr["seed"].as_u64().unwrap(), 100_000 + ((k as u64) << 40));
+    }
+    let counts: Vec<f64> = draws
+        .iter()
+        .map(|x| x["successes"].as_f64().unwrap())
+        .collect();
+    assert!(
+        counts.iter().any(|&c| c != counts[0]),
+        "fresh scenarios: {counts:?}"
+    );
+    let mean = counts.iter().sum::<f64>() / 4.0;
+    assert!((d["mean"].as_f64().unwrap() - mean).abs() < 1e-9);
+    assert_eq!(
+        d["min"].as_f64().unwrap(),
+        counts.iter().cloned().fold(f64::MAX, f64::min)
+    );
+    // A draw is the protocol with that seed: the third, evaluated on its own.
+    let third = dir.path().join("third");
+    let seed = format!("evaluation.seed={}", draws[2]["seed"]);
+    let mut args = base.to_vec();
+    args.extend(["--set", &seed, "--out", third.to_str().unwrap()]);
+    let o = workbench(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        read(&third.join("eval_summary.json"))["successes"],
+        draws[2]["successes"]
+    );
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        !table.contains("draws of"),
+        "one draw prints no spread: {table}"
+    );
+
+    fails_with(
+        &[
+            "eval",
+            "moving_stochastic",
+            "--policy",
+            "straight",
+            "--draws",
+            "0",
+        ],
+        &["--draws 0", "[1, 4096]"],
+    );
+    fails_with(
+        &[
+            "eval",
+            "static_circle",
+            "--policy",
+            "straight",
+            "--draws",
+            "3",
+        ],
+        &["--draws 3", "`static_circle`", "no randomness"],
+    );
+}
+
 fn run_args<'a>(exp: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut v = vec!["-q", "run", exp, "--out", out];
     v.extend(short_set_args());

@@ -14,7 +14,7 @@ use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
 use crate::app::{bench, figures, results, train};
 use crate::error::exit;
 use crate::error::{Error, Result};
-use crate::protocol;
+use crate::protocol::{self, draws};
 use crate::sim::experiment::{self, Experiment};
 
 /// UAS obstacle-avoidance workbench: the paper's cases as experiments, PPO, evaluation,
@@ -323,6 +323,12 @@ pub(crate) struct EvalArgs {
     /// as `3,17,200-210` (default: all). The overview of every trajectory stays.
     #[arg(long, value_name = "EPISODES")]
     pub(crate) record: Option<String>,
+    /// Run the test protocol N times with fresh randomness (other intruder scenarios,
+    /// position noise, action samples; seeds `evaluation.seed + k·2⁴⁰`, draw 1 is the
+    /// protocol itself) and write the spread of the counts to `eval_draws.json`. The summary
+    /// and the recording stay the test protocol's.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub(crate) draws: usize,
     #[command(flatten)]
     pub(crate) viewer: ViewerArgs,
 }
@@ -527,11 +533,45 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
             .map_err(|m| Error::Usage(format!("--record {spec}: {m}")))?,
         None => EpisodeSelection::All,
     };
+    if args.draws == 0 || args.draws > draws::MAX_DRAWS {
+        return Err(Error::Usage(format!(
+            "--draws {}: must be within [1, {}]",
+            args.draws,
+            draws::MAX_DRAWS
+        )));
+    }
+    if args.draws > 1 && !draws::is_random(&exp) {
+        return Err(Error::Usage(format!(
+            "--draws {}: the test protocol of `{}` has no randomness (fixed starts, mean \
+             actions, no position noise, no intruders): every draw is the same",
+            args.draws, exp.name
+        )));
+    }
     let live = args.viewer.live()?;
     let (mut policy, label) = run_dir::resolve_policy(&chosen, &exp, None)?;
     let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
-    let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
-    println!("{}", summary.table());
+    let (summary, episodes) = if args.draws > 1 {
+        let (all, first, episodes) =
+            draws::evaluate_draws(&exp, policy.as_mut(), args.draws, |k, s| {
+                if !cli.quiet {
+                    eprintln!(
+                        "draw {}/{}: {} / {} successes",
+                        k + 1,
+                        args.draws,
+                        s.successes,
+                        s.episodes
+                    );
+                }
+            });
+        println!("{}", first.table());
+        println!("{}", all.table());
+        crate::app::output::write_json(&out.eval_draws(), &all)?;
+        (first, episodes)
+    } else {
+        let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
+        println!("{}", summary.table());
+        (summary, episodes)
+    };
     crate::app::output::write_json(&out.eval(), &summary)?;
     let mut recorder = Recorder::create(&out.eval_recording(), &exp, false, &live)?;
     recorder.log_selected_episodes(&exp, &episodes, &selection)?;

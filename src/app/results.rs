@@ -8,10 +8,10 @@ use std::path::Path;
 use std::sync::Arc;
 
 use crate::agents::BASELINES;
-use crate::app::compare::table::mean_sd;
 use crate::app::eval_log::EvalRow;
 use crate::app::run_dir::{RunDir, RunSummary, shipped_runs};
 use crate::error::Result;
+use crate::protocol::mean_sd;
 use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
 use crate::protocol::{self, Summary};
 use crate::sim::Experiment;

@@ -132,6 +132,8 @@ impl RunDir {
     pub const BEST_CHECKPOINT: &'static str = "best.ckpt";
     /// The test protocol's summary of the best validation policy.
     pub const EVAL_BEST: &'static str = "eval_best_summary.json";
+    /// Repeated draws of the test protocol (`workbench eval --draws`).
+    pub const EVAL_DRAWS: &'static str = "eval_draws.json";
 
     /// The directory at `path` (nothing is checked or created).
     pub fn at(path: impl Into<PathBuf>) -> Self {
@@ -247,6 +249,10 @@ impl RunDir {
     /// `eval_best_summary.json`.
     pub fn eval_best(&self) -> PathBuf {
         self.file(Self::EVAL_BEST)
+    }
+    /// `eval_draws.json`.
+    pub fn eval_draws(&self) -> PathBuf {
+        self.file(Self::EVAL_DRAWS)
     }
 
     /// The validation log (empty when the run has none yet).

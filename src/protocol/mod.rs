@@ -2,6 +2,7 @@
 //! static cases; 500 seeded episodes of the intruder cases) and their metrics, for any
 //! [`crate::agents::Policy`].
 
+pub mod draws;
 pub mod episodes;
 pub mod summary;
 
@@ -9,6 +10,6 @@ pub use episodes::{
     Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode, validation_episodes,
 };
 pub use summary::{
-    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, evaluate_until, percentile,
-    validate, wilson_interval,
+    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, evaluate_until, mean_sd,
+    percentile, validate, wilson_interval,
 };

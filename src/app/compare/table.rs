@@ -3,19 +3,7 @@
 
 use crate::app::compare::{ComparePlan, RunResult, Variant};
 use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
-use crate::protocol::wilson_interval;
-
-/// Mean and sample standard deviation (0 for fewer than two values).
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (m, sd)
-}
+use crate::protocol::{mean_sd, wilson_interval};
 
 /// One table row per variant: means over its seeds.
 pub struct Row {

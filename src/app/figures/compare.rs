@@ -6,11 +6,11 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::agents::ppo::log::LogRow;
-use crate::app::compare::table::mean_sd;
 use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::canvas::{FONT, draw_err, save_png, text};
 use crate::app::figures::curves::{self, Band, PALETTE, band};
 use crate::error::Result;
+use crate::protocol::mean_sd;
 
 /// `reward_curves.png`: episode reward mean per variant, mean and min–max band over seeds.
 pub fn reward_curves(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
