@@ -30,6 +30,13 @@ pub trait Policy {
     /// classical controllers read the ground truth through `env` instead (pass
     /// [`crate::sim::Env::unwrapped`] of a wrapped environment).
     fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]);
+    /// An independent copy for another thread, acting exactly like this one after each
+    /// `begin_episode` — what lets a protocol's episodes run on several cores
+    /// ([`crate::protocol::evaluate_episodes`]). `None` (the default): this policy
+    /// evaluates on the calling thread only (e.g. a Python callback).
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        None
+    }
 }
 
 /// A classical baseline of the registry.

@@ -13,6 +13,10 @@ impl Policy for Straight {
         "straight".into()
     }
 
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        Some(Box::new(*self))
+    }
+
     fn act(&mut self, env: &UasEnv, _obs: &[f32], action: &mut [f32]) {
         let to_goal = env.goal() - env.position();
         let error = wrap_angle(to_goal.y.atan2(to_goal.x) - env.heading());

@@ -149,6 +149,10 @@ impl Policy for VelocityObstacle {
         "velocity_obstacle".into()
     }
 
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn settings(&self) -> Option<serde_json::Value> {
         serde_json::to_value(&self.config).ok()
     }

@@ -279,6 +279,83 @@ pub fn validate(exp: &Arc<Experiment>, policy: &mut dyn Policy, n: usize) -> Sum
         .0
 }
 
+/// Threads a protocol's episodes run on: `ppo.threads` where the experiment sets it (one
+/// per training when trainings share the machine), else the machine's cores.
+fn eval_threads(exp: &Experiment, episodes: usize) -> usize {
+    let cores = || std::thread::available_parallelism().map_or(1, |n| n.get());
+    exp.ppo
+        .threads
+        .unwrap_or_else(cores)
+        .clamp(1, episodes.max(1))
+}
+
+/// Flies every episode of `specs`, in order; `None` when `stop` said so first. Each
+/// episode depends only on its spec (the environment and the policy are reseeded per
+/// episode), so the episodes are shared out among [`eval_threads`] threads — copies of
+/// `policy` ([`Policy::fork`]) with their own environment — and the result is the same on
+/// any number of them. Only the calling thread asks `stop`.
+fn fly(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    specs: &[EpisodeSpec],
+    stop: &dyn Fn() -> bool,
+) -> Option<Vec<Episode>> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
+    let mode = exp.evaluation.actions;
+    let threads = eval_threads(exp, specs.len());
+    let forks: Vec<Box<dyn Policy + Send>> = (1..threads).map_while(|_| policy.fork()).collect();
+    let next = AtomicUsize::new(0);
+    let abandoned = AtomicBool::new(false);
+    let mut slots: Vec<Option<Episode>> = (0..specs.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let helpers: Vec<_> = forks
+            .into_iter()
+            .map(|mut p| {
+                let (next, abandoned) = (&next, &abandoned);
+                scope.spawn(move || {
+                    let mut env = make_env(exp, exp.evaluation.seed);
+                    let mut done = Vec::new();
+                    while !abandoned.load(Relaxed) {
+                        let i = next.fetch_add(1, Relaxed);
+                        let Some(spec) = specs.get(i) else { break };
+                        done.push((i, run_episode(&mut env, p.as_mut(), spec, mode)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        let mut env = make_env(exp, exp.evaluation.seed);
+        let mut done = Vec::new();
+        loop {
+            if stop() {
+                abandoned.store(true, Relaxed);
+                break;
+            }
+            let i = next.fetch_add(1, Relaxed);
+            let Some(spec) = specs.get(i) else { break };
+            done.push((i, run_episode(&mut env, policy, spec, mode)));
+        }
+        for h in helpers {
+            match h.join() {
+                Ok(theirs) => done.extend(theirs),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        for (i, e) in done {
+            slots[i] = Some(e);
+        }
+    });
+    if abandoned.load(Relaxed) {
+        return None;
+    }
+    Some(
+        slots
+            .into_iter()
+            .map(|e| e.expect("every episode was flown"))
+            .collect(),
+    )
+}
+
 /// Flies `specs` with `policy` (the experiment's action mode) and summarises them; `None`
 /// when `stop` said so before the last episode.
 pub fn evaluate_episodes(
@@ -289,14 +366,8 @@ pub fn evaluate_episodes(
     stop: &dyn Fn() -> bool,
 ) -> Option<(Summary, Vec<Episode>)> {
     let mode = exp.evaluation.actions;
+    let runs = fly(exp, policy, specs, stop)?;
     let mut env = make_env(exp, exp.evaluation.seed);
-    let mut runs: Vec<Episode> = Vec::with_capacity(specs.len());
-    for s in specs {
-        if stop() {
-            return None;
-        }
-        runs.push(run_episode(&mut env, policy, s, mode));
-    }
     let mean_action_episode = (mode == ActionMode::Sampled)
         .then(|| run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics);
     let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
@@ -439,5 +510,53 @@ impl Summary {
             );
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn on_threads(name: &str, threads: usize, episodes: u32) -> Arc<Experiment> {
+        let overrides = [
+            format!("ppo.threads={threads}"),
+            format!("evaluation.protocol.episodes={episodes}"),
+        ];
+        let seeded = name.starts_with("moving");
+        let set: &[String] = if seeded { &overrides } else { &overrides[..1] };
+        Arc::new(
+            crate::sim::experiment::load(name, std::path::Path::new("no-such-dir"), set).unwrap(),
+        )
+    }
+
+    #[test]
+    fn episodes_shared_among_threads_give_the_serial_result() {
+        for name in ["static_circle_noisy_position", "moving_stochastic"] {
+            let score = |threads: usize| {
+                let exp = on_threads(name, threads, 40);
+                let mut p = crate::agents::baseline("velocity_obstacle", &exp).unwrap();
+                let s = evaluate(&exp, p.as_mut()).0;
+                serde_json::to_string(&s.per_episode).unwrap()
+            };
+            let serial = score(1);
+            assert_eq!(score(2), serial, "{name}: 2 threads");
+            assert_eq!(score(5), serial, "{name}: 5 threads");
+        }
+        // The thread count is capped by the episodes.
+        assert_eq!(eval_threads(&on_threads("moving_stochastic", 8, 3), 3), 3);
+        assert_eq!(eval_threads(&on_threads("moving_stochastic", 8, 3), 0), 1);
+    }
+
+    #[test]
+    fn a_stop_abandons_a_parallel_evaluation() {
+        let exp = on_threads("moving_stochastic", 2, 200);
+        let mut p = crate::agents::baseline("straight", &exp).unwrap();
+        let asked = std::cell::Cell::new(0);
+        let stop = || {
+            asked.set(asked.get() + 1);
+            asked.get() > 3
+        };
+        assert!(evaluate_until(&exp, p.as_mut(), &stop).is_none());
+        assert!(evaluate_until(&exp, p.as_mut(), &|| false).is_some());
     }
 }

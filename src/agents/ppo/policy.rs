@@ -70,6 +70,10 @@ impl Policy for PpoPolicy {
         self.name.clone()
     }
 
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn begin_episode(&mut self, seed: u64, mode: ActionMode) {
         self.mode = mode;
         // Sampled evaluation actions come from their own stream, seeded per episode.
