@@ -365,10 +365,12 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("study");
-    // About 26 s of training on a 2-vCPU AMD EPYC (4,000 iterations took 13 s): longer than
+    // About 35 s of training on a 2-vCPU AMD EPYC (8,000 iterations took 17 s once
+    // evaluation ran on both cores; 8,000 then finished before the warning): longer than
     // the 15 s before the warning, so the first start is signalled and requeued; a slower
     // machine requeues more often, which the test allows.
-    let steps = (common::SHORT_BATCH * 8000).to_string();
+    let iterations = 16_000;
+    let steps = (common::SHORT_BATCH * iterations).to_string();
     // The training, the same on the cluster and in the local run it is compared with below.
     let mut training: Vec<String> = [
         "--steps",
@@ -431,7 +433,7 @@ fn a_task_near_its_time_limit_checkpoints_requeues_itself_and_finishes() {
     assert!(log.contains("from its checkpoint"), "{log}");
     common::assert_complete_run(&out.join("seed1"));
     let rows = log_without_wall_clock(&out.join("seed1/train_log.csv"));
-    assert_eq!(rows.len() - 1, 8000);
+    assert_eq!(rows.len() as u64 - 1, iterations);
     // The study's table is written.
     assert!(out.join("comparison.md").is_file());
     // Requeued and resumed, the run is bit for bit the same command run once, locally.
