@@ -14,7 +14,7 @@ use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
 use crate::app::{bench, figures, results, train};
 use crate::error::exit;
 use crate::error::{Error, Result};
-use crate::protocol::{self, draws};
+use crate::protocol::draws;
 use crate::sim::experiment::{self, Experiment};
 
 /// UAS obstacle-avoidance workbench: the paper's cases as experiments, PPO, evaluation,
@@ -550,28 +550,23 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
     let live = args.viewer.live()?;
     let (mut policy, label) = run_dir::resolve_policy(&chosen, &exp, None)?;
     let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
-    let (summary, episodes) = if args.draws > 1 {
-        let (all, first, episodes) =
-            draws::evaluate_draws(&exp, policy.as_mut(), args.draws, |k, s| {
-                if !cli.quiet {
-                    eprintln!(
-                        "draw {}/{}: {} / {} successes",
-                        k + 1,
-                        args.draws,
-                        s.successes,
-                        s.episodes
-                    );
-                }
-            });
-        println!("{}", first.table());
+    let (all, summary, episodes) =
+        draws::evaluate_draws(&exp, policy.as_mut(), args.draws, |k, s| {
+            if args.draws > 1 && !cli.quiet {
+                eprintln!(
+                    "draw {}/{}: {} / {} successes",
+                    k + 1,
+                    args.draws,
+                    s.successes,
+                    s.episodes
+                );
+            }
+        });
+    println!("{}", summary.table());
+    if args.draws > 1 {
         println!("{}", all.table());
         crate::app::output::write_json(&out.eval_draws(), &all)?;
-        (first, episodes)
-    } else {
-        let (summary, episodes) = protocol::evaluate(&exp, policy.as_mut());
-        println!("{}", summary.table());
-        (summary, episodes)
-    };
+    }
     crate::app::output::write_json(&out.eval(), &summary)?;
     let mut recorder = Recorder::create(&out.eval_recording(), &exp, false, &live)?;
     recorder.log_selected_episodes(&exp, &episodes, &selection)?;

@@ -78,7 +78,7 @@ pub struct Draws {
     pub at_paper_level: Option<usize>,
 }
 
-/// Runs `n` draws of `exp`'s protocol with `policy` ([`redrawn`]); the first summary
+/// Runs `n` (at least one) draws of `exp`'s protocol with `policy` ([`redrawn`]); the first summary
 /// returned is the test protocol's own.
 pub fn evaluate_draws(
     exp: &Arc<Experiment>,
@@ -86,23 +86,20 @@ pub fn evaluate_draws(
     n: usize,
     mut each: impl FnMut(usize, &Summary),
 ) -> (Draws, Summary, Vec<crate::protocol::Episode>) {
-    let (first, episodes) = evaluate(exp, policy);
-    each(0, &first);
-    let mut draws = vec![Draw {
-        seed: exp.evaluation.seed,
-        successes: first.successes,
-        conflict_episodes: first.conflict_episodes,
-    }];
-    for k in 1..n {
+    let mut first = None;
+    let mut draws = Vec::with_capacity(n);
+    for k in 0..n.max(1) {
         let e = Arc::new(redrawn(exp, k));
-        let (s, _) = evaluate(&e, policy);
+        let (s, episodes) = evaluate(&e, policy);
         each(k, &s);
         draws.push(Draw {
             seed: e.evaluation.seed,
             successes: s.successes,
             conflict_episodes: s.conflict_episodes,
         });
+        first.get_or_insert((s, episodes));
     }
+    let (first, episodes) = first.expect("at least one draw");
     (
         summarise(exp, &first.policy, first.episodes, draws),
         first,

@@ -306,27 +306,12 @@ fn fly(
     let forks: Vec<Box<dyn Policy + Send>> = (1..threads).map_while(|_| policy.fork()).collect();
     let next = AtomicUsize::new(0);
     let abandoned = AtomicBool::new(false);
-    let mut slots: Vec<Option<Episode>> = (0..specs.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let helpers: Vec<_> = forks
-            .into_iter()
-            .map(|mut p| {
-                let (next, abandoned) = (&next, &abandoned);
-                scope.spawn(move || {
-                    let mut env = make_env(exp, exp.evaluation.seed);
-                    let mut done = Vec::new();
-                    while !abandoned.load(Relaxed) {
-                        let i = next.fetch_add(1, Relaxed);
-                        let Some(spec) = specs.get(i) else { break };
-                        done.push((i, run_episode(&mut env, p.as_mut(), spec, mode)));
-                    }
-                    done
-                })
-            })
-            .collect();
+    // One participant's share: episodes taken one at a time until none is left or the run
+    // is abandoned. Helpers pass a `stop` that never fires; only the caller's is real.
+    let share = |policy: &mut dyn Policy, stop: &dyn Fn() -> bool| {
         let mut env = make_env(exp, exp.evaluation.seed);
         let mut done = Vec::new();
-        loop {
+        while !abandoned.load(Relaxed) {
             if stop() {
                 abandoned.store(true, Relaxed);
                 break;
@@ -335,6 +320,15 @@ fn fly(
             let Some(spec) = specs.get(i) else { break };
             done.push((i, run_episode(&mut env, policy, spec, mode)));
         }
+        done
+    };
+    let mut slots: Vec<Option<Episode>> = (0..specs.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let helpers: Vec<_> = forks
+            .into_iter()
+            .map(|mut p| scope.spawn(move || share(p.as_mut(), &|| false)))
+            .collect();
+        let mut done = share(policy, stop);
         for h in helpers {
             match h.join() {
                 Ok(theirs) => done.extend(theirs),
@@ -367,9 +361,10 @@ pub fn evaluate_episodes(
 ) -> Option<(Summary, Vec<Episode>)> {
     let mode = exp.evaluation.actions;
     let runs = fly(exp, policy, specs, stop)?;
-    let mut env = make_env(exp, exp.evaluation.seed);
-    let mean_action_episode = (mode == ActionMode::Sampled)
-        .then(|| run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics);
+    let mean_action_episode = (mode == ActionMode::Sampled).then(|| {
+        let mut env = make_env(exp, exp.evaluation.seed);
+        run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics
+    });
     let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
     let n = metrics.len();
     let successes = metrics.iter().filter(|m| m.success).count();
