@@ -7,15 +7,22 @@
 //!
 //! | module | layer |
 //! | --- | --- |
-//! | [`sim`] | simulation: experiments, airspace, environment, observation, reward, wrappers |
-//! | [`agents`] | controllers: the `Policy` interface, classical baselines, PPO |
+//! | [`sim`] | simulation: scenarios, airspace, environment, observation, reward, wrappers |
+//! | [`agents`] | controllers: the `Policy` interface, classical baselines, the training algorithms |
+//! | [`experiment`] | experiment files: a scenario composed with its training configuration |
 //! | [`protocol`] | the paper's test protocols and their metrics, for any policy |
 //! | [`app`] | the application: CLI, run directories, training runs, comparisons, figures, recordings, benchmarks |
+//!
+//! Beside them, used by every layer: [`error`](Error), [`atomic`] writes and the [`fields`]
+//! table's engine.
 #![warn(missing_docs)]
 
 pub mod agents;
 pub mod app;
+pub mod atomic;
 mod error;
+pub mod experiment;
+pub mod fields;
 pub mod protocol;
 pub mod sim;
 

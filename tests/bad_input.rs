@@ -617,3 +617,26 @@ fn a_completed_run_is_extended_only_by_a_larger_steps_and_says_so() {
     assert_eq!(s["steps"], 2048);
     assert_eq!(s["status"], "completed");
 }
+
+#[test]
+fn negative_counts_and_seeds_are_read_as_values_and_refused_saying_what_they_must_be() {
+    for args in [
+        &["run", "static_circle", "--steps", "-5"][..],
+        &["run", "static_circle", "--seed", "-1"],
+        &["eval", "moving_stochastic", "--draws", "-3"],
+        &[
+            "compare",
+            "moving_stochastic",
+            "--variant",
+            "a",
+            "--seeds",
+            "-2",
+        ],
+    ] {
+        if let Err(e) = expect(args, 2, &["is not a whole number"]) {
+            panic!("{e}");
+        }
+        let err = stderr(&workbench(args));
+        assert!(!err.contains("unexpected argument"), "{args:?}: {err}");
+    }
+}

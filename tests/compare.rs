@@ -123,8 +123,7 @@ fn bad_variants_stop_before_any_training() {
     for (spec, needle) in [
         ("x:reward.c_gg=1", "unknown field `c_gg`"),
         ("x:reward.c_g=abc", "invalid type"),
-        ("x:safety.separation_m=75", "variants may change only"),
-        ("x:evaluation.seed=3", "variants may change only"),
+        ("x:name=\"other\"", "not its name"),
         ("bad name:reward.c_g=1", "variant name"),
     ] {
         let o = workbench(&[
@@ -164,7 +163,7 @@ fn bad_variants_stop_before_any_training() {
         for v in &variants {
             let mut set = base.clone();
             set.extend(v.set.iter().cloned());
-            workbench::sim::experiment::load(
+            workbench::experiment::load(
                 &exp,
                 &Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
                 &set,

@@ -8,13 +8,13 @@ use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
 use workbench::agents::Straight;
 use workbench::protocol::{self, boundary_starts};
-use workbench::sim::experiment::Obstacle;
+use workbench::sim::scenario::Obstacle;
 use workbench::sim::{Env, Transition, UasEnv};
 use workbench::sim::{VecEnv, make_env};
 
 fn rollout(name: &str, seed: u64, steps: usize) -> (Vec<f32>, Vec<Transition>) {
     let exp = common::exp(name, &[]);
-    let mut env = make_env(&exp, 0);
+    let mut env = make_env(&exp.scenario, 0);
     let mut rng = Pcg64Mcg::seed_from_u64(99);
     let mut obs = vec![0.0; env.observation_dim()];
     let mut all_obs = Vec::new();
@@ -66,7 +66,7 @@ fn same_seed_gives_identical_episodes() {
 fn vec_env_is_deterministic_and_auto_resets() {
     let exp = common::exp("moving_stochastic", &[]);
     let run = || {
-        let mut v = VecEnv::new(4, 11, |s| make_env(&exp, s));
+        let mut v = VecEnv::new(4, 11, |s| make_env(&exp.scenario, s));
         let mut rng = Pcg64Mcg::seed_from_u64(3);
         let mut trace = Vec::new();
         let mut finished = 0;
@@ -103,7 +103,7 @@ fn vec_env_is_deterministic_and_auto_resets() {
 #[test]
 fn time_limit_truncates_and_does_not_terminate() {
     let exp = common::exp("moving_stochastic", &["episode.max_steps=5"]);
-    let mut env = make_env(&exp, 0);
+    let mut env = make_env(&exp.scenario, 0);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(1), &mut obs);
     for k in 1..=5 {
@@ -116,7 +116,7 @@ fn time_limit_truncates_and_does_not_terminate() {
 #[test]
 fn static_conflict_terminates_with_the_penalty() {
     let exp = common::exp("static_circle", &[]);
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     // From (600, 1000) the line to the goal passes 92.5 m from the centre of the circle
     // (1160, 1560) r 250: holding the initial heading flies into it.
@@ -148,7 +148,7 @@ fn intruder_conflict_is_paid_but_does_not_end_the_episode() {
         "moving_deterministic",
         &["intruders.0.y_m=[2600.0, 2600.0]"],
     );
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(0), &mut obs);
     let mut conflicts = 0;
@@ -185,7 +185,7 @@ fn intruder_conflict_is_paid_but_does_not_end_the_episode() {
 #[test]
 fn noisy_position_lands_on_the_75_m_ring_one_step_in_ten() {
     let exp = common::exp("static_circle_noisy_position", &[]);
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     let (mut noisy, mut total) = (0, 0);
     let mut seed = 42;
@@ -254,15 +254,18 @@ fn segment_hits(o: &Obstacle, a: [f64; 2], b: [f64; 2]) -> bool {
 fn straight_fails_exactly_where_the_segment_to_the_goal_region_crosses_an_obstacle() {
     for name in ["static_circle", "static_rect"] {
         let exp = common::exp(name, &[]);
-        let goal = exp.goal.position_m;
-        let expected_fail: Vec<bool> = boundary_starts(&exp.map, 100.0)
+        let goal = exp.scenario.goal.position_m;
+        let expected_fail: Vec<bool> = boundary_starts(&exp.scenario.map, 100.0)
             .into_iter()
             .map(|s| {
                 let (dx, dy) = (goal[0] - s[0], goal[1] - s[1]);
                 let len = (dx * dx + dy * dy).sqrt();
-                let k = (len - exp.goal.radius_m) / len;
+                let k = (len - exp.scenario.goal.radius_m) / len;
                 let end = [s[0] + k * dx, s[1] + k * dy];
-                exp.obstacles.iter().any(|o| segment_hits(o, s, end))
+                exp.scenario
+                    .obstacles
+                    .iter()
+                    .any(|o| segment_hits(o, s, end))
             })
             .collect();
         let (summary, _) = protocol::evaluate(&exp, &mut Straight);
@@ -292,7 +295,7 @@ fn a_pass_through_a_zone_between_two_samples_is_one_conflict_step() {
             "intruders.0.speed_mps=998.0",
         ],
     );
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(0), &mut obs);
     let t = env.step(&[0.0, -1.0], &mut obs);
@@ -313,8 +316,8 @@ fn every_intruder_origin_obeys_the_spawn_rule() {
     // The box of intruder 2 (200–650 m) leaves no point 700 m from some starts; those starts
     // are drawn again instead of keeping a draw that breaks the rule.
     let exp = common::exp("moving_stochastic", &[]);
-    let min_d = exp.spawn.min_intruder_distance_m as f32;
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let min_d = exp.scenario.spawn.min_intruder_distance_m as f32;
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     for seed in 0..3000 {
         env.reset(Some(seed), &mut obs);
@@ -334,7 +337,7 @@ fn every_intruder_origin_obeys_the_spawn_rule() {
         );
     }
     // A rule no configuration can meet is refused when the experiment loads.
-    let e = workbench::sim::experiment::load(
+    let e = workbench::experiment::load(
         "moving_stochastic",
         std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("experiments")
@@ -353,8 +356,11 @@ fn every_intruder_origin_obeys_the_spawn_rule() {
 fn validation_episodes_never_coincide_with_the_test_protocol() {
     // Intruder case: seeds far from the 500 test seeds.
     let exp = common::exp("moving_stochastic", &[]);
-    let test: Vec<u64> = protocol::episodes(&exp).iter().map(|e| e.seed).collect();
-    let val = protocol::validation_episodes(&exp, 300);
+    let test: Vec<u64> = protocol::episodes(&exp.scenario)
+        .iter()
+        .map(|e| e.seed)
+        .collect();
+    let val = protocol::validation_episodes(&exp.scenario, 300);
     assert_eq!(val.len(), 300);
     assert!(
         val.iter()
@@ -362,8 +368,8 @@ fn validation_episodes_never_coincide_with_the_test_protocol() {
     );
     // Static case: boundary points on the 10 m start grid that are not test starts.
     let exp = common::exp("static_circle", &[]);
-    let test = boundary_starts(&exp.map, 100.0);
-    let val = protocol::validation_episodes(&exp, 400);
+    let test = boundary_starts(&exp.scenario.map, 100.0);
+    let val = protocol::validation_episodes(&exp.scenario, 400);
     let mut distinct = std::collections::HashSet::new();
     for v in &val {
         let [x, y] = v.start.unwrap();
@@ -374,5 +380,5 @@ fn validation_episodes_never_coincide_with_the_test_protocol() {
     }
     assert!(distinct.len() > 300, "{} distinct starts", distinct.len());
     // Seeded: the same list every time.
-    assert_eq!(val, protocol::validation_episodes(&exp, 400));
+    assert_eq!(val, protocol::validation_episodes(&exp.scenario, 400));
 }

@@ -4,14 +4,15 @@ mod common;
 
 use std::path::Path;
 
-use workbench::sim::experiment::{self, BUILTIN, Obstacle};
+use workbench::experiment::{self, BUILTIN};
+use workbench::sim::scenario::{Obstacle, Protocol};
 
 #[test]
 fn every_shipped_experiment_is_valid_and_matches_its_file_name() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
     for (name, _) in BUILTIN {
         let exp = experiment::load(name, &dir, &[]).unwrap();
-        assert_eq!(exp.name, *name);
+        assert_eq!(exp.scenario.name, *name);
         // The built-in copy equals the file.
         let builtin = experiment::load(name, Path::new("/nonexistent"), &[]).unwrap();
         assert_eq!(exp, builtin);
@@ -21,36 +22,41 @@ fn every_shipped_experiment_is_valid_and_matches_its_file_name() {
 #[test]
 fn paper_numbers_are_in_the_files() {
     let c = common::exp("static_circle", &[]);
-    assert_eq!(c.obstacles.len(), 4);
+    assert_eq!(c.scenario.obstacles.len(), 4);
     assert_eq!(
-        c.obstacles[1],
+        c.scenario.obstacles[1],
         Obstacle::Circle {
             center_m: [2720.0, 1440.0],
             radius_m: 300.0
         }
     );
-    assert_eq!(c.observation_dim(), 11);
-    assert_eq!(c.action_dim(), 1);
+    assert_eq!(c.scenario.observation_dim(), 11);
+    assert_eq!(c.scenario.action_dim(), 1);
     let s = common::exp("moving_stochastic", &[]);
-    assert_eq!(s.observation_dim(), 26);
+    assert_eq!(s.scenario.observation_dim(), 26);
     assert_eq!(
         (
-            s.reward.c_g,
-            s.reward.c_0,
-            s.reward.c_1,
-            s.reward.c_2,
-            s.reward.c_3
+            s.scenario.reward.c_g,
+            s.scenario.reward.c_0,
+            s.scenario.reward.c_1,
+            s.scenario.reward.c_2,
+            s.scenario.reward.c_3
         ),
         (0.007, 0.15, 17.0, 0.1, 12.0)
     );
     let d = common::exp("moving_deterministic", &[]);
-    assert_eq!(d.action_dim(), 2);
+    assert_eq!(d.scenario.action_dim(), 2);
     assert_eq!(
-        (d.reward.c_g, d.reward.c_0, d.reward.c_1),
+        (
+            d.scenario.reward.c_g,
+            d.scenario.reward.c_0,
+            d.scenario.reward.c_1
+        ),
         (0.22, 0.05, 3.0)
     );
     assert_eq!(
         common::exp("static_circle_inflated", &[])
+            .scenario
             .safety
             .separation_m,
         75.0
@@ -68,12 +74,12 @@ fn overrides_set_nested_and_indexed_fields() {
             "map.clamp=true",
         ],
     );
-    assert_eq!(e.reward.c_g, 0.01);
-    assert_eq!(e.intruders[1].speed_mps, 25.0);
-    assert!(e.map.clamp);
+    assert_eq!(e.scenario.reward.c_g, 0.01);
+    assert_eq!(e.scenario.intruders[1].speed_mps, 25.0);
+    assert!(e.scenario.map.clamp);
     assert_eq!(
-        e.evaluation.protocol,
-        experiment::Protocol::SeededEpisodes { episodes: 20 }
+        e.scenario.evaluation.protocol,
+        Protocol::SeededEpisodes { episodes: 20 }
     );
 }
 
@@ -81,7 +87,11 @@ fn overrides_set_nested_and_indexed_fields() {
 fn resolved_config_round_trips_through_toml() {
     let e = common::exp("static_rect", &["reward.c_0=0.07"]);
     let text = e.to_toml();
-    let back: experiment::Experiment = toml::from_str(&text).unwrap();
+    let source = experiment::Source {
+        origin: "round trip".into(),
+        text,
+    };
+    let back = experiment::from_source(&source, &[]).unwrap();
     assert_eq!(*e, back);
 }
 

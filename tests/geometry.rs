@@ -7,8 +7,8 @@ use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
 use workbench::protocol::boundary_starts;
 use workbench::sim::airspace::Airspace;
-use workbench::sim::experiment::Obstacle;
 use workbench::sim::observation::{ObservationInput, RobotFrame};
+use workbench::sim::scenario::Obstacle;
 
 fn close(a: f32, b: f32, tol: f32) -> bool {
     (a - b).abs() <= tol
@@ -46,9 +46,9 @@ fn static_observation_of_a_known_state() {
         Vector::new(-300.0, 0.0),
         Vector::new(0.0, -400.0),
     ];
-    let mut obs = vec![0.0; exp.observation_dim()];
+    let mut obs = vec![0.0; exp.scenario.observation_dim()];
     assert_eq!(obs.len(), 11);
-    exp.observation.write(
+    exp.scenario.observation.write(
         &ObservationInput {
             position: Vector::ZERO,
             velocity: Vector::new(0.0, 20.0),
@@ -86,9 +86,9 @@ fn intruder_observation_of_a_known_state() {
         (Vector::new(1000.0, 150.0), Vector::new(0.0, 20.0)),
         (Vector::new(0.0, 0.0), Vector::new(0.0, 0.0)),
     ];
-    let mut obs = vec![0.0; exp.observation_dim()];
+    let mut obs = vec![0.0; exp.scenario.observation_dim()];
     assert_eq!(obs.len(), 26);
-    exp.observation.write(
+    exp.scenario.observation.write(
         &ObservationInput {
             position: Vector::new(1000.0, 0.0),
             velocity: Vector::new(0.0, 20.0),
@@ -115,7 +115,7 @@ fn intruder_observation_of_a_known_state() {
 #[test]
 fn boundary_starts_are_160_distinct_points_100_m_apart() {
     let exp = common::exp("static_circle", &[]);
-    let starts = boundary_starts(&exp.map, 100.0);
+    let starts = boundary_starts(&exp.scenario.map, 100.0);
     assert_eq!(starts.len(), 160);
     for p in &starts {
         let on_edge = p[0] == 0.0 || p[0] == 4000.0 || p[1] == 0.0 || p[1] == 4000.0;
@@ -157,7 +157,7 @@ fn rapier_distances_equal_closed_forms() {
     let mut rng = Pcg64Mcg::seed_from_u64(7);
     for name in ["static_circle", "static_rect"] {
         let exp = common::exp(name, &[]);
-        let air = Airspace::new(&exp);
+        let air = Airspace::new(&exp.scenario);
         assert_eq!(air.obstacle_count(), 4);
         let mut inside = 0;
         for _ in 0..20_000 {
@@ -165,7 +165,7 @@ fn rapier_distances_equal_closed_forms() {
                 rng.random_range(0.0..4000.0f32),
                 rng.random_range(0.0..4000.0f32),
             ];
-            for (i, o) in exp.obstacles.iter().enumerate() {
+            for (i, o) in exp.scenario.obstacles.iter().enumerate() {
                 let want = closed_form_distance(o, p);
                 let got = air.obstacle_distance(i, Vector::new(p[0], p[1]));
                 assert!(
@@ -182,7 +182,7 @@ fn rapier_distances_equal_closed_forms() {
 #[test]
 fn intruder_zones_follow_the_kinematic_bodies() {
     let exp = common::exp("moving_stochastic", &[]);
-    let mut air = Airspace::new(&exp);
+    let mut air = Airspace::new(&exp.scenario);
     air.set_intruder_positions([
         Vector::new(100.0, 100.0),
         Vector::new(500.0, 0.0),

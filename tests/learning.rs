@@ -12,7 +12,7 @@ use workbench::protocol::evaluate;
 #[test]
 fn slow_ppo_beats_straight_on_static_circle() {
     let exp = common::exp("static_circle", &["ppo.total_timesteps=1000000"]);
-    let mut trainer = Trainer::new(exp.clone(), 1);
+    let mut trainer = Trainer::new(&exp.train_setup(), 1);
     let mut log = Vec::new();
     while !trainer.done() {
         log.push(trainer.iterate().unwrap());

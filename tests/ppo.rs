@@ -267,7 +267,7 @@ fn global_norm_clipping_scales_all_gradients_together() {
 fn same_seed_gives_the_same_training_log() {
     let exp = common::short_exp("moving_stochastic", &[]);
     let run = || {
-        let mut t = Trainer::new(exp.clone(), 7);
+        let mut t = Trainer::new(&exp.train_setup(), 7);
         // Wall-clock columns differ between runs; everything else must not.
         (0..3)
             .map(|_| t.iterate().unwrap().without_wall_clock().bits())
@@ -276,7 +276,7 @@ fn same_seed_gives_the_same_training_log() {
     let a = run();
     assert_eq!(a, run());
     // The new columns are filled.
-    let mut t = Trainer::new(exp.clone(), 7);
+    let mut t = Trainer::new(&exp.train_setup(), 7);
     let row = t.iterate().unwrap();
     assert!(row.grad_norm > 0.0 && row.grad_norm.is_finite(), "{row:?}");
     assert!(
@@ -290,7 +290,7 @@ fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
     let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("checkpoint.ckpt");
-    let mut t = Trainer::new(exp.clone(), 5);
+    let mut t = Trainer::new(&exp.train_setup(), 5);
     t.iterate().unwrap();
     t.iterate().unwrap();
     t.save(&path).unwrap();
@@ -298,8 +298,8 @@ fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
     assert_eq!(t.global_step(), 2 * batch);
 
     let mut live = t.policy();
-    let mut loaded = PpoPolicy::load(&path, &exp).unwrap();
-    let mut env = UasEnv::new(exp.clone(), 0);
+    let mut loaded = PpoPolicy::load(&path, &exp.scenario).unwrap();
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
     let mut obs = vec![0.0; env.observation_dim()];
     env.reset(Some(3), &mut obs);
     for _ in 0..50 {
@@ -313,7 +313,7 @@ fn checkpoint_round_trip_gives_identical_actions_and_resume_continues() {
     }
 
     // Resumed, it continues the step and iteration counts.
-    let mut r = Trainer::resume(exp.clone(), &path).unwrap();
+    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
     assert_eq!((r.global_step(), r.iteration()), (2 * batch, 2));
     let row = r.iterate().unwrap();
     assert_eq!((row.step, r.global_step()), (3 * batch, 3 * batch));
@@ -332,16 +332,16 @@ fn a_resumed_training_continues_bit_for_bit() {
         let exp = common::short_exp(name, &[]);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("checkpoint.ckpt");
-        let mut whole = Trainer::new(exp.clone(), 9);
+        let mut whole = Trainer::new(&exp.train_setup(), 9);
         let straight: Vec<_> = (0..6)
             .map(|_| whole.iterate().unwrap().without_wall_clock())
             .collect();
-        let mut t = Trainer::new(exp.clone(), 9);
+        let mut t = Trainer::new(&exp.train_setup(), 9);
         let mut resumed = Vec::new();
         for _ in 0..3 {
             resumed.extend((0..2).map(|_| t.iterate().unwrap().without_wall_clock()));
             t.save(&path).unwrap();
-            t = Trainer::resume(exp.clone(), &path).unwrap();
+            t = Trainer::resume(&exp.train_setup(), &path).unwrap();
         }
         assert_eq!(to_csv(&resumed), to_csv(&straight), "{name}");
         // And the resumed trainer's next iteration is the uninterrupted one's.
@@ -358,23 +358,29 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.ckpt");
-    let mut t = Trainer::new(exp.clone(), 5);
+    let mut t = Trainer::new(&exp.train_setup(), 5);
     t.iterate().unwrap();
     t.save(&path).unwrap();
     // Another experiment with other shapes.
     let other = common::short_exp("moving_stochastic", &[]);
-    let e = PpoPolicy::load(&path, &other).unwrap_err().to_string();
+    let e = PpoPolicy::load(&path, &other.scenario)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("trained on experiment `static_circle`"), "{e}");
     // Same shapes but renamed experiment is still refused.
     let renamed = common::short_exp("static_rect", &[]);
-    assert!(PpoPolicy::load(&path, &renamed).is_err());
+    assert!(PpoPolicy::load(&path, &renamed.scenario).is_err());
     // Truncated and garbled files.
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    let e = PpoPolicy::load(&path, &exp.scenario)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("checksum mismatch"), "{e}");
     std::fs::write(&path, b"hello world, not a checkpoint").unwrap();
-    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    let e = PpoPolicy::load(&path, &exp.scenario)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("bad magic"), "{e}");
     // One flipped bit anywhere — header, state, weights (a sign bit), optimizer, checksum —
     // is reported as corruption, never loaded.
@@ -383,7 +389,9 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
             let mut garbled = bytes.clone();
             garbled[at] ^= bit;
             std::fs::write(&path, &garbled).unwrap();
-            let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+            let e = PpoPolicy::load(&path, &exp.scenario)
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("checksum mismatch"), "byte {at}: {e}");
         }
     }
@@ -397,12 +405,14 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     legacy.extend_from_slice(json.as_bytes());
     legacy.extend_from_slice(&body[8 + json_len..]);
     std::fs::write(&path, &legacy).unwrap();
-    PpoPolicy::load(&path, &exp).expect("format 2 loads");
+    PpoPolicy::load(&path, &exp.scenario).expect("format 2 loads");
     // …but a format-4 state behind the old magic (a checksum stripped off) does not.
     let mut stripped = b"UASWBCK1".to_vec();
     stripped.extend_from_slice(body);
     std::fs::write(&path, &stripped).unwrap();
-    let e = PpoPolicy::load(&path, &exp).unwrap_err().to_string();
+    let e = PpoPolicy::load(&path, &exp.scenario)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("does not match the file's header"), "{e}");
 }
 
@@ -696,7 +706,7 @@ fn the_gradient_does_not_depend_on_the_thread_count() {
     // And a whole training: the same log with one thread and with two.
     let run = |threads: &str| {
         let exp = common::short_exp("static_circle", &[threads]);
-        let mut t = Trainer::new(exp, 3);
+        let mut t = Trainer::new(&exp.train_setup(), 3);
         (0..2)
             .map(|_| t.iterate().unwrap().without_wall_clock().bits())
             .collect::<Vec<_>>()
@@ -712,7 +722,7 @@ fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
     let exp = common::short_exp("static_circle", &[]);
     let dir = tempfile::tempdir().unwrap();
     let run = RunDir::at(dir.path());
-    let mut t = Trainer::new(exp.clone(), 4);
+    let mut t = Trainer::new(&exp.train_setup(), 4);
     t.iterate().unwrap();
     t.save(&run.best_checkpoint()).unwrap(); // the best so far, one iteration in
     t.iterate().unwrap();

@@ -55,7 +55,7 @@ fn decode_store(path: &Path, kind: StoreKind) -> BTreeMap<String, Entity> {
 #[test]
 fn evaluation_recording_holds_every_episode() {
     let exp = common::exp("moving_stochastic", &["evaluation.protocol.episodes=3"]);
-    let mut policy = baseline("straight", &exp).unwrap();
+    let mut policy = baseline("straight", &exp.scenario, &exp.baselines).unwrap();
     let (_, episodes) = evaluate(&exp, policy.as_mut());
     let states: usize = episodes.iter().map(|e| e.trajectory.ownship.len()).sum();
     let dir = tempfile::tempdir().unwrap();
@@ -143,7 +143,7 @@ fn evaluation_recording_holds_every_episode() {
     );
     // Zone rings: one per episode, plus a colour (and width) at each episode's start and
     // whenever the ownship enters or leaves the ring.
-    let sep = exp.safety.separation_m;
+    let sep = exp.scenario.safety.separation_m;
     for j in 0..3 {
         let inside_changes: usize = episodes
             .iter()
@@ -210,7 +210,7 @@ fn run_recording_has_training_series_and_static_obstacles() {
         };
         rec.log_training_row(&row).unwrap();
     }
-    let mut policy = baseline("velocity_obstacle", &exp).unwrap();
+    let mut policy = baseline("velocity_obstacle", &exp.scenario, &exp.baselines).unwrap();
     let (_, episodes) = evaluate(&exp, policy.as_mut());
     assert_eq!(episodes.len(), 4, "one start per map side");
     rec.log_episodes(&exp, &episodes).unwrap();
@@ -275,7 +275,7 @@ fn run_recording_has_training_series_and_static_obstacles() {
 fn an_evaluation_can_record_chosen_episodes_only() {
     use workbench::app::recording::EpisodeSelection;
     let exp = common::exp("moving_stochastic", &["evaluation.protocol.episodes=4"]);
-    let mut policy = baseline("straight", &exp).unwrap();
+    let mut policy = baseline("straight", &exp.scenario, &exp.baselines).unwrap();
     let (_, episodes) = evaluate(&exp, policy.as_mut());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("eval.rrd");

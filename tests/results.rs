@@ -77,7 +77,7 @@ fn the_table_replaces_only_the_text_between_the_markers() {
 #[test]
 fn slow_the_readme_results_table_is_what_workbench_results_prints_now() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let exps: Vec<_> = workbench::sim::experiment::BUILTIN
+    let exps: Vec<_> = workbench::experiment::BUILTIN
         .iter()
         .map(|(name, _)| common::exp(name, &[]))
         .collect();

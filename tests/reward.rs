@@ -15,7 +15,7 @@ fn input(dg: f64, ds: &[f64], conflict: bool, goal: bool) -> RewardInput<'_> {
 
 #[test]
 fn static_reward_matches_eq_13() {
-    let r = &common::exp("static_circle", &[]).reward;
+    let r = &common::exp("static_circle", &[]).scenario.reward;
     // d_g = 1000 m = 100 px: −0.001·100 − 0.05 = −0.15.
     assert!((r.step(input(1000.0, &[], false, false)) - (-0.15)).abs() < 1e-12);
     // Conflict: −0.15 − 16.
@@ -30,7 +30,7 @@ fn static_reward_matches_eq_13() {
 
 #[test]
 fn intruder_reward_matches_eq_14_stochastic_coefficients() {
-    let r = &common::exp("moving_stochastic", &[]).reward;
+    let r = &common::exp("moving_stochastic", &[]).scenario.reward;
     // d_g = 150 px, intruders at 12 px (arctan term at its centre), 100 px, 22 px, conflict:
     // (−0.007·150 − 0.15 + 17·(0 − π/2) + 17·(atan(8.8) − π/2) + 17·(atan(1) − π/2) − 180) / 100
     let v = r.step(input(1500.0, &[120.0, 1000.0, 220.0], true, false));
@@ -48,14 +48,16 @@ fn intruder_reward_matches_eq_14_stochastic_coefficients() {
 
 #[test]
 fn intruder_reward_matches_eq_14_deterministic_coefficients() {
-    let r = &common::exp("moving_deterministic", &[]).reward;
+    let r = &common::exp("moving_deterministic", &[]).scenario.reward;
     let v = r.step(input(1500.0, &[1000.0, 220.0, 400.0], false, false));
     assert!((v - (-0.3677471925622591)).abs() < 1e-12, "{v}");
 }
 
 #[test]
 fn c1_zero_switches_the_arctan_term_off() {
-    let r = &common::exp("moving_stochastic", &["reward.c_1=0"]).reward;
+    let r = &common::exp("moving_stochastic", &["reward.c_1=0"])
+        .scenario
+        .reward;
     let v = r.step(input(1500.0, &[120.0, 130.0, 140.0], false, false));
     assert!((v - (-1.2 / 100.0)).abs() < 1e-12, "{v}");
 }

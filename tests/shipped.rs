@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use workbench::agents::ppo::log::to_csv;
 use workbench::agents::ppo::{PpoPolicy, Trainer};
 use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs};
+use workbench::experiment::BUILTIN;
 use workbench::protocol::{Summary, evaluate};
-use workbench::sim::experiment::BUILTIN;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/trained")
@@ -46,14 +46,16 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
             assert_eq!(s.status, Status::Completed, "{at}");
             assert_eq!(s.steps, r.read_log().unwrap().last().unwrap().step, "{at}");
             assert!(
-                s.steps >= now.ppo.total_timesteps,
+                s.steps >= now.run.total_timesteps,
                 "{at}: the file's budget"
             );
             // The command beside the README row: the file as it is now. The update thread
             // count changes speed only; the paper count is metadata added to the files.
             let mut stored = r.read_experiment().unwrap();
-            stored.ppo.threads = now.ppo.threads;
-            stored.evaluation.paper_successes = now.evaluation.paper_successes;
+            stored.run.threads = now.run.threads;
+            std::sync::Arc::make_mut(&mut stored.scenario)
+                .evaluation
+                .paper_successes = now.scenario.evaluation.paper_successes;
             assert_eq!(&stored, now.as_ref(), "{at}: trained from the current file");
             assert!(r.has_checkpoint() && r.best_checkpoint().is_file(), "{at}");
             let evals = r.read_eval_log().unwrap();
@@ -83,7 +85,7 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
     for (name, r) in all_runs() {
         let exp = common::exp(name, &[]);
         let seed = r.read_summary().unwrap().seed;
-        let mut t = Trainer::new(exp, seed);
+        let mut t = Trainer::new(&exp.train_setup(), seed);
         let shipped: Vec<_> = r.read_log().unwrap()[..ITERATIONS]
             .iter()
             .map(|row| row.without_wall_clock())
@@ -129,9 +131,9 @@ fn slow_every_shipped_policy_scores_as_recorded() {
     for (name, r) in all_runs() {
         let exp = common::exp(name, &[]);
         let at = r.path().display().to_string();
-        let mut last = PpoPolicy::load(&r.checkpoint(), &exp).unwrap();
+        let mut last = PpoPolicy::load(&r.checkpoint(), &exp.scenario).unwrap();
         same_scores(&evaluate(&exp, &mut last).0, &r.read_eval().unwrap(), &at);
-        let mut best = PpoPolicy::load(&r.best_checkpoint(), &exp).unwrap();
+        let mut best = PpoPolicy::load(&r.best_checkpoint(), &exp.scenario).unwrap();
         let recorded = r.read_eval_best().unwrap().unwrap();
         same_scores(
             &evaluate(&exp, &mut best).0,

@@ -192,6 +192,13 @@ fn slurm_compare_equals_local_and_a_second_invocation_submits_nothing() {
         "{plan}"
     );
     assert!(!slurm.join("slurm/submissions.json").exists());
+    // --jobs caps the array's running tasks, as its help says.
+    let capped = ok(&compare(
+        &slurm,
+        &["--executor", "slurm", "--dry-run", "--jobs", "2"],
+    ));
+    assert!(capped.contains("--array=0-3%2"), "{capped}");
+    assert!(!slurm.join("slurm/submissions.json").exists());
 
     let stdout = ok(&compare(&slurm, &["--executor", "slurm", "--mem", "500M"]));
     assert!(

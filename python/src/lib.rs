@@ -24,8 +24,9 @@ use workbench::agents::ppo::PpoPolicy;
 use workbench::agents::{self, Policy};
 use workbench::app::export;
 use workbench::app::run_dir;
+use workbench::experiment::{self, Experiment};
 use workbench::protocol;
-use workbench::sim::experiment::{self, ActionMode, Experiment};
+use workbench::sim::scenario::ActionMode;
 use workbench::sim::{Env, MadeEnv, StepInfo, UasEnv, make_env};
 
 /// The workbench's error as the Python exception a caller expects: bad input (unknown
@@ -62,22 +63,22 @@ impl PyExperiment {
     /// The experiment's name.
     #[getter]
     fn name(&self) -> &str {
-        &self.exp.name
+        &self.exp.scenario.name
     }
     /// Its one-line summary.
     #[getter]
     fn summary(&self) -> &str {
-        &self.exp.summary
+        &self.exp.scenario.summary
     }
     /// Length of the observation vector.
     #[getter]
     fn observation_dim(&self) -> usize {
-        self.exp.observation_dim()
+        self.exp.scenario.observation_dim()
     }
     /// Length of the action vector (heading change, then speed with speed control).
     #[getter]
     fn action_dim(&self) -> usize {
-        self.exp.action_dim()
+        self.exp.scenario.action_dim()
     }
     /// The observation's components in order (`obstacle0.p_y`, `intruder2.vref_x`, …).
     #[getter]
@@ -87,27 +88,27 @@ impl PyExperiment {
     /// Steps after which an episode is truncated (`episode.max_steps`).
     #[getter]
     fn max_steps(&self) -> u32 {
-        self.exp.episode.max_steps
+        self.exp.scenario.episode.max_steps
     }
     /// Seconds per step.
     #[getter]
     fn dt_s(&self) -> f64 {
-        self.exp.dynamics.dt_s
+        self.exp.scenario.dynamics.dt_s
     }
     /// Separation standard (m).
     #[getter]
     fn separation_m(&self) -> f64 {
-        self.exp.safety.separation_m
+        self.exp.scenario.safety.separation_m
     }
     /// Episodes of the test protocol.
     #[getter]
     fn protocol_episodes(&self) -> usize {
-        self.exp.protocol_episodes()
+        self.exp.scenario.protocol_episodes()
     }
     /// `"mean"` or `"sampled"`: how the protocol has a policy act.
     #[getter]
     fn evaluation_actions(&self) -> &'static str {
-        match self.exp.evaluation.actions {
+        match self.exp.scenario.evaluation.actions {
             ActionMode::Mean => "mean",
             ActionMode::Sampled => "sampled",
         }
@@ -117,7 +118,7 @@ impl PyExperiment {
         self.exp.to_toml()
     }
     fn __repr__(&self) -> String {
-        format!("Experiment({:?})", self.exp.name)
+        format!("Experiment({:?})", self.exp.scenario.name)
     }
     /// Immutable: a copy is the same object.
     fn __deepcopy__(slf: Py<Self>, _memo: &Bound<'_, PyAny>) -> Py<Self> {
@@ -130,7 +131,7 @@ impl PyExperiment {
             .import("uas_workbench._native")?
             .getattr("experiment_from_toml")?;
         let exp = &slf.get().exp;
-        Ok((f, (exp.to_toml(), exp.name.clone())))
+        Ok((f, (exp.to_toml(), exp.scenario.name.clone())))
     }
 }
 
@@ -247,9 +248,9 @@ impl PyEnv {
     fn new(experiment: &PyExperiment, seed: u64) -> Self {
         let exp = &experiment.exp;
         PyEnv {
-            env: make_env(exp, seed),
-            obs: vec![0.0; exp.observation_dim()],
-            action: vec![0.0; exp.action_dim()],
+            env: make_env(&exp.scenario, seed),
+            obs: vec![0.0; exp.scenario.observation_dim()],
+            action: vec![0.0; exp.scenario.action_dim()],
         }
     }
 
@@ -383,9 +384,11 @@ impl PyVecEnv {
             return Err(PyValueError::new_err("num_envs must be >= 1"));
         }
         let exp = &experiment.exp;
-        let (d, a) = (exp.observation_dim(), exp.action_dim());
+        let (d, a) = (exp.scenario.observation_dim(), exp.scenario.action_dim());
         Ok(PyVecEnv {
-            envs: (0..num_envs).map(|i| make_env(exp, i as u64)).collect(),
+            envs: (0..num_envs)
+                .map(|i| make_env(&exp.scenario, i as u64))
+                .collect(),
             obs_dim: d,
             act_dim: a,
             obs: vec![0.0; num_envs * d],
@@ -594,14 +597,14 @@ impl PyPolicy {
 #[pyfunction]
 fn load_policy(run: &str) -> PyResult<PyPolicy> {
     let (file, exp) = export::checkpoint_of(Path::new(run)).map_err(to_py)?;
-    let mut policy = PpoPolicy::load(&file, &exp).map_err(to_py)?;
+    let mut policy = PpoPolicy::load(&file, &exp.scenario).map_err(to_py)?;
     policy.set_name(format!("ppo ({run})"));
     Ok(PyPolicy {
         policy,
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         source: file.display().to_string(),
-        obs_dim: exp.observation_dim(),
-        act_dim: exp.action_dim(),
+        obs_dim: exp.scenario.observation_dim(),
+        act_dim: exp.scenario.action_dim(),
     })
 }
 
@@ -666,19 +669,21 @@ fn evaluate(
     } else if let Ok(p) = policy.cast::<PyPolicy>() {
         let p = p.borrow();
         // The checks `PpoPolicy::load` makes against the evaluated experiment.
-        let mismatch = if p.experiment != exp.name {
+        let mismatch = if p.experiment != exp.scenario.name {
             Some(format!(
                 "trained on experiment `{}`, not `{}`",
-                p.experiment, exp.name
+                p.experiment, exp.scenario.name
             ))
-        } else if (p.obs_dim, p.act_dim) != (exp.observation_dim(), exp.action_dim()) {
+        } else if (p.obs_dim, p.act_dim)
+            != (exp.scenario.observation_dim(), exp.scenario.action_dim())
+        {
             Some(format!(
                 "network shapes obs {} → act {} do not match `{}` (obs {} → act {})",
                 p.obs_dim,
                 p.act_dim,
-                exp.name,
-                exp.observation_dim(),
-                exp.action_dim()
+                exp.scenario.name,
+                exp.scenario.observation_dim(),
+                exp.scenario.action_dim()
             ))
         } else {
             None

@@ -1,17 +1,35 @@
 //! The agents layer: controllers of the ownship behind one [`Policy`] interface, so that one
 //! evaluation protocol runs any of them — the classical baselines (a registry, below) and
-//! PPO (training on burn, deployment on a plain-Rust forward pass).
+//! the training algorithms (a registry in [`algorithm`]; PPO trains on burn and deploys on a
+//! plain-Rust forward pass). It knows the simulation layer only.
 
+pub mod algorithm;
+pub mod network;
 pub mod ppo;
 mod straight;
 mod velocity_obstacle;
 
+pub use algorithm::{ALGORITHMS, AlgorithmConfig, AlgorithmKind, TrainSetup};
+pub use network::{Activation, MlpSpec, NetworkConfig, Networks};
 pub use straight::Straight;
 pub use velocity_obstacle::{VelocityObstacle, VelocityObstacleConfig};
 
+use serde::{Deserialize, Serialize};
+
 use crate::error::{Error, Result};
 use crate::sim::UasEnv;
-use crate::sim::experiment::{ActionMode, Experiment};
+use crate::sim::scenario::{ActionMode, Scenario};
+
+/// The `[baselines]` table: one sub-table per tunable classical baseline.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Baselines {
+    /// `[baselines.velocity_obstacle]`.
+    pub velocity_obstacle: VelocityObstacleConfig,
+}
+
+/// `[baselines.velocity_obstacle]`'s fields.
+pub const VELOCITY_OBSTACLE_FIELDS: &[crate::fields::Field] = velocity_obstacle::FIELDS;
 
 /// A controller of the ownship. Actions are raw policy outputs in [-1, 1] per component
 /// (heading change, then speed when the experiment has speed control); the environment
@@ -32,7 +50,7 @@ pub trait Policy {
     fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]);
     /// An independent copy for another thread, acting exactly like this one after each
     /// `begin_episode` — what lets a protocol's episodes run on several cores
-    /// ([`crate::protocol::evaluate_episodes`]). `None` (the default): this policy
+    /// (the protocol layer's episode runner). `None` (the default): this policy
     /// evaluates on the calling thread only (e.g. a Python callback).
     fn fork(&self) -> Option<Box<dyn Policy + Send>> {
         None
@@ -45,8 +63,8 @@ pub struct Baseline {
     pub name: &'static str,
     /// One line for help texts.
     pub about: &'static str,
-    /// Builds the controller for an experiment (its tuning comes from the experiment file).
-    pub make: fn(&Experiment) -> Box<dyn Policy>,
+    /// Builds the controller for a scenario with the file's `[baselines]` tuning.
+    pub make: fn(&Scenario, &Baselines) -> Box<dyn Policy>,
 }
 
 /// Every classical baseline. Adding one: a file in this folder implementing [`Policy`], and
@@ -55,15 +73,15 @@ pub const BASELINES: &[Baseline] = &[
     Baseline {
         name: "straight",
         about: "fly at the goal, ignore every hazard",
-        make: |_| Box::new(Straight),
+        make: |_, _| Box::new(Straight),
     },
     Baseline {
         name: "velocity_obstacle",
         about: "sampling velocity-obstacle planner over reachable velocities ([baselines.velocity_obstacle])",
-        make: |exp| {
+        make: |scenario, tuning| {
             Box::new(VelocityObstacle::new(
-                exp.baselines.velocity_obstacle.clone(),
-                exp,
+                tuning.velocity_obstacle.clone(),
+                scenario,
             ))
         },
     },
@@ -83,12 +101,14 @@ pub fn find_baseline(name: &str) -> Option<&'static Baseline> {
     BASELINES.iter().find(|b| b.name == name)
 }
 
-/// A classical baseline by name, built for `exp`.
-pub fn baseline(name: &str, exp: &Experiment) -> Result<Box<dyn Policy>> {
-    find_baseline(name).map(|b| (b.make)(exp)).ok_or_else(|| {
-        Error::Usage(format!(
-            "unknown policy `{name}`; valid policies: {}",
-            baseline_names()
-        ))
-    })
+/// A classical baseline by name, built for `scenario` with `tuning`.
+pub fn baseline(name: &str, scenario: &Scenario, tuning: &Baselines) -> Result<Box<dyn Policy>> {
+    find_baseline(name)
+        .map(|b| (b.make)(scenario, tuning))
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "unknown policy `{name}`; valid policies: {}",
+                baseline_names()
+            ))
+        })
 }

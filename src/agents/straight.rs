@@ -22,7 +22,7 @@ impl Policy for Straight {
         let error = wrap_angle(to_goal.y.atan2(to_goal.x) - env.heading());
         action[0] = env.heading_action(error);
         if action.len() > 1 {
-            action[1] = env.speed_action(env.experiment().dynamics.initial_speed_mps as f32);
+            action[1] = env.speed_action(env.scenario().dynamics.initial_speed_mps as f32);
         }
     }
 }

@@ -18,7 +18,8 @@ use rapier2d::math::Vector;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
-use crate::sim::experiment::{Experiment, Uncertainty};
+use crate::fields::{Field, Limit, Real};
+use crate::sim::scenario::{Scenario, Uncertainty};
 use crate::sim::{UasEnv, wrap_angle};
 
 /// Tuning of the velocity-obstacle avoider: the experiment file's
@@ -65,37 +66,43 @@ pub struct VelocityObstacle {
     speeds: Vec<f32>,
 }
 
-impl VelocityObstacleConfig {
-    /// Range checks: `(field under baselines.velocity_obstacle, message)` on failure.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        if self.heading_samples == 0 || self.heading_samples > 10_000 {
-            return Err(("heading_samples", "must be within 1..=10000".into()));
-        }
-        if self.speed_samples < 2 || self.speed_samples > 10_000 {
-            return Err(("speed_samples", "must be within 2..=10000".into()));
-        }
-        for (f, v) in [
-            ("horizon_s", self.horizon_s),
-            ("buffer_m", self.buffer_m),
-            ("ttc_weight", self.ttc_weight),
-        ] {
-            if !(v.is_finite() && v >= 0.0) || (f == "horizon_s" && v <= 0.0) {
-                return Err((
-                    f,
-                    format!(
-                        "must be a finite number {}, got {v}",
-                        if f == "horizon_s" { "> 0" } else { ">= 0" }
-                    ),
-                ));
-            }
-        }
-        Ok(())
-    }
-}
+/// `[baselines.velocity_obstacle]`'s fields.
+pub const FIELDS: &[Field] = &[
+    Field::new(
+        "heading_samples",
+        "-",
+        Limit::Int(1, 10_000),
+        "heading changes sampled evenly over [-max turn, +max turn] (odd keeps straight on)",
+    ),
+    Field::new(
+        "speed_samples",
+        "-",
+        Limit::Int(2, 10_000),
+        "speeds sampled evenly over the speed range (speed-control experiments only)",
+    ),
+    Field::new(
+        "horizon_s",
+        "s",
+        Limit::Real(Real::Positive),
+        "how far ahead a velocity obstacle counts",
+    ),
+    Field::new(
+        "buffer_m",
+        "m",
+        Limit::Real(Real::AtLeast(0.0, 1.0e7)),
+        "clearance kept beyond the separation standard (and the position-noise radius)",
+    ),
+    Field::new(
+        "ttc_weight",
+        "m",
+        Limit::Real(Real::AtLeast(0.0, 1.0e7)),
+        "weight of the time-to-conflict penalty ttc_weight / ttc",
+    ),
+];
 
 impl VelocityObstacle {
     /// The controller for `exp` with `config`.
-    pub fn new(config: VelocityObstacleConfig, exp: &Experiment) -> Self {
+    pub fn new(config: VelocityObstacleConfig, exp: &Scenario) -> Self {
         let cruise_mps = exp.dynamics.initial_speed_mps as f32;
         let speeds = if exp.dynamics.speed_control {
             let [lo, hi] = exp.dynamics.speed_range_mps;

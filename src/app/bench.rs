@@ -5,7 +5,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::agents::{Policy, Straight};
-use crate::sim::{Env, Experiment, MadeEnv, UasEnv, make_env};
+use crate::experiment::Experiment;
+use crate::sim::{Env, MadeEnv, UasEnv, make_env};
 
 /// Result of one environment benchmark.
 #[derive(Debug, Clone)]
@@ -42,14 +43,14 @@ fn time_steps(
 
 /// Times `steps` steps of `exp` with the straight policy and with a zero action.
 pub fn env(exp: &Arc<Experiment>, steps: u64) -> EnvBench {
-    let mut env = make_env(exp, 0);
+    let mut env = make_env(&exp.scenario, 0);
     // Warm-up.
     time_steps(&mut env, steps / 10 + 1, |_, _, a| a.fill(0.0));
     let mut straight = Straight;
     let ns_per_step = time_steps(&mut env, steps, |e, o, a| straight.act(e, o, a));
     let env_ns_per_step = time_steps(&mut env, steps, |_, _, a| a.fill(0.0));
     EnvBench {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         steps,
         ns_per_step,
         env_ns_per_step,
@@ -150,7 +151,8 @@ impl TrainBench {
 /// Trains `iterations` PPO iterations (after one warm-up) with the experiment's schedule.
 pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBench> {
     use crate::agents::ppo::{Timings, Trainer};
-    let mut t = Trainer::new(exp.clone(), 0);
+    let setup = exp.train_setup();
+    let mut t = Trainer::new(&setup, 0);
     t.iterate()?;
     t.timings = Timings::default();
     let step0 = t.global_step();
@@ -163,7 +165,7 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
 
     // Latency of one onboard decision.
     let mut policy = t.policy();
-    let mut env = make_env(exp, 1);
+    let mut env = make_env(&exp.scenario, 1);
     let mut obs = vec![0.0f32; env.observation_dim()];
     env.reset(Some(1), &mut obs);
     let mut action = vec![0.0f32; env.action_dim()];
@@ -186,7 +188,7 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
     let checkpoint_ms = c0.elapsed().as_secs_f64() * 1e3 / saves as f64;
     let cfg = t.config();
     Ok(TrainBench {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         num_envs: cfg.num_envs,
         batch: cfg.batch_size(),
         minibatch: cfg.minibatch_size(),
@@ -201,7 +203,7 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         update_s: tm.update.as_secs_f64(),
         decisions: tm.decisions,
         samples_epochs: tm.samples_epochs,
-        threads: cfg.update_threads(),
+        threads: setup.threads,
         phases: tm.phases,
         plain_decision_ns,
     })
@@ -265,7 +267,7 @@ pub fn record(
     }
     times.sort_by(f64::total_cmp);
     Ok(RecordBench {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         episodes: episodes.len(),
         steps: episodes.iter().map(|e| e.trajectory.ownship.len()).sum(),
         bytes,

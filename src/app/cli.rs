@@ -14,8 +14,8 @@ use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
 use crate::app::{bench, figures, results, train};
 use crate::error::exit;
 use crate::error::{Error, Result};
+use crate::experiment::{self, Experiment};
 use crate::protocol::draws;
-use crate::sim::experiment::{self, Experiment};
 
 /// UAS obstacle-avoidance workbench: the paper's cases as experiments, PPO, evaluation,
 /// recordings.
@@ -68,7 +68,7 @@ pub(crate) struct ExportArgs {
 pub(crate) struct CompareArgs {
     /// Experiment (optional with --variants, whose file names it).
     pub(crate) experiment: Option<String>,
-    /// A variant `NAME:key=value[,key=value…]` of `reward.*` / `ppo.*` fields (repeatable);
+    /// A variant `NAME:key=value[,key=value…]` of any experiment fields (repeatable);
     /// a bare `NAME` is the experiment unchanged.
     #[arg(long = "variant", value_name = "SPEC")]
     pub(crate) variants: Vec<String>,
@@ -76,10 +76,10 @@ pub(crate) struct CompareArgs {
     #[arg(long = "variants", value_name = "FILE")]
     pub(crate) variants_file: Option<PathBuf>,
     /// Seeds per variant (1..=K).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = whole_u64)]
     pub(crate) seeds: u64,
-    /// Training steps per run (overrides `ppo.total_timesteps`).
-    #[arg(long)]
+    /// Training steps per run (overrides `run.total_timesteps`).
+    #[arg(long, allow_hyphen_values = true, value_parser = whole_u64)]
     pub(crate) steps: Option<u64>,
     #[command(flatten)]
     pub(crate) executor: ExecutorArgs,
@@ -101,7 +101,7 @@ pub(crate) struct ExecutorArgs {
     pub(crate) executor: Executor,
     /// Training processes at once: on this machine (local executor; default: the number
     /// of cores), or the array's limit of running tasks (Slurm; default: no limit).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = whole_usize)]
     pub(crate) jobs: Option<usize>,
     /// Print what would run (the plan; for Slurm also the sbatch command and the batch
     /// script) and start or submit nothing.
@@ -120,7 +120,7 @@ pub(crate) struct ExecutorArgs {
     /// Slurm memory per task (`4G`, `500M`, …).
     #[arg(long)]
     pub(crate) mem: Option<String>,
-    /// Slurm CPUs per task; each training's `ppo.threads` unless set [default: 1].
+    /// Slurm CPUs per task; each training's `run.threads` unless set [default: 1].
     #[arg(long)]
     pub(crate) cpus_per_task: Option<usize>,
     /// Slurm: seconds before the time limit at which a task checkpoints and requeues
@@ -134,7 +134,7 @@ pub(crate) struct ExecutorArgs {
 }
 
 impl ExecutorArgs {
-    /// The runner and each training's `ppo.threads`, after checking that Slurm's options
+    /// The runner and each training's `run.threads`, after checking that Slurm's options
     /// are given only to the Slurm executor.
     fn runner(
         &self,
@@ -170,11 +170,8 @@ impl ExecutorArgs {
                 Ok((Box::new(runner), (cores / jobs).max(1)))
             }
             Executor::Slurm => {
-                if self.jobs.is_some() {
-                    return Err(Error::Usage(
-                        "--jobs applies to the local executor; Slurm runs as many tasks at                          once as the cluster grants (limit with --sbatch-arg=--array=… is not                          possible: use the partition's limits)"
-                            .into(),
-                    ));
+                if self.jobs == Some(0) {
+                    return Err(Error::Usage("--jobs must be >= 1".into()));
                 }
                 let d = SlurmOptions::default();
                 let opts = SlurmOptions {
@@ -276,11 +273,11 @@ pub(crate) struct RunArgs {
     pub(crate) exp: ExperimentArgs,
     #[command(flatten)]
     pub(crate) viewer: ViewerArgs,
-    /// Total environment steps (overrides `ppo.total_timesteps`).
-    #[arg(long)]
+    /// Total environment steps (overrides `run.total_timesteps`).
+    #[arg(long, allow_hyphen_values = true, value_parser = whole_u64)]
     pub(crate) steps: Option<u64>,
     /// Seed of the networks, the action sampling and the training environments.
-    #[arg(long, default_value_t = 1, conflicts_with_all = ["resume", "seeds"])]
+    #[arg(long, default_value_t = 1, conflicts_with_all = ["resume", "seeds"], allow_hyphen_values = true, value_parser = whole_u64)]
     pub(crate) seed: u64,
     /// Run directory (default: `recordings/<experiment>/seed<S>-<time>`); must be new or
     /// empty. With --seeds: the study's folder (default
@@ -327,7 +324,7 @@ pub(crate) struct EvalArgs {
     /// position noise, action samples; seeds `evaluation.seed + k·2⁴⁰`, draw 1 is the
     /// protocol itself) and write the spread of the counts to `eval_draws.json`. The summary
     /// and the recording stay the test protocol's.
-    #[arg(long, value_name = "N", default_value_t = 1)]
+    #[arg(long, value_name = "N", default_value_t = 1, allow_hyphen_values = true, value_parser = whole_usize)]
     pub(crate) draws: usize,
     #[command(flatten)]
     pub(crate) viewer: ViewerArgs,
@@ -339,7 +336,7 @@ pub(crate) enum BenchCommand {
     /// (the experiments folder's files and the built-in cases).
     Env {
         /// Steps per experiment.
-        #[arg(long, default_value_t = 2_000_000)]
+        #[arg(long, default_value_t = 2_000_000, allow_hyphen_values = true, value_parser = whole_u64)]
         steps: u64,
         /// Only this experiment.
         #[arg(long)]
@@ -347,13 +344,13 @@ pub(crate) enum BenchCommand {
     },
     /// PPO training throughput and where its time goes, with the experiment's schedule.
     Train {
-        /// Experiment whose `[ppo]` schedule is measured.
+        /// Experiment whose training schedule is measured.
         #[arg(long, default_value = "moving_stochastic")]
         experiment: String,
         /// Measured iterations (after one warm-up iteration).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = whole_usize)]
         iterations: usize,
-        /// Override a field, e.g. `--set ppo.threads=1` (repeatable).
+        /// Override a field, e.g. `--set run.threads=1` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
@@ -367,7 +364,7 @@ pub(crate) enum BenchCommand {
         #[arg(long)]
         policy: Option<String>,
         /// Timed repetitions (the median is reported).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = whole_usize)]
         repeats: usize,
     },
 }
@@ -512,13 +509,13 @@ fn cmd_bench(cli: &Cli, b: &BenchCommand) -> Result<i32> {
 fn policy_or_shipped(spec: Option<&str>, exp: &Experiment) -> Result<String> {
     match spec {
         Some(p) => Ok(p.to_string()),
-        None => run_dir::shipped_policy(Path::new(SHIPPED_ROOT), &exp.name)
+        None => run_dir::shipped_policy(Path::new(SHIPPED_ROOT), &exp.scenario.name)
             .map(|d| d.path().display().to_string())
             .ok_or_else(|| {
                 Error::Usage(format!(
                     "no shipped policy for `{}` in {SHIPPED_ROOT}/; pass --policy BASELINE|RUN_DIR \
                      (baselines: {})",
-                    exp.name,
+                    exp.scenario.name,
                     agents::baseline_names()
                 ))
             }),
@@ -529,7 +526,7 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
     let exp = load(&cli.experiments_dir, &args.exp)?;
     let chosen = policy_or_shipped(args.policy.as_deref(), &exp)?;
     let selection = match &args.record {
-        Some(spec) => EpisodeSelection::parse(spec, exp.protocol_episodes())
+        Some(spec) => EpisodeSelection::parse(spec, exp.scenario.protocol_episodes())
             .map_err(|m| Error::Usage(format!("--record {spec}: {m}")))?,
         None => EpisodeSelection::All,
     };
@@ -544,12 +541,12 @@ fn cmd_eval(cli: &Cli, args: &EvalArgs) -> Result<i32> {
         return Err(Error::Usage(format!(
             "--draws {}: the test protocol of `{}` has no randomness (fixed starts, mean \
              actions, no position noise, no intruders): every draw is the same",
-            args.draws, exp.name
+            args.draws, exp.scenario.name
         )));
     }
     let live = args.viewer.live()?;
     let (mut policy, label) = run_dir::resolve_policy(&chosen, &exp, None)?;
-    let (out, _lock) = RunDir::create_eval(&exp.name, &label, args.out.as_deref())?;
+    let (out, _lock) = RunDir::create_eval(&exp.scenario.name, &label, args.out.as_deref())?;
     let (all, summary, episodes) =
         draws::evaluate_draws(&exp, policy.as_mut(), args.draws, |k, s| {
             if args.draws > 1 && !cli.quiet {
@@ -602,7 +599,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
         ));
     }
     let live = args.viewer.live()?;
-    let steps_override = args.steps.map(|n| format!("ppo.total_timesteps={n}"));
+    let steps_override = args.steps.map(|n| format!("run.total_timesteps={n}"));
     let start = match (&args.resume, args.continue_run, &args.out) {
         (Some(path), _, _) => Start::Resume(path.clone()),
         (None, true, Some(out)) => {
@@ -614,7 +611,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 let stored = dir.read_experiment()?;
                 // The update's thread count never changes results: a study may continue
                 // a run with another share of the cores.
-                asked.ppo.threads = stored.ppo.threads;
+                asked.run.threads = stored.run.threads;
                 let seed = dir.read_summary().map(|s| s.seed).ok();
                 if asked.to_toml() != stored.to_toml() || seed.is_some_and(|s| s != args.seed) {
                     return Err(Error::Usage(format!(
@@ -652,13 +649,13 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             let asked = experiment::locate(&args.exp.experiment, &cli.experiments_dir)
                 .ok()
                 .and_then(|src| experiment::from_source(&src, &[]).ok())
-                .map(|e| e.name)
+                .map(|e| e.name().to_string())
                 .unwrap_or_else(|| args.exp.experiment.clone());
-            if asked != stored.name {
+            if asked != stored.name() {
                 return Err(Error::Usage(format!(
                     "{} holds a run of `{}`, not `{asked}`",
                     path.display(),
-                    stored.name
+                    stored.name()
                 )));
             }
             let lock = dir.lock()?;
@@ -667,7 +664,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 text: stored.to_toml(),
             };
             let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
-            let trainer = Trainer::resume(exp.clone(), &dir.checkpoint())?;
+            let trainer = Trainer::resume(&exp.train_setup(), &dir.checkpoint())?;
             if resumed_by_continue && trainer.seed() != args.seed {
                 return Err(Error::Usage(format!(
                     "{} holds a run of seed {}, not {}: --continue only continues the same run",
@@ -726,17 +723,17 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             )?);
             let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
-            let trainer = Trainer::new(exp.clone(), args.seed);
+            let trainer = Trainer::new(&exp.train_setup(), args.seed);
             (exp, trainer, train::History::default(), dir, lock)
         }
     };
     if !cli.quiet {
         println!(
             "training {} for {} steps ({} envs × {} steps per rollout) into {}",
-            exp.name,
-            exp.ppo.total_timesteps,
-            exp.ppo.num_envs,
-            exp.ppo.num_steps,
+            exp.scenario.name,
+            exp.run.total_timesteps,
+            exp.algorithm.ppo.num_envs,
+            exp.algorithm.ppo.num_steps,
             dir.path().display()
         );
     }
@@ -869,6 +866,7 @@ fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
     }
     let exp = load(&cli.experiments_dir, &args.exp)?;
     let name: String = exp
+        .scenario
         .name
         .chars()
         .map(|c| {
@@ -881,7 +879,7 @@ fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
         .collect();
     let out = args.out.clone().unwrap_or_else(|| {
         Path::new(run_dir::OUTPUT_ROOT)
-            .join(&exp.name)
+            .join(&exp.scenario.name)
             .join(format!("seeds{}", crate::app::jobs::seed_list(&seeds)))
     });
     let plan = ComparePlan {
@@ -898,7 +896,7 @@ fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
         quiet: cli.quiet,
         flat: true,
     };
-    let label = format!("{}-seeds", exp.name);
+    let label = format!("{}-seeds", exp.scenario.name);
     run_study(cli, &plan, &args.executor, &label)
 }
 
@@ -928,4 +926,17 @@ fn run_study(
         plan.out.display()
     );
     Ok(exit::OK)
+}
+
+/// A whole number for a count, seed or budget flag. A negative value is read as a value,
+/// not taken for a flag, so the message says what the value must be.
+fn whole_u64(s: &str) -> std::result::Result<u64, String> {
+    s.trim()
+        .parse::<u64>()
+        .map_err(|_| format!("`{s}` is not a whole number from 0 to {}", u64::MAX))
+}
+
+/// [`whole_u64`] for counts held in a `usize`.
+fn whole_usize(s: &str) -> std::result::Result<usize, String> {
+    whole_u64(s).and_then(|n| usize::try_from(n).map_err(|_| format!("`{s}` is too large")))
 }

@@ -23,7 +23,7 @@ use crate::agents::ppo::network::PlainMlp;
 use crate::app::output::atomic_write;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
-use crate::sim::experiment::Experiment;
+use crate::experiment::Experiment;
 
 /// The weights file.
 pub const WEIGHTS: &str = "policy.safetensors";
@@ -147,13 +147,13 @@ fn mlp_tensors(
 /// by its scale from the experiment file.
 pub fn observation_components(exp: &Experiment) -> Vec<String> {
     let mut names: Vec<String> = ["d_g", "v_x", "v_y"].map(String::from).to_vec();
-    if exp.observation.goal_vector {
+    if exp.scenario.observation.goal_vector {
         names.extend(["g_x", "g_y"].map(String::from));
     }
-    for k in 0..exp.obstacles.len() {
+    for k in 0..exp.scenario.obstacles.len() {
         names.extend(["p_y", "d"].map(|c| format!("obstacle{k}.{c}")));
     }
-    for j in 0..exp.intruders.len() {
+    for j in 0..exp.scenario.intruders.len() {
         names.extend(
             ["p_x", "p_y", "v_x", "v_y", "d", "vref_x", "vref_y"]
                 .map(|c| format!("intruder{j}.{c}")),
@@ -166,7 +166,7 @@ pub fn observation_components(exp: &Experiment) -> Vec<String> {
 /// are replaced atomically if there).
 pub fn export(run: &Path, out: &Path) -> Result<Exported> {
     let (file, exp) = checkpoint_of(run)?;
-    let ck = checkpoint::load(&file, &exp, &Device::flex())?;
+    let ck = checkpoint::load(&file, &exp.scenario, &Device::flex())?;
     let net = ck.plain();
     let mut tensors = Vec::new();
     let actor = mlp_tensors("actor", &net.actor, &mut tensors);
@@ -182,7 +182,7 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
         json!({
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
-            "experiment": exp.name,
+            "experiment": exp.scenario.name,
             "description": DESCRIPTION,
         })
         .to_string(),
@@ -193,8 +193,8 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
 
     let norm = &ck.state.obs_norm;
     let components = observation_components(&exp);
-    debug_assert_eq!(components.len(), exp.observation_dim());
-    let d = &exp.dynamics;
+    debug_assert_eq!(components.len(), exp.scenario.observation_dim());
+    let d = &exp.scenario.dynamics;
     let mut action = vec![json!({
         "name": "heading_change",
         "meaning": "turn by a · max_turn_deg this step (a clipped to [-1, 1])",
@@ -210,7 +210,7 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
     let description = json!({
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "experiment": exp.name,
+        "experiment": exp.scenario.name,
         "source": file.display().to_string(),
         "global_step": ck.state.global_step,
         "seed": ck.state.seed,
@@ -218,7 +218,7 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
         "weight_layout": "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
                           float32; actor and critic are nn.Sequential(Linear, Tanh, Linear, Tanh, Linear)",
         "observation": {
-            "dim": exp.observation_dim(),
+            "dim": exp.scenario.observation_dim(),
             "components": components,
         },
         "normalizer": {
@@ -243,7 +243,7 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
             "meaning": "the Gaussian's state-independent log standard deviation per action component",
         },
         "action": {
-            "dim": exp.action_dim(),
+            "dim": exp.scenario.action_dim(),
             "clip": [-1.0, 1.0],
             "components": action,
         },
@@ -297,9 +297,9 @@ mod tests {
 
         let (_, exp) = checkpoint_of(run).unwrap();
         let exp = Arc::new(exp);
-        let mut policy = PpoPolicy::load(&run.join(RunDir::CHECKPOINT), &exp).unwrap();
-        let mut env = make_env(&exp, 7);
-        let mut obs = vec![0.0f32; exp.observation_dim()];
+        let mut policy = PpoPolicy::load(&run.join(RunDir::CHECKPOINT), &exp.scenario).unwrap();
+        let mut env = make_env(&exp.scenario, 7);
+        let mut obs = vec![0.0f32; exp.scenario.observation_dim()];
         env.reset(Some(7), &mut obs);
         let mut worst = 0.0f32;
         for _ in 0..200 {
@@ -326,7 +326,7 @@ mod tests {
                     })
                     .collect();
             }
-            let mut action = vec![0.0f32; exp.action_dim()];
+            let mut action = vec![0.0f32; exp.scenario.action_dim()];
             policy.mean_action(&obs, &mut action);
             for (a, e) in action.iter().zip(&x) {
                 worst = worst.max((a - *e as f32).abs());

@@ -8,6 +8,7 @@ pub mod compare;
 pub mod eval_log;
 pub mod export;
 pub mod figures;
+pub mod interrupt;
 pub mod jobs;
 pub mod output;
 pub mod ranges;

@@ -11,10 +11,10 @@ use crate::agents::BASELINES;
 use crate::app::eval_log::EvalRow;
 use crate::app::run_dir::{RunDir, RunSummary, shipped_runs};
 use crate::error::Result;
+use crate::experiment::Experiment;
 use crate::protocol::mean_sd;
 use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
 use crate::protocol::{self, Summary};
-use crate::sim::Experiment;
 
 /// One shipped seed run, as the table needs it.
 pub struct SeedResult {
@@ -153,13 +153,14 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
     );
     md.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for exp in exps {
-        let n = exp.protocol_episodes();
+        let n = exp.scenario.protocol_episodes();
         let paper = exp
+            .scenario
             .evaluation
             .paper_successes
             .map(|k| k as usize)
             .filter(|&k| k <= n);
-        let seeds = shipped_runs(root, &exp.name)
+        let seeds = shipped_runs(root, &exp.scenario.name)
             .iter()
             .map(|d| read_seed(d, paper))
             .collect::<Result<Vec<_>>>()?;
@@ -168,7 +169,7 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
             let h = if first {
                 format!(
                     "{} | {}",
-                    exp.name,
+                    exp.scenario.name,
                     paper.map_or("–".into(), |k| format!("{k} / {n}"))
                 )
             } else {
@@ -225,7 +226,7 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
             );
         }
         for b in BASELINES {
-            let (s, _) = protocol::evaluate(exp, (b.make)(exp).as_mut());
+            let (s, _) = protocol::evaluate(exp, (b.make)(&exp.scenario, &exp.baselines).as_mut());
             head(&mut md);
             let _ = writeln!(
                 md,

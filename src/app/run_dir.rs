@@ -29,8 +29,8 @@ use crate::agents::ppo::log::{LogRow, from_csv};
 use crate::app::eval_log::{self, EvalRow};
 use crate::app::output;
 use crate::error::{Error, Result};
+use crate::experiment::{self, Experiment};
 use crate::protocol::Summary;
-use crate::sim::experiment::{self, Experiment};
 
 /// Default root of everything the commands write (`recordings/<experiment>/…`), relative to
 /// the working directory.
@@ -163,7 +163,7 @@ impl RunDir {
             }
             None => output::fresh_dir(
                 &Path::new(OUTPUT_ROOT)
-                    .join(&exp.name)
+                    .join(&exp.scenario.name)
                     .join(format!("seed{seed}-{}", timestamp())),
             ),
         };
@@ -455,7 +455,7 @@ pub fn resolve_policy(
                 b.name
             )));
         }
-        return Ok(((b.make)(exp), b.name.to_string()));
+        return Ok(((b.make)(&exp.scenario, &exp.baselines), b.name.to_string()));
     }
     let path = Path::new(spec);
     let file = if path.is_dir() {
@@ -469,7 +469,7 @@ pub fn resolve_policy(
             agents::baseline_names()
         )));
     }
-    let mut p = crate::agents::ppo::PpoPolicy::load(&file, exp)?;
+    let mut p = crate::agents::ppo::PpoPolicy::load(&file, &exp.scenario)?;
     p.set_name(name.unwrap_or_else(|| format!("ppo ({spec})")));
     Ok((Box::new(p), "ppo".into()))
 }

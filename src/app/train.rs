@@ -3,42 +3,22 @@
 
 use std::io::IsTerminal;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::agents::ppo::log::{CsvText, LogRow};
 use crate::agents::ppo::{PpoPolicy, Trainer};
 use crate::app::eval_log::{self, EvalRow};
+use crate::app::interrupt::{install_interrupt_handler, interrupted};
 use crate::app::output::{atomic_write, write_json};
 use crate::app::recording::Recorder;
 use crate::app::run_dir::{RunDir, RunSummary, Status};
 use crate::error::{Error, Result};
+use crate::experiment::Experiment;
 use crate::protocol::{self, Summary};
-use crate::sim::Experiment;
 
 /// Interval of the progress lines printed when standard error is not a terminal.
 const PROGRESS_LINE_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
-
-/// Set by the Ctrl-C / SIGTERM handler; the trainer stops after the current iteration.
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Installs the Ctrl-C handler (once per process).
-pub fn install_interrupt_handler() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // SIGINT and SIGTERM (the `termination` feature) alike. Failing to install it (e.g.
-        // another handler exists) only loses the graceful stop.
-        if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
-            eprintln!("warning: Ctrl-C handler not installed: {e}");
-        }
-    });
-}
-
-/// Whether Ctrl-C or SIGTERM arrived since [`install_interrupt_handler`].
-pub fn interrupted() -> bool {
-    INTERRUPTED.load(Ordering::SeqCst)
-}
 
 /// Result of a run.
 pub struct RunOutcome {
@@ -82,7 +62,7 @@ pub struct TrainOptions {
 }
 
 /// Trains (fresh or resumed: `trainer` decides which, `history` holds what was logged so
-/// far), evaluating on the validation protocol every `ppo.eval_every` steps and keeping the
+/// far), evaluating on the validation protocol every `run.eval_every` steps and keeping the
 /// best policy, then scores the final and the best policy on the test protocol, writing every
 /// file of `dir`.
 /// An I/O failure on the way (a full disk, a vanished folder) still leaves a
@@ -97,7 +77,7 @@ pub fn execute(
     let out = train_and_evaluate(exp.clone(), &mut trainer, history, dir, opts);
     if let Err(e @ Error::Io { .. }) = &out {
         let failed = RunSummary {
-            experiment: exp.name.clone(),
+            experiment: exp.scenario.name.clone(),
             seed: trainer.seed(),
             status: Status::Failed,
             steps: trainer.global_step(),
@@ -147,7 +127,7 @@ fn train_and_evaluate(
         recorder.log_eval_row(row)?;
     }
     let quiet = opts.quiet;
-    let total = trainer.config().total_timesteps;
+    let total = trainer.total_timesteps();
     let mut lines = (!quiet && !std::io::stderr().is_terminal()).then(std::time::Instant::now);
     let bar = if quiet {
         ProgressBar::hidden()
@@ -168,7 +148,7 @@ fn train_and_evaluate(
                    status: Status,
                    error: Option<String>,
                    eval: Option<&Summary>| RunSummary {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         seed: trainer.seed(),
         status,
         steps: trainer.global_step(),
@@ -208,10 +188,10 @@ fn train_and_evaluate(
         log.push(row);
         log_csv.push(&row);
         recorder.log_training_row(&row)?;
-        let every = trainer.config().eval_every;
+        let every = exp.run.eval_every;
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();
-            let v = protocol::validate(&exp, &mut trainer.policy(), trainer.config().eval_episodes);
+            let v = protocol::validate(&exp, &mut trainer.policy(), exp.run.eval_episodes);
             let test = opts.test_curve.then(|| {
                 let t = std::time::Instant::now();
                 let s = protocol::evaluate(&exp, &mut trainer.policy()).0;
@@ -253,16 +233,14 @@ fn train_and_evaluate(
             *t = std::time::Instant::now();
         }
         bar.set_message(status);
-        if trainer
-            .iteration()
-            .is_multiple_of(trainer.config().checkpoint_every)
-            || last_save.elapsed().as_secs_f64() >= trainer.config().checkpoint_every_s
+        if trainer.iteration().is_multiple_of(exp.run.checkpoint_every)
+            || last_save.elapsed().as_secs_f64() >= exp.run.checkpoint_every_s
         {
             write_log(&log_csv)?;
             trainer.save(&ckpt)?;
             last_save = std::time::Instant::now();
         }
-        if INTERRUPTED.load(Ordering::SeqCst) {
+        if interrupted() {
             write_log(&log_csv)?;
             trainer.save(&ckpt)?;
             bar.abandon_with_message("interrupted: checkpoint written");
@@ -281,8 +259,8 @@ fn train_and_evaluate(
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
     let mut policy = trainer.policy();
-    let stop = || INTERRUPTED.load(Ordering::SeqCst);
-    let interrupted = |recorder: Recorder| -> Result<RunOutcome> {
+    let stop = interrupted;
+    let stopped_early = |recorder: Recorder| -> Result<RunOutcome> {
         // Ctrl-C during the final evaluations: training is complete and checkpointed;
         // `--resume` runs them.
         eprintln!("interrupted during the final evaluation: checkpoint written");
@@ -297,15 +275,15 @@ fn train_and_evaluate(
         })
     };
     let Some((eval, episodes)) = protocol::evaluate_until(&exp, &mut policy, &stop) else {
-        return interrupted(recorder);
+        return stopped_early(recorder);
     };
     let best_eval = match best {
         Some(_) if dir.best_checkpoint().is_file() => {
-            let mut p = PpoPolicy::load(&dir.best_checkpoint(), &exp)?;
+            let mut p = PpoPolicy::load(&dir.best_checkpoint(), &exp.scenario)?;
             p.set_name(format!("ppo best validation ({})", dir.path().display()));
             match protocol::evaluate_until(&exp, &mut p, &stop) {
                 Some((s, _)) => Some(s),
-                None => return interrupted(recorder),
+                None => return stopped_early(recorder),
             }
         }
         _ => None,
@@ -343,7 +321,7 @@ pub fn reconcile_best(dir: &RunDir, exp: &Experiment, history: &History) -> Resu
     let device = burn::prelude::Device::flex();
     let step_of = |p: &std::path::Path| -> Option<u64> {
         p.is_file()
-            .then(|| checkpoint::load(p, exp, &device).ok())
+            .then(|| checkpoint::load(p, &exp.scenario, &device).ok())
             .flatten()
             .map(|c| c.state.global_step)
     };

@@ -8,8 +8,9 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
+use crate::experiment::Experiment;
 use crate::protocol::summary::{Summary, evaluate, mean_sd, wilson_interval};
-use crate::sim::experiment::{ActionMode, Experiment, Protocol, Uncertainty};
+use crate::sim::scenario::{ActionMode, Protocol, Uncertainty};
 
 /// Seed distance between two draws: draw `k` runs with `evaluation.seed + k·2⁴⁰`, so its
 /// episodes' seeds (`+ i`, i below the episode count) never meet another draw's, and stay
@@ -22,16 +23,21 @@ pub const MAX_DRAWS: usize = 4096;
 /// intruders or drawn starts. A protocol of fixed starts flown with the mean action in a
 /// noise-free static airspace gives the same episodes on every draw.
 pub fn is_random(exp: &Experiment) -> bool {
-    exp.evaluation.actions == ActionMode::Sampled
-        || exp.uncertainty != Uncertainty::None
-        || !exp.intruders.is_empty()
-        || matches!(exp.evaluation.protocol, Protocol::SeededEpisodes { .. })
+    exp.scenario.evaluation.actions == ActionMode::Sampled
+        || exp.scenario.uncertainty != Uncertainty::None
+        || !exp.scenario.intruders.is_empty()
+        || matches!(
+            exp.scenario.evaluation.protocol,
+            Protocol::SeededEpisodes { .. }
+        )
 }
 
 /// The experiment with the seed of draw `k` (draw 0 is the test protocol itself).
 pub fn redrawn(exp: &Experiment, k: usize) -> Experiment {
     let mut e = exp.clone();
-    e.evaluation.seed = exp
+    let scenario = std::sync::Arc::make_mut(&mut e.scenario);
+    scenario.evaluation.seed = exp
+        .scenario
         .evaluation
         .seed
         .wrapping_add(DRAW_SEED_STRIDE.wrapping_mul(k as u64));
@@ -93,7 +99,7 @@ pub fn evaluate_draws(
         let (s, episodes) = evaluate(&e, policy);
         each(k, &s);
         draws.push(Draw {
-            seed: e.evaluation.seed,
+            seed: e.scenario.evaluation.seed,
             successes: s.successes,
             conflict_episodes: s.conflict_episodes,
         });
@@ -114,11 +120,12 @@ pub fn summarise(exp: &Experiment, policy: &str, episodes: usize, draws: Vec<Dra
     let total: usize = draws.iter().map(|d| d.successes).sum();
     let pooled = episodes * draws.len();
     let paper = exp
+        .scenario
         .evaluation
         .paper_successes
         .filter(|&p| p as usize <= episodes);
     Draws {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         policy: policy.to_string(),
         episodes,
         paper_successes: paper,
@@ -164,7 +171,7 @@ mod tests {
     use super::*;
 
     fn paper_case(name: &str) -> Experiment {
-        crate::sim::experiment::load(name, std::path::Path::new("no-such-dir"), &[]).unwrap()
+        crate::experiment::load(name, std::path::Path::new("no-such-dir"), &[]).unwrap()
     }
 
     fn draw(successes: usize) -> Draw {
@@ -200,11 +207,13 @@ mod tests {
     fn draws_have_disjoint_seeds_and_only_random_protocols_differ() {
         let exp = paper_case("moving_stochastic");
         assert_eq!(redrawn(&exp, 0), exp);
-        let s1 = redrawn(&exp, 1).evaluation.seed;
-        assert_eq!(s1, exp.evaluation.seed + (1 << 40));
-        assert!(s1 > exp.evaluation.seed + 500);
-        let last = redrawn(&exp, MAX_DRAWS - 1).evaluation.seed;
-        assert!(last < exp.evaluation.seed + crate::protocol::episodes::VALIDATION_SEED_OFFSET);
+        let s1 = redrawn(&exp, 1).scenario.evaluation.seed;
+        assert_eq!(s1, exp.scenario.evaluation.seed + (1 << 40));
+        assert!(s1 > exp.scenario.evaluation.seed + 500);
+        let last = redrawn(&exp, MAX_DRAWS - 1).scenario.evaluation.seed;
+        assert!(
+            last < exp.scenario.evaluation.seed + crate::protocol::episodes::VALIDATION_SEED_OFFSET
+        );
         assert!(is_random(&exp));
         for name in ["static_circle_noisy_position", "moving_deterministic"] {
             assert!(is_random(&paper_case(name)), "{name}");

@@ -6,7 +6,8 @@ use rapier2d::math::Vector;
 use crate::agents::Policy;
 use crate::protocol::summary::EpisodeMetrics;
 use crate::sim::Env;
-use crate::sim::experiment::{ActionMode, Experiment, Map, Protocol};
+
+use crate::sim::scenario::{ActionMode, Map, Protocol, Scenario};
 
 /// The paper's static test set: points every `spacing_m` along the map boundary,
 /// counter-clockwise from the lower-left corner — 160 distinct points for 100 m on the
@@ -44,14 +45,14 @@ pub const VALIDATION_SEED_OFFSET: u64 = 1 << 62;
 /// starts drawn (seeded) from the points of the boundary on the start grid (10 m for the
 /// paper cases) that are not test starts. Used to choose a policy during training without
 /// looking at the test protocol.
-pub fn validation_episodes(exp: &Experiment, n: usize) -> Vec<EpisodeSpec> {
+pub fn validation_episodes(exp: &Scenario, n: usize) -> Vec<EpisodeSpec> {
     use rand::{Rng, SeedableRng};
     let seed = exp.evaluation.seed.wrapping_add(VALIDATION_SEED_OFFSET);
     match exp.evaluation.protocol {
         Protocol::BoundaryStarts { spacing_m } => {
             let grid = match exp.start {
-                crate::sim::experiment::Start::Boundary { grid_m } => grid_m,
-                crate::sim::experiment::Start::Box { .. } => spacing_m / 10.0,
+                crate::sim::scenario::Start::Boundary { grid_m } => grid_m,
+                crate::sim::scenario::Start::Box { .. } => spacing_m / 10.0,
             };
             let cells = (exp.map.perimeter_m() / grid).floor() as u64;
             let test = |s: f64| {
@@ -97,7 +98,7 @@ pub struct EpisodeSpec {
 }
 
 /// The episodes of an experiment's protocol.
-pub fn episodes(exp: &Experiment) -> Vec<EpisodeSpec> {
+pub fn episodes(exp: &Scenario) -> Vec<EpisodeSpec> {
     let seed = exp.evaluation.seed;
     match exp.evaluation.protocol {
         Protocol::BoundaryStarts { spacing_m } => boundary_starts(&exp.map, spacing_m)
@@ -183,7 +184,7 @@ pub fn run_episode<E: Env>(
             break t;
         }
     };
-    let exp = env.unwrapped().experiment();
+    let exp = env.unwrapped().scenario();
     let start = env.unwrapped().start();
     let dt = exp.dynamics.dt_s as f32;
     let straight_line =

@@ -6,9 +6,10 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
+use crate::experiment::Experiment;
 use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
-use crate::sim::experiment::{ActionMode, Experiment, Protocol};
 use crate::sim::make_env;
+use crate::sim::scenario::{ActionMode, Protocol};
 
 /// Serde helper: infinite separations (no hazard in the experiment) as JSON `null`.
 mod f32_non_finite_as_null {
@@ -256,14 +257,17 @@ pub fn evaluate_until(
     policy: &mut dyn Policy,
     stop: &dyn Fn() -> bool,
 ) -> Option<(Summary, Vec<Episode>)> {
-    let specs = episodes(exp);
+    let specs = episodes(&exp.scenario);
     let n = specs.len();
-    let protocol = match exp.evaluation.protocol {
+    let protocol = match exp.scenario.evaluation.protocol {
         Protocol::BoundaryStarts { spacing_m } => {
             format!("{n} boundary starts every {spacing_m} m")
         }
         Protocol::SeededEpisodes { episodes } => {
-            format!("{episodes} episodes, seeds {}..", exp.evaluation.seed)
+            format!(
+                "{episodes} episodes, seeds {}..",
+                exp.scenario.evaluation.seed
+            )
         }
     };
     evaluate_episodes(exp, policy, &specs, protocol, stop)
@@ -272,21 +276,17 @@ pub fn evaluate_until(
 /// The validation protocol's summary ([`crate::protocol::episodes::validation_episodes`]):
 /// what training may choose a policy by.
 pub fn validate(exp: &Arc<Experiment>, policy: &mut dyn Policy, n: usize) -> Summary {
-    let specs = crate::protocol::episodes::validation_episodes(exp, n);
+    let specs = crate::protocol::episodes::validation_episodes(&exp.scenario, n);
     let label = format!("validation: {n} episodes disjoint from the test protocol");
     evaluate_episodes(exp, policy, &specs, label, &|| false)
         .expect("never stopped")
         .0
 }
 
-/// Threads a protocol's episodes run on: `ppo.threads` where the experiment sets it (one
+/// Threads a protocol's episodes run on: `run.threads` where the experiment sets it (one
 /// per training when trainings share the machine), else the machine's cores.
 fn eval_threads(exp: &Experiment, episodes: usize) -> usize {
-    let cores = || std::thread::available_parallelism().map_or(1, |n| n.get());
-    exp.ppo
-        .threads
-        .unwrap_or_else(cores)
-        .clamp(1, episodes.max(1))
+    exp.run.threads().clamp(1, episodes.max(1))
 }
 
 /// Flies every episode of `specs`, in order; `None` when `stop` said so first. Each
@@ -301,7 +301,7 @@ fn fly(
     stop: &dyn Fn() -> bool,
 ) -> Option<Vec<Episode>> {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
-    let mode = exp.evaluation.actions;
+    let mode = exp.scenario.evaluation.actions;
     let threads = eval_threads(exp, specs.len());
     let forks: Vec<Box<dyn Policy + Send>> = (1..threads).map_while(|_| policy.fork()).collect();
     let next = AtomicUsize::new(0);
@@ -309,7 +309,7 @@ fn fly(
     // One participant's share: episodes taken one at a time until none is left or the run
     // is abandoned. Helpers pass a `stop` that never fires; only the caller's is real.
     let share = |policy: &mut dyn Policy, stop: &dyn Fn() -> bool| {
-        let mut env = make_env(exp, exp.evaluation.seed);
+        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
         let mut done = Vec::new();
         while !abandoned.load(Relaxed) {
             if stop() {
@@ -359,17 +359,17 @@ pub fn evaluate_episodes(
     protocol: String,
     stop: &dyn Fn() -> bool,
 ) -> Option<(Summary, Vec<Episode>)> {
-    let mode = exp.evaluation.actions;
+    let mode = exp.scenario.evaluation.actions;
     let runs = fly(exp, policy, specs, stop)?;
     let mean_action_episode = (mode == ActionMode::Sampled).then(|| {
-        let mut env = make_env(exp, exp.evaluation.seed);
+        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
         run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics
     });
     let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
     let n = metrics.len();
     let successes = metrics.iter().filter(|m| m.success).count();
     let summary = Summary {
-        experiment: exp.name.clone(),
+        experiment: exp.scenario.name.clone(),
         policy: policy.name(),
         policy_settings: policy.settings(),
         protocol,
@@ -382,7 +382,7 @@ pub fn evaluate_episodes(
         conflict_episodes: metrics.iter().filter(|m| m.conflict_steps > 0).count(),
         conflict_steps: metrics.iter().map(|m| m.conflict_steps as u64).sum(),
         truncated: metrics.iter().filter(|m| m.truncated).count(),
-        separation_m: exp.safety.separation_m,
+        separation_m: exp.scenario.safety.separation_m,
         spreads: SPREADS
             .iter()
             .map(|s| {
@@ -514,14 +514,12 @@ mod tests {
 
     fn on_threads(name: &str, threads: usize, episodes: u32) -> Arc<Experiment> {
         let overrides = [
-            format!("ppo.threads={threads}"),
+            format!("run.threads={threads}"),
             format!("evaluation.protocol.episodes={episodes}"),
         ];
         let seeded = name.starts_with("moving");
         let set: &[String] = if seeded { &overrides } else { &overrides[..1] };
-        Arc::new(
-            crate::sim::experiment::load(name, std::path::Path::new("no-such-dir"), set).unwrap(),
-        )
+        Arc::new(crate::experiment::load(name, std::path::Path::new("no-such-dir"), set).unwrap())
     }
 
     #[test]
@@ -529,7 +527,9 @@ mod tests {
         for name in ["static_circle_noisy_position", "moving_stochastic"] {
             let score = |threads: usize| {
                 let exp = on_threads(name, threads, 40);
-                let mut p = crate::agents::baseline("velocity_obstacle", &exp).unwrap();
+                let mut p =
+                    crate::agents::baseline("velocity_obstacle", &exp.scenario, &exp.baselines)
+                        .unwrap();
                 let s = evaluate(&exp, p.as_mut()).0;
                 serde_json::to_string(&s.per_episode).unwrap()
             };
@@ -545,7 +545,7 @@ mod tests {
     #[test]
     fn a_stop_abandons_a_parallel_evaluation() {
         let exp = on_threads("moving_stochastic", 2, 200);
-        let mut p = crate::agents::baseline("straight", &exp).unwrap();
+        let mut p = crate::agents::baseline("straight", &exp.scenario, &exp.baselines).unwrap();
         let asked = std::cell::Cell::new(0);
         let stop = || {
             asked.set(asked.get() + 1);

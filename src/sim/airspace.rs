@@ -10,7 +10,7 @@ use rapier2d::parry::query::PointQuery;
 use rapier2d::parry::query::{self, Ray, ShapeCastOptions};
 use rapier2d::parry::shape::{Ball, Segment};
 
-use crate::sim::experiment::{Experiment, Obstacle};
+use crate::sim::scenario::{Obstacle, Scenario};
 
 /// Obstacle colliders and intruder bodies of one environment instance.
 #[derive(Clone)]
@@ -39,7 +39,7 @@ struct IntruderSlot {
 impl Airspace {
     /// Builds the colliders of an experiment. Intruders start at the origin until
     /// [`Airspace::set_intruder_positions`] places them.
-    pub fn new(exp: &Experiment) -> Self {
+    pub fn new(exp: &Scenario) -> Self {
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let obstacles = exp

@@ -1,13 +1,13 @@
-//! The simulation layer: experiments (the paper's cases as data), the rapier2d airspace,
+//! The simulation layer: scenarios (the paper's cases as data), the rapier2d airspace,
 //! the Gymnasium-shaped environment, its observation and reward (paper §3), the time-limit
 //! wrapper and the vectorised environment. Nothing here knows about learning or files of
 //! runs.
 
 pub mod airspace;
 pub mod env;
-pub mod experiment;
 pub mod observation;
 pub mod reward;
+pub mod scenario;
 pub mod spawn;
 pub mod time_limit;
 pub mod uas_env;
@@ -16,17 +16,17 @@ pub mod vec_env;
 use std::sync::Arc;
 
 pub use env::{Env, StepInfo, Transition};
-pub use experiment::Experiment;
+pub use scenario::Scenario;
 pub use time_limit::TimeLimit;
 pub use uas_env::{UasEnv, wrap_angle};
 pub use vec_env::VecEnv;
 
 /// The environment every consumer uses (training, evaluation, figures, benchmarks): the
-/// experiment's [`UasEnv`] seeded with `seed`, capped at `episode.max_steps` by
+/// scenario's [`UasEnv`] seeded with `seed`, capped at `episode.max_steps` by
 /// [`TimeLimit`] — Gymnasium's `make`.
 pub type MadeEnv = TimeLimit<UasEnv>;
 
-/// Builds the experiment's environment (see [`MadeEnv`]).
-pub fn make_env(exp: &Arc<Experiment>, seed: u64) -> MadeEnv {
+/// Builds the scenario's environment (see [`MadeEnv`]).
+pub fn make_env(exp: &Arc<Scenario>, seed: u64) -> MadeEnv {
     TimeLimit::new(UasEnv::new(exp.clone(), seed), exp.episode.max_steps)
 }

@@ -3,7 +3,7 @@
 
 use rapier2d::math::Vector;
 
-use crate::sim::experiment::Observation;
+use crate::sim::scenario::Observation;
 
 /// The robot-centric frame: unit vectors `ex` (toward the goal) and `ey` (ex turned +90°).
 #[derive(Debug, Clone, Copy)]
@@ -62,7 +62,7 @@ pub struct ObservationInput<'a> {
 }
 
 impl Observation {
-    /// Writes `s = [s0, w^1 … w^n]` into `out` (length = `Experiment::observation_dim`):
+    /// Writes `s = [s0, w^1 … w^n]` into `out` (length = `Scenario::observation_dim`):
     /// - s0 = [d_g, v_x, v_y] (eq. 5), plus [g_x, g_y] when `goal_vector` (eq. 7);
     /// - per obstacle w = [P_y, d] (eq. 6): centre's y in the frame, distance to the centre;
     /// - per intruder w = [P_x, P_y, V_x, V_y, d, Vref_x, Vref_y] (eq. 8): its position and

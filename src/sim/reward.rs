@@ -1,7 +1,7 @@
 //! The paper's reward functions, eq. (13) for static obstacles and eq. (14) for intruders,
 //! as one formula with the coefficients of the experiment file's `[reward]` table.
 
-use crate::sim::experiment::Reward;
+use crate::sim::scenario::Reward;
 
 /// The outcome of one step that the reward depends on (the state *after* the step).
 #[derive(Debug, Clone, Copy)]

@@ -11,7 +11,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
 
-use crate::sim::experiment::{Experiment, IntruderSpec, Start};
+use crate::sim::scenario::{IntruderSpec, Scenario, Start};
 
 /// Draws of one intruder's origin before its box counts as infeasible for the start.
 pub const ORIGIN_TRIES: usize = 10_000;
@@ -48,7 +48,7 @@ pub fn origin(
 /// Validation of the rule: among 256 starts drawn from the experiment's start rule (fixed
 /// seed), at least one must admit an origin for every intruder (2,000 draws each). `Err`
 /// carries the message.
-pub fn check(exp: &Experiment) -> Result<(), String> {
+pub fn check(exp: &Scenario) -> Result<(), String> {
     use rand::SeedableRng;
     let min_d = exp.spawn.min_intruder_distance_m as f32;
     if min_d <= 0.0 || exp.intruders.is_empty() {

@@ -11,9 +11,9 @@ use rapier2d::math::Vector;
 
 use crate::sim::airspace::Airspace;
 use crate::sim::env::{Env, StepInfo, Transition};
-use crate::sim::experiment::{Experiment, Start, Uncertainty};
 use crate::sim::observation::ObservationInput;
 use crate::sim::reward::RewardInput;
+use crate::sim::scenario::{Scenario, Start, Uncertainty};
 use crate::sim::spawn;
 
 /// An environment's episode state, exactly: what a checkpoint carries so that a resumed run
@@ -44,7 +44,7 @@ pub struct Intruder {
 /// One point-mass UAS flying to its goal among the experiment's obstacles and intruders.
 #[derive(Clone)]
 pub struct UasEnv {
-    exp: Arc<Experiment>,
+    exp: Arc<Scenario>,
     airspace: Airspace,
     rng: Pcg64Mcg,
     goal: Vector,
@@ -149,7 +149,7 @@ impl UasEnv {
 
 impl UasEnv {
     /// A new environment seeded with `seed`; call `reset` before stepping.
-    pub fn new(exp: Arc<Experiment>, seed: u64) -> Self {
+    pub fn new(exp: Arc<Scenario>, seed: u64) -> Self {
         let airspace = Airspace::new(&exp);
         let obstacle_centers = (0..airspace.obstacle_count())
             .map(|i| airspace.obstacle_center(i))
@@ -177,8 +177,8 @@ impl UasEnv {
         }
     }
 
-    /// The experiment.
-    pub fn experiment(&self) -> &Experiment {
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
         &self.exp
     }
     /// The rapier world.

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::Arc;
 
-use workbench::sim::experiment::{self, Experiment};
+use workbench::experiment::{self, Experiment};
 
 /// The short PPO schedule every quick training test uses: 4 environments × 128 steps
 /// (batch 512), 2 minibatches, 2 epochs.

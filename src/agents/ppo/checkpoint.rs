@@ -21,9 +21,9 @@ use serde::{Deserialize, Serialize};
 use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
-use crate::app::output::atomic_write;
+use crate::atomic::atomic_write;
 use crate::error::{Error, Result};
-use crate::sim::experiment::Experiment;
+use crate::sim::scenario::Scenario;
 use crate::sim::uas_env::EnvState;
 
 const MAGIC: &[u8; 8] = b"UASWBCK3";
@@ -41,7 +41,7 @@ const OLDEST_READABLE: u32 = 1;
 pub struct TrainerState {
     /// Layout version of this file ([`FORMAT_VERSION`] when written).
     pub format_version: u32,
-    /// Experiment trained.
+    /// Name of the experiment (scenario) trained.
     pub experiment: String,
     /// Observation width.
     pub obs_dim: usize,
@@ -167,7 +167,7 @@ fn sections(bytes: &[u8]) -> std::result::Result<[&[u8]; 3], String> {
 
 /// Loads a checkpoint and checks it against `exp`: same experiment name, observation and
 /// action sizes, hidden width.
-pub fn load(path: &Path, exp: &Experiment, device: &Device) -> Result<Checkpoint> {
+pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> {
     let fail = |m: String| Error::Checkpoint {
         path: path.to_path_buf(),
         message: m,

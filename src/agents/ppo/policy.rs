@@ -15,7 +15,7 @@ use crate::agents::ppo::network::PlainActorCritic;
 use crate::agents::ppo::normalizer::ObsNormalizer;
 use crate::error::Result;
 use crate::sim::UasEnv;
-use crate::sim::experiment::{ActionMode, Experiment};
+use crate::sim::scenario::{ActionMode, Scenario};
 
 /// A trained PPO policy: observation normaliser + plain-Rust actor.
 #[derive(Debug, Clone)]
@@ -45,7 +45,7 @@ impl PpoPolicy {
     }
 
     /// Loads the policy of a checkpoint file, checked against `exp`.
-    pub fn load(path: &Path, exp: &Experiment) -> Result<Self> {
+    pub fn load(path: &Path, exp: &Scenario) -> Result<Self> {
         let ck = checkpoint::load(path, exp, &Device::flex())?;
         let mut p = PpoPolicy::new(ck.plain(), ck.state.obs_norm.clone());
         p.name = format!("ppo ({})", path.display());

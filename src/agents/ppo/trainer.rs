@@ -12,6 +12,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::agents::algorithm::TrainSetup;
 use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
@@ -23,7 +24,7 @@ use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::error::{Error, Result};
-use crate::sim::experiment::Experiment;
+use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
 use crate::sim::{Env, MadeEnv, make_env};
 
@@ -46,8 +47,14 @@ pub struct Timings {
 
 /// A PPO run in progress.
 pub struct Trainer {
-    exp: Arc<Experiment>,
+    exp: Arc<Scenario>,
     cfg: PpoConfig,
+    /// Environment steps of the whole run.
+    total_timesteps: u64,
+    /// Threads of the update.
+    threads: usize,
+    /// Hidden width of the two tanh layers.
+    hidden_units: usize,
     model: ActorCritic,
     optim: Adam,
     plain: PlainActorCritic,
@@ -89,16 +96,18 @@ fn env_seed(seed: u64, iteration: usize) -> u64 {
 }
 
 impl Trainer {
-    /// A fresh run of `exp` with `seed`.
-    pub fn new(exp: Arc<Experiment>, seed: u64) -> Self {
-        let cfg = exp.ppo.clone();
+    /// A fresh run of `setup` with `seed`.
+    pub fn new(setup: &TrainSetup, seed: u64) -> Self {
+        let cfg = setup.algorithm.ppo.clone();
         let device = Device::flex().autodiff();
+        let exp = setup.scenario.clone();
         let (d, a) = (exp.observation_dim(), exp.action_dim());
+        let hidden_units = super::hidden_width(&setup.networks);
         // The networks' init has its own stream, apart from action sampling and shuffling.
         let model = ActorCritic::new(
             d,
             a,
-            cfg.hidden_units,
+            hidden_units,
             cfg.log_std_init,
             seed ^ 0x1A17_0000_0000_0001,
             &device,
@@ -120,23 +129,24 @@ impl Trainer {
             global_step: 0,
             wall_before: 0.0,
         };
-        Self::assemble(exp, cfg, model, optim, progress, true)
+        Self::assemble(setup, model, optim, progress, true)
     }
 
     /// Continues the run saved in `path`: model, optimizer, normalisers, RNG, step count,
     /// log and (checkpoint format 4 on) every environment's episode continue, so the run goes
     /// on bit for bit as an uninterrupted one. From formats 1–3 the environments start fresh
     /// episodes (their seed mixes the run seed and the iteration).
-    pub fn resume(exp: Arc<Experiment>, path: &Path) -> Result<Self> {
-        let cfg = exp.ppo.clone();
+    pub fn resume(setup: &TrainSetup, path: &Path) -> Result<Self> {
+        let cfg = &setup.algorithm.ppo;
         let device = Device::flex().autodiff();
-        let ck = checkpoint::load(path, &exp, &device)?;
-        if ck.state.hidden_units != cfg.hidden_units {
+        let ck = checkpoint::load(path, &setup.scenario, &device)?;
+        let hidden_units = super::hidden_width(&setup.networks);
+        if ck.state.hidden_units != hidden_units {
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
                 message: format!(
-                    "hidden width {} differs from the experiment's ppo.hidden_units {}",
-                    ck.state.hidden_units, cfg.hidden_units
+                    "hidden width {} differs from the experiment's network.hidden [{hidden_units}, {hidden_units}]",
+                    ck.state.hidden_units
                 ),
             });
         }
@@ -150,7 +160,7 @@ impl Trainer {
                 ),
             });
         }
-        let optim = ck.restore_optimizer(new_optimizer(&cfg), path)?;
+        let optim = ck.restore_optimizer(new_optimizer(cfg), path)?;
         let s = ck.state.clone();
         let progress = Progress {
             obs_norm: s.obs_norm,
@@ -161,7 +171,7 @@ impl Trainer {
             global_step: s.global_step,
             wall_before: s.wall_time_s,
         };
-        let mut t = Self::assemble(exp, cfg, ck.model, optim, progress, s.rollout.is_none());
+        let mut t = Self::assemble(setup, ck.model, optim, progress, s.rollout.is_none());
         if let Some(r) = &s.rollout {
             t.restore_rollout(r).map_err(|message| Error::Checkpoint {
                 path: path.to_path_buf(),
@@ -233,13 +243,14 @@ impl Trainer {
     }
 
     fn assemble(
-        exp: Arc<Experiment>,
-        cfg: PpoConfig,
+        setup: &TrainSetup,
         model: ActorCritic,
         optim: Adam,
         progress: Progress,
         fresh_episodes: bool,
     ) -> Self {
+        let exp = setup.scenario.clone();
+        let cfg = setup.algorithm.ppo.clone();
         let envs = VecEnv::new(
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
@@ -250,6 +261,9 @@ impl Trainer {
             next_obs: envs.obs.clone(),
             exp,
             cfg,
+            total_timesteps: setup.total_timesteps,
+            threads: setup.threads,
+            hidden_units: super::hidden_width(&setup.networks),
             model,
             optim,
             plain,
@@ -283,9 +297,13 @@ impl Trainer {
     pub fn config(&self) -> &PpoConfig {
         &self.cfg
     }
+    /// Environment steps of the whole run.
+    pub fn total_timesteps(&self) -> u64 {
+        self.total_timesteps
+    }
     /// Whether the step budget is spent.
     pub fn done(&self) -> bool {
-        self.p.global_step >= self.cfg.total_timesteps
+        self.p.global_step >= self.total_timesteps
     }
     /// Seconds of training, earlier sessions included.
     pub fn wall_time_s(&self) -> f64 {
@@ -307,7 +325,8 @@ impl Trainer {
 
         // Learning-rate annealing: linear from lr to 0 over the run.
         let lr = if cfg.anneal_lr {
-            let frac = 1.0 - self.p.iteration as f64 / cfg.num_iterations().max(1) as f64;
+            let frac = 1.0
+                - self.p.iteration as f64 / cfg.num_iterations(self.total_timesteps).max(1) as f64;
             cfg.learning_rate * frac.max(0.0)
         } else {
             cfg.learning_rate
@@ -415,7 +434,7 @@ impl Trainer {
             cfg,
             lr,
             &mut self.p.rng,
-            cfg.update_threads(),
+            self.threads,
             &mut self.timings.phases,
         );
         let (model, stats) = updated.map_err(|nf| {
@@ -475,7 +494,7 @@ impl Trainer {
             experiment: self.exp.name.clone(),
             obs_dim: self.exp.observation_dim(),
             act_dim: self.exp.action_dim(),
-            hidden_units: self.cfg.hidden_units,
+            hidden_units: self.hidden_units,
             seed: self.p.seed,
             iteration: self.p.iteration,
             global_step: self.p.global_step,

@@ -30,10 +30,10 @@ use crate::app::jobs::{Job, Outcome as JobsOutcome, Runner};
 use crate::app::output::{atomic_write, prepare_dir};
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
+use crate::experiment;
 use crate::protocol::Summary;
-use crate::sim::experiment;
 
-/// One variant: a name and `key=value` overrides of `reward.*` / `ppo.*` fields.
+/// One variant: a name and `key=value` overrides of any fields of the experiment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Variant {
     /// Folder name and table label.
@@ -41,10 +41,6 @@ pub struct Variant {
     /// `key=value` overrides.
     pub set: Vec<String>,
 }
-
-/// Only these sections may differ between variants: everything the protocol depends on
-/// (world, dynamics, safety, evaluation) stays the same, so the comparison is fair.
-pub const VARIABLE_SECTIONS: &[&str] = &["reward.", "ppo."];
 
 /// Parses `NAME:key=value[,key=value…]` (a bare `NAME` is the unchanged experiment).
 pub fn parse_variant(spec: &str) -> Result<Variant> {
@@ -103,14 +99,12 @@ fn check_variant(v: &Variant) -> std::result::Result<(), String> {
             .split_once('=')
             .map(|(k, _)| k.trim())
             .ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
-        if !VARIABLE_SECTIONS.iter().any(|p| key.starts_with(p)) {
+        // Any field of the experiment may differ (the algorithm, the network, the
+        // scenario …; loading checks the key); the name is the experiment's identity.
+        if key == "name" {
             return Err(format!(
-                "`{key}`: variants may change only {} fields (the protocol must stay the same); use --set for all variants",
-                VARIABLE_SECTIONS
-                    .iter()
-                    .map(|p| format!("{p}*"))
-                    .collect::<Vec<_>>()
-                    .join(" and ")
+                "`{key}`: a variant changes fields of `{}`'s experiment, not its name",
+                v.name
             ));
         }
     }
@@ -183,7 +177,7 @@ pub struct ComparePlan {
     pub variants: Vec<Variant>,
     /// Seeds per variant (ascending, distinct).
     pub seeds: Vec<u64>,
-    /// Training steps per run (overrides `ppo.total_timesteps`).
+    /// Training steps per run (overrides `run.total_timesteps`).
     pub steps: Option<u64>,
     /// Output folder.
     pub out: PathBuf,
@@ -220,7 +214,7 @@ pub fn validate(plan: &ComparePlan) -> Result<()> {
         let mut set = plan.base_set.clone();
         set.extend(v.set.iter().cloned());
         if let Some(n) = plan.steps {
-            set.push(format!("ppo.total_timesteps={n}"));
+            set.push(format!("run.total_timesteps={n}"));
         }
         experiment::load(&plan.experiment, &plan.experiments_dir, &set).map_err(|e| match e {
             Error::Override { spec, message } => Error::Override {
@@ -307,11 +301,12 @@ fn job(plan: &ComparePlan, v: &Variant, seed: u64, threads: usize) -> Result<Job
     let mut sets: Vec<String> = plan.base_set.iter().chain(&v.set).cloned().collect();
     // Each training gets its share of the cores for its update (results do not depend
     // on it), unless the plan sets it.
-    if !sets
-        .iter()
-        .any(|s| s.trim_start().starts_with("ppo.threads"))
-    {
-        sets.push(format!("ppo.threads={threads}"));
+    if !sets.iter().any(|s| {
+        ["ppo.threads", "run.threads"]
+            .iter()
+            .any(|k| s.trim_start().starts_with(k))
+    }) {
+        sets.push(format!("run.threads={threads}"));
     }
     for s in sets {
         args.extend(["--set".into(), s]);
@@ -322,10 +317,10 @@ fn job(plan: &ComparePlan, v: &Variant, seed: u64, threads: usize) -> Result<Job
     let mut set = plan.base_set.clone();
     set.extend(v.set.iter().cloned());
     if let Some(n) = plan.steps {
-        set.push(format!("ppo.total_timesteps={n}"));
+        set.push(format!("run.total_timesteps={n}"));
     }
     let steps = experiment::load(&plan.experiment, &plan.experiments_dir, &set)?
-        .ppo
+        .run
         .total_timesteps;
     prepare_dir(&variant_dir(plan, v))?;
     Ok(Job {
@@ -370,7 +365,7 @@ pub fn dry_run(plan: &ComparePlan, runner: &dyn Runner, threads: usize) -> Resul
 
 /// Runs every run that is not complete with `runner` (each job's `--continue` resumes an
 /// unfinished one), then writes the comparison outputs; `threads` is each training's
-/// `ppo.threads` unless the plan sets it.
+/// `run.threads` unless the plan sets it.
 pub fn compare(plan: &ComparePlan, runner: &dyn Runner, threads: usize) -> Result<Outcome> {
     validate(plan)?;
     prepare_dir(&plan.out)?;

@@ -6,7 +6,7 @@ use plotters::prelude::*;
 
 use super::canvas::{FONT, draw_err, text};
 use crate::agents::ppo::log::LogRow;
-use crate::sim::experiment::Reward;
+use crate::sim::scenario::Reward;
 
 /// Mean and band (min–max over seeds) of `episode_return_mean` on a common step grid.
 pub struct Band {

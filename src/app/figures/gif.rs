@@ -10,8 +10,8 @@ use crate::app::figures::canvas::{self, FONT, draw_err};
 use crate::app::figures::map;
 use crate::app::output::atomic_write;
 use crate::error::{Error, Result};
+use crate::experiment::Experiment;
 use crate::protocol::Episode;
-use crate::sim::Experiment;
 
 /// An animated GIF of one episode: at most ~80 frames (one every 3 steps or more), 80 ms
 /// per frame, the last held 1.5 s.
@@ -29,7 +29,11 @@ pub fn animate(path: &Path, exp: &Experiment, ep: &Episode) -> Result<()> {
     let stride = (steps / 80).max(3);
     for t in (0..steps).step_by(stride).chain(std::iter::once(steps - 1)) {
         let rgb = canvas::render_rgb(w, h, |root| {
-            let caption = format!("{}  t = {} s", exp.name, t as f64 * exp.dynamics.dt_s);
+            let caption = format!(
+                "{}  t = {} s",
+                exp.scenario.name,
+                t as f64 * exp.scenario.dynamics.dt_s
+            );
             let mut chart = map::map_chart(root, &caption, b)?;
             map::draw_world(&mut chart, exp, true)?;
             let own: Vec<(f64, f64)> = tr.ownship[..=t]
@@ -54,7 +58,7 @@ pub fn animate(path: &Path, exp: &Experiment, ep: &Episode) -> Result<()> {
                     color.filled(),
                 )))
                 .map_err(draw_err)?;
-            for (j, spec) in exp.intruders.iter().enumerate() {
+            for (j, spec) in exp.scenario.intruders.iter().enumerate() {
                 let trail: Vec<(f64, f64)> = (0..=t)
                     .map(|k| tr.intruders[k * n + j])
                     .map(|p| (p[0] as f64, p[1] as f64))
@@ -76,7 +80,7 @@ pub fn animate(path: &Path, exp: &Experiment, ep: &Episode) -> Result<()> {
                     .draw_series(std::iter::once(PathElement::new(
                         canvas::circle_points(
                             (p[0] as f64, p[1] as f64),
-                            exp.safety.separation_m,
+                            exp.scenario.safety.separation_m,
                             48,
                         ),
                         BLACK.mix(0.5).stroke_width(1),

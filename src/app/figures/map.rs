@@ -6,9 +6,10 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::canvas::{FONT, arrow_px, circle_points, draw_err, text};
+use crate::experiment::Experiment;
 use crate::protocol::Episode;
 use crate::protocol::episodes::Trajectory;
-use crate::sim::experiment::{Experiment, Obstacle};
+use crate::sim::scenario::Obstacle;
 
 pub type MapChart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
@@ -21,8 +22,8 @@ pub const GREY: RGBColor = RGBColor(150, 150, 150);
 
 /// Data bounds of a map figure: the map, widened to include every trajectory point.
 pub fn view_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (f64, f64)) {
-    let (mut x0, mut x1) = (exp.map.x_m[0], exp.map.x_m[1]);
-    let (mut y0, mut y1) = (exp.map.y_m[0], exp.map.y_m[1]);
+    let (mut x0, mut x1) = (exp.scenario.map.x_m[0], exp.scenario.map.x_m[1]);
+    let (mut y0, mut y1) = (exp.scenario.map.y_m[0], exp.scenario.map.y_m[1]);
     for ep in episodes {
         let t = &ep.trajectory;
         for p in t
@@ -45,10 +46,10 @@ pub fn view_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (f64
 /// tracks, the goal region and a separation's margin around them (intruder tracks run far
 /// outside and are cut at the edge).
 pub fn failure_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (f64, f64)) {
-    if exp.intruders.is_empty() {
+    if exp.scenario.intruders.is_empty() {
         return view_bounds(exp, &[]);
     }
-    let (g, r) = (exp.goal.position_m, exp.goal.radius_m);
+    let (g, r) = (exp.scenario.goal.position_m, exp.scenario.goal.radius_m);
     let (mut x0, mut x1, mut y0, mut y1) = (g[0] - r, g[0] + r, g[1] - r, g[1] + r);
     for o in episodes.iter().flat_map(|e| &e.trajectory.ownship) {
         x0 = x0.min(o[0] as f64);
@@ -56,7 +57,7 @@ pub fn failure_bounds(exp: &Experiment, episodes: &[&Episode]) -> ((f64, f64), (
         y0 = y0.min(o[1] as f64);
         y1 = y1.max(o[1] as f64);
     }
-    let pad = exp.safety.separation_m + 0.03 * (x1 - x0).max(y1 - y0);
+    let pad = exp.scenario.safety.separation_m + 0.03 * (x1 - x0).max(y1 - y0);
     ((x0 - pad, x1 + pad), (y0 - pad, y1 + pad))
 }
 
@@ -106,7 +107,7 @@ pub fn draw_world<'a, 'b: 'a>(
     rings: bool,
 ) -> Result<(), String> {
     let area = OBSTACLE_BLUE.mix(0.85).filled();
-    for (k, o) in exp.obstacles.iter().enumerate() {
+    for (k, o) in exp.scenario.obstacles.iter().enumerate() {
         let anno = match o {
             Obstacle::Circle { center_m, radius_m } => chart
                 .draw_series(std::iter::once(Polygon::new(
@@ -131,9 +132,9 @@ pub fn draw_world<'a, 'b: 'a>(
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], area));
         }
     }
-    let sep = exp.safety.separation_m;
+    let sep = exp.scenario.safety.separation_m;
     if rings && sep > 0.0 {
-        for o in &exp.obstacles {
+        for o in &exp.scenario.obstacles {
             let pts = match o {
                 Obstacle::Circle { center_m, radius_m } => {
                     circle_points((center_m[0], center_m[1]), radius_m + sep, 96)
@@ -149,7 +150,7 @@ pub fn draw_world<'a, 'b: 'a>(
                     SEP_RED.stroke_width(2),
                 )))
                 .map_err(draw_err)?;
-            if std::ptr::eq(o, &exp.obstacles[0]) {
+            if std::ptr::eq(o, &exp.scenario.obstacles[0]) {
                 anno.label(format!("{sep} m separation requirement"))
                     .legend(|(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], SEP_RED.stroke_width(2))
@@ -157,10 +158,10 @@ pub fn draw_world<'a, 'b: 'a>(
             }
         }
     }
-    let g = exp.goal.position_m;
+    let g = exp.scenario.goal.position_m;
     chart
         .draw_series(std::iter::once(PathElement::new(
-            circle_points((g[0], g[1]), exp.goal.radius_m, 96),
+            circle_points((g[0], g[1]), exp.scenario.goal.radius_m, 96),
             GOAL_GREEN.mix(0.7).stroke_width(1),
         )))
         .map_err(draw_err)?;
@@ -322,7 +323,7 @@ pub fn demo<'a, 'b: 'a>(
                 OWN_BLUE.stroke_width(2),
             )))
             .map_err(draw_err)?;
-        for (j, spec) in exp.intruders.iter().enumerate() {
+        for (j, spec) in exp.scenario.intruders.iter().enumerate() {
             let p = tr.intruders[t * n + j];
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -375,7 +376,7 @@ pub fn demo<'a, 'b: 'a>(
             None,
         )?;
     }
-    let g = exp.goal.position_m;
+    let g = exp.scenario.goal.position_m;
     chart
         .draw_series(std::iter::once(PathElement::new(
             vec![(0.0, 0.0); 0],
@@ -407,7 +408,7 @@ pub fn failures<'a, 'b: 'a>(
     exp: &Experiment,
     sets: &[(String, Vec<Episode>)],
 ) -> Result<(), String> {
-    let sep = exp.safety.separation_m;
+    let sep = exp.scenario.safety.separation_m;
     for (k, (label, episodes)) in sets.iter().enumerate() {
         let colour = POLICY_COLOURS[k % POLICY_COLOURS.len()];
         let style = colour.mix(0.85).stroke_width(2);

@@ -22,9 +22,11 @@ use crate::agents::ppo::log::LogRow;
 use crate::app::output::prepare_dir;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
+use crate::experiment;
+use crate::experiment::Experiment;
 use crate::protocol::{self, Episode, EpisodeSpec, Summary};
-use crate::sim::experiment::{self, ActionMode};
-use crate::sim::{Experiment, make_env};
+use crate::sim::make_env;
+use crate::sim::scenario::ActionMode;
 use canvas::save_png;
 use registry::{Figure, Kind};
 
@@ -45,11 +47,13 @@ pub fn discover(roots: &[PathBuf]) -> Result<BTreeMap<String, Case>> {
     for d in RunDir::find(roots)? {
         let exp = d.read_experiment()?;
         let log = d.read_log()?;
-        let case = cases.entry(exp.name.clone()).or_insert_with(|| Case {
-            exp: Arc::new(exp),
-            logs: Vec::new(),
-            policy: None,
-        });
+        let case = cases
+            .entry(exp.scenario.name.clone())
+            .or_insert_with(|| Case {
+                exp: Arc::new(exp),
+                logs: Vec::new(),
+                policy: None,
+            });
         case.logs.push((d.path().to_path_buf(), log));
         if case.policy.is_none() && d.has_checkpoint() {
             case.policy = Some(d.checkpoint());
@@ -75,10 +79,10 @@ struct Evaluated {
 }
 
 fn evaluate_policy(exp: &Arc<Experiment>, ckpt: &Path) -> Result<Evaluated> {
-    let mut policy = PpoPolicy::load(ckpt, exp)?;
+    let mut policy = PpoPolicy::load(ckpt, &exp.scenario)?;
     let (summary, episodes) = protocol::evaluate(exp, &mut policy);
-    let spec: EpisodeSpec = protocol::episodes(exp)[0];
-    let mut env = make_env(exp, 0);
+    let spec: EpisodeSpec = protocol::episodes(&exp.scenario)[0];
+    let mut env = make_env(&exp.scenario, 0);
     let demo = protocol::run_episode(&mut env, &mut policy, &spec, ActionMode::Mean);
     Ok(Evaluated {
         summary,
@@ -124,7 +128,7 @@ pub fn generate(
     prepare_dir(out)?;
     let mut report = Report::default();
     for exp in &exps {
-        let case = cases.get(&exp.name);
+        let case = cases.get(&exp.scenario.name);
         let evaluated = match case.and_then(|c| c.policy.as_ref()) {
             Some(ckpt) => Some(evaluate_policy(exp, ckpt)?),
             None => None,
@@ -157,12 +161,12 @@ struct Context<'a> {
 /// Draws one figure; `Ok(Err(reason))` when its data is missing.
 fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Result<(), String>> {
     let exp = ctx.exp;
-    let no_policy = || format!("no trained policy of `{}` given", exp.name);
+    let no_policy = || format!("no trained policy of `{}` given", exp.scenario.name);
     match fig.kind {
         Kind::EnvMap => {
             let b = map::view_bounds(exp, &[]);
             let (w, h) = map::map_size(b, 800);
-            let caption = format!("{} — obstacles (blue), goal (+)", exp.name);
+            let caption = format!("{} — obstacles (blue), goal (+)", exp.scenario.name);
             save_png(path, w, h, |root| {
                 let mut chart = map::map_chart(root, &caption, b)?;
                 map::draw_world(&mut chart, exp, false)?;
@@ -174,25 +178,31 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
             let label = |e: &Experiment| {
                 format!(
                     "{}: c1 = {}, c2 = {}, c3 = {} px",
-                    e.name, e.reward.c_1, e.reward.c_2, e.reward.c_3
+                    e.name(),
+                    e.scenario.reward.c_1,
+                    e.scenario.reward.c_2,
+                    e.scenario.reward.c_3
                 )
             };
             let curves = vec![
-                (label(exp), exp.reward.clone()),
-                (label(&other), other.reward.clone()),
+                (label(exp), exp.scenario.reward.clone()),
+                (label(&other), other.scenario.reward.clone()),
             ];
             save_png(path, 1000, 620, |root| curves::reward_term(root, &curves))?;
         }
         Kind::RewardCurves => {
             let Some(case) = ctx.case else {
-                return Ok(Err(format!("no training logs of `{}` given", exp.name)));
+                return Ok(Err(format!(
+                    "no training logs of `{}` given",
+                    exp.scenario.name
+                )));
             };
             let logs: Vec<Vec<LogRow>> = case.logs.iter().map(|(_, l)| l.clone()).collect();
             let Some(b) = curves::band(&logs) else {
                 return Ok(Err("training logs have no finished episode".into()));
             };
-            let caption = format!("Episode reward mean — {}", exp.name);
-            let bands = [(exp.name.clone(), b)];
+            let caption = format!("Episode reward mean — {}", exp.scenario.name);
+            let bands = [(exp.scenario.name.clone(), b)];
             save_png(path, 1000, 620, |root| {
                 curves::reward_curves(root, &caption, &bands)
             })?;
@@ -205,7 +215,7 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
             let (w, h) = map::map_size(b, 900);
             let caption = format!(
                 "{} — {} / {} successful, heading every {every} steps",
-                exp.name, ev.summary.successes, ev.summary.episodes
+                exp.scenario.name, ev.summary.successes, ev.summary.episodes
             );
             save_png(path, w, h, |root| {
                 let mut chart = map::map_chart(root, &caption, b)?;
@@ -222,7 +232,7 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
             let (w, h) = map::map_size(b, 900);
             let caption = format!(
                 "{} — test scenario 0, min distance {:.0} m",
-                exp.name, ev.demo.metrics.min_separation_m
+                exp.scenario.name, ev.demo.metrics.min_separation_m
             );
             save_png(path, w, h, |root| {
                 let mut chart = map::map_chart(root, &caption, b)?;
@@ -240,13 +250,13 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
                 .iter()
                 .map(|m| m.min_separation_m)
                 .collect();
-            let hazard = if exp.intruders.is_empty() {
+            let hazard = if exp.scenario.intruders.is_empty() {
                 "obstacles"
             } else {
                 "intruders"
             };
             let yardstick = registry::yardstick_m(exp);
-            let caption = format!("Minimum distance per test episode — {}", exp.name);
+            let caption = format!("Minimum distance per test episode — {}", exp.scenario.name);
             save_png(path, 1000, 620, |root| {
                 curves::min_distance_scatter(root, &caption, &d, yardstick, hazard)
             })?;
@@ -259,19 +269,22 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
         }
         Kind::Failures => {
             let Some(case) = ctx.case else {
-                return Ok(Err(format!("no runs of `{}` given", exp.name)));
+                return Ok(Err(format!("no runs of `{}` given", exp.scenario.name)));
             };
             let sets = failed_episodes(exp, case)?;
             if sets.is_empty() {
-                return Ok(Err(format!("no evaluated run of `{}` given", exp.name)));
+                return Ok(Err(format!(
+                    "no evaluated run of `{}` given",
+                    exp.scenario.name
+                )));
             }
             let all: Vec<&Episode> = sets.iter().flat_map(|(_, e)| e).collect();
             let b = map::failure_bounds(exp, &all);
             let (w, h) = map::map_size(b, 900);
-            let episodes = protocol::episodes(exp).len();
+            let episodes = protocol::episodes(&exp.scenario).len();
             let caption = format!(
                 "{} — failed test episodes of {} final policies (of {episodes} each)",
-                exp.name,
+                exp.scenario.name,
                 sets.len()
             );
             save_png(path, w, h, |root| {
@@ -290,7 +303,7 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
 /// seeded by the protocol, so they fly as recorded; one that does not is an error (the
 /// checkpoint and the summary disagree).
 fn failed_episodes(exp: &Arc<Experiment>, case: &Case) -> Result<Vec<(String, Vec<Episode>)>> {
-    let specs = protocol::episodes(exp);
+    let specs = protocol::episodes(&exp.scenario);
     let mut sets = Vec::new();
     for (dir, _) in &case.logs {
         let run = RunDir::at(dir.clone());
@@ -318,7 +331,7 @@ fn failed_episodes(exp: &Arc<Experiment>, case: &Case) -> Result<Vec<(String, Ve
         }
         let mut episodes = Vec::new();
         if !failed.is_empty() {
-            let mut policy = PpoPolicy::load(&run.checkpoint(), exp)?;
+            let mut policy = PpoPolicy::load(&run.checkpoint(), &exp.scenario)?;
             let (_, flown) =
                 protocol::evaluate_episodes(exp, &mut policy, &failed, String::new(), &|| false)
                     .expect("never stopped");

@@ -2,8 +2,8 @@
 //! experiment gets. Adding a figure: one entry in [`PAPER`] (or in [`generic`]) and, for a
 //! new kind, its drawer in `figures/mod.rs`.
 
-use crate::sim::Experiment;
-use crate::sim::experiment::Uncertainty;
+use crate::experiment::Experiment;
+use crate::sim::scenario::Uncertainty;
 
 /// What a figure draws, with its parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -166,23 +166,23 @@ pub fn paper_experiments() -> Vec<&'static str> {
 /// The distance a figure of minimum distances is judged against: the separation standard,
 /// or for a static case with position noise the noise radius (paper Fig. 12: 75 m).
 pub fn yardstick_m(exp: &Experiment) -> f64 {
-    let noise = match exp.uncertainty {
-        Uncertainty::PositionRing { radius_m, .. } if exp.intruders.is_empty() => radius_m,
+    let noise = match exp.scenario.uncertainty {
+        Uncertainty::PositionRing { radius_m, .. } if exp.scenario.intruders.is_empty() => radius_m,
         _ => 0.0,
     };
-    exp.safety.separation_m.max(noise)
+    exp.scenario.safety.separation_m.max(noise)
 }
 
 /// The generic figures of an experiment without paper figures: its map, reward curves,
 /// test trajectories (heading field for static cases, the first scenario for intruder
 /// cases), minimum distances where there is a yardstick.
 pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
-    let n = &exp.name;
+    let n = &exp.scenario.name;
     let mut out = vec![
         (format!("{n}_env"), Kind::EnvMap),
         (format!("{n}_reward"), Kind::RewardCurves),
     ];
-    if exp.intruders.is_empty() {
+    if exp.scenario.intruders.is_empty() {
         out.push((format!("{n}_heading"), Kind::HeadingField { every: 15 }));
     } else {
         out.push((
@@ -204,7 +204,7 @@ pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
 pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
     let paper: Vec<(String, Kind)> = PAPER
         .iter()
-        .filter(|(_, e, _)| *e == exp.name)
+        .filter(|(_, e, _)| *e == exp.scenario.name)
         .map(|(s, _, k)| (s.to_string(), *k))
         .collect();
     let mut list = if paper.is_empty() {
@@ -212,12 +212,12 @@ pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
     } else {
         paper
     };
-    list.push((format!("anim_{}", exp.name), Kind::Animation));
-    list.push((format!("failures_{}", exp.name), Kind::Failures));
+    list.push((format!("anim_{}", exp.scenario.name), Kind::Animation));
+    list.push((format!("failures_{}", exp.scenario.name), Kind::Failures));
     list.into_iter()
         .map(|(stem, kind)| Figure {
             stem,
-            experiment: exp.name.clone(),
+            experiment: exp.scenario.name.clone(),
             kind,
         })
         .collect()

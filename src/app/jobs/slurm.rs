@@ -451,7 +451,7 @@ impl SlurmRunner {
     /// runs' trained steps (a line every 30 s when the output is not a terminal).
     /// Returns false when interrupted (Ctrl-C): the tasks keep running.
     fn follow(&self, jobs: &[Job], arrays: &BTreeSet<String>) -> Result<bool> {
-        crate::app::train::install_interrupt_handler();
+        crate::app::interrupt::install_interrupt_handler();
         let total: u64 = jobs.iter().map(|j| j.steps).sum();
         let terminal = std::io::stderr().is_terminal();
         let bar = if self.quiet || !terminal {
@@ -497,7 +497,7 @@ impl SlurmRunner {
             }
             let until = Instant::now() + Duration::from_secs_f64(self.opts.poll_s);
             while Instant::now() < until {
-                if crate::app::train::interrupted() {
+                if crate::app::interrupt::interrupted() {
                     bar.abandon();
                     return Ok(false);
                 }

@@ -39,8 +39,9 @@ use rerun::{
 use crate::agents::ppo::log::{LogRow, METRICS, Plot};
 use crate::app::eval_log::EvalRow;
 use crate::error::{Error, Result};
+use crate::experiment::Experiment;
 use crate::protocol::Episode;
-use crate::sim::experiment::{Experiment, Obstacle};
+use crate::sim::scenario::Obstacle;
 use blueprint::{Node, Opening};
 
 /// The rerun application id of every workbench recording.
@@ -216,7 +217,7 @@ impl EpisodeColumns {
     fn push(&mut self, exp: &Experiment, ep: &Episode, first_eval_step: i64) {
         let tr = &ep.trajectory;
         let n_int = tr.intruder_count;
-        let sep = exp.safety.separation_m;
+        let sep = exp.scenario.safety.separation_m;
         if self.intruders.len() < n_int {
             self.intruders.resize(n_int, Vec::new());
             self.zones.resize(n_int, Vec::new());
@@ -230,7 +231,7 @@ impl EpisodeColumns {
             let row = self.time.len();
             self.time.push(StepTime {
                 episode: ep.metrics.index as i64,
-                sim_time_s: t as f64 * exp.dynamics.dt_s,
+                sim_time_s: t as f64 * exp.scenario.dynamics.dt_s,
                 eval_step: first_eval_step + t as i64,
             });
             self.ownship.push([own[0], own[1], 0.0]);
@@ -326,7 +327,7 @@ impl Recorder {
     ) -> Result<Self> {
         let partial = crate::app::output::temp_path(path);
         let builder = RecordingStreamBuilder::new(APPLICATION)
-            .recording_name(format!("{} ({})", exp.name, exp.summary));
+            .recording_name(format!("{} ({})", exp.scenario.name, exp.scenario.summary));
         let live = live.open();
         let rec = match &live {
             None => builder.save(&partial),
@@ -341,7 +342,7 @@ impl Recorder {
         let opening = if with_training {
             Opening {
                 timeline: "step",
-                extent: Some([0, exp.ppo.total_timesteps as i64]),
+                extent: Some([0, exp.run.total_timesteps as i64]),
             }
         } else {
             Opening {
@@ -381,8 +382,8 @@ impl Recorder {
     fn log_world(&self, exp: &Experiment) -> Result<()> {
         let rec = &self.rec;
         self.check(rec.log_static("map", &Transform3D::from_scale([1.0, -1.0, 1.0])))?;
-        let [x0, x1] = exp.map.x_m.map(|v| v as f32);
-        let [y0, y1] = exp.map.y_m.map(|v| v as f32);
+        let [x0, x1] = exp.scenario.map.x_m.map(|v| v as f32);
+        let [y0, y1] = exp.scenario.map.y_m.map(|v| v as f32);
         self.check(
             rec.log_static(
                 "map/bounds",
@@ -392,6 +393,7 @@ impl Recorder {
             ),
         )?;
         let circles: Vec<(&[f64; 2], f64)> = exp
+            .scenario
             .obstacles
             .iter()
             .filter_map(|o| match o {
@@ -410,6 +412,7 @@ impl Recorder {
             )?;
         }
         let rects: Vec<(&[f64; 2], &[f64; 2])> = exp
+            .scenario
             .obstacles
             .iter()
             .filter_map(|o| match o {
@@ -432,9 +435,10 @@ impl Recorder {
                 ),
             )?;
         }
-        let sep = exp.safety.separation_m;
-        if sep > 0.0 && !exp.obstacles.is_empty() {
+        let sep = exp.scenario.safety.separation_m;
+        if sep > 0.0 && !exp.scenario.obstacles.is_empty() {
             let rings: Vec<Vec<[f32; 2]>> = exp
+                .scenario
                 .obstacles
                 .iter()
                 .map(|o| match o {
@@ -459,12 +463,15 @@ impl Recorder {
         self.check(
             rec.log_static(
                 "map/goal/region",
-                &LineStrips2D::new([ring(exp.goal.position_m, exp.goal.radius_m)])
-                    .with_colors([rgba(GREEN)])
-                    .with_radii([ui(1.0)]),
+                &LineStrips2D::new([ring(
+                    exp.scenario.goal.position_m,
+                    exp.scenario.goal.radius_m,
+                )])
+                .with_colors([rgba(GREEN)])
+                .with_radii([ui(1.0)]),
             ),
         )?;
-        let g = exp.goal.position_m;
+        let g = exp.scenario.goal.position_m;
         self.check(
             rec.log_static(
                 "map/goal/point",
@@ -585,7 +592,7 @@ impl Recorder {
             self.rec
                 .set_time_sequence("episode", ep.metrics.index as i64);
             self.rec
-                .set_duration_secs("sim_time", t as f64 * exp.dynamics.dt_s);
+                .set_duration_secs("sim_time", t as f64 * exp.scenario.dynamics.dt_s);
             self.rec
                 .set_time_sequence("eval_step", self.eval_step + t as i64);
         };
@@ -621,8 +628,8 @@ impl Recorder {
                 ),
             )?;
         }
-        let sep = exp.safety.separation_m;
-        for (j, spec) in exp.intruders.iter().enumerate().take(n_int) {
+        let sep = exp.scenario.safety.separation_m;
+        for (j, spec) in exp.scenario.intruders.iter().enumerate().take(n_int) {
             self.check(
                 self.rec.log(
                     format!("map/intruders/{}/body", j + 1),
@@ -880,7 +887,7 @@ impl Recorder {
              the episode number, then scrub `sim_time`). The ownship is the blue disc (radius = \
              speed, red while in conflict), intruders are black with their separation rings.\n\n\
              The training curves live on the `step` timeline.",
-            name = exp.name,
+            name = exp.scenario.name,
             k = ok.len(),
             total = episodes.len(),
             fail_list = if failures.is_empty() {

@@ -4,37 +4,35 @@
 
 use std::path::Path;
 
-use serde::Deserialize;
-
 use crate::error::{Error, Result};
-use crate::sim::experiment::Experiment;
+use crate::experiment::Experiment;
 
 /// The experiment files shipped in `experiments/`, compiled into the binary so that every
 /// paper case runs from any working directory.
 pub const BUILTIN: &[(&str, &str)] = &[
     (
         "static_circle",
-        include_str!("../../../experiments/static_circle.toml"),
+        include_str!("../../experiments/static_circle.toml"),
     ),
     (
         "static_rect",
-        include_str!("../../../experiments/static_rect.toml"),
+        include_str!("../../experiments/static_rect.toml"),
     ),
     (
         "static_circle_noisy_position",
-        include_str!("../../../experiments/static_circle_noisy_position.toml"),
+        include_str!("../../experiments/static_circle_noisy_position.toml"),
     ),
     (
         "static_circle_inflated",
-        include_str!("../../../experiments/static_circle_inflated.toml"),
+        include_str!("../../experiments/static_circle_inflated.toml"),
     ),
     (
         "moving_stochastic",
-        include_str!("../../../experiments/moving_stochastic.toml"),
+        include_str!("../../experiments/moving_stochastic.toml"),
     ),
     (
         "moving_deterministic",
-        include_str!("../../../experiments/moving_deterministic.toml"),
+        include_str!("../../experiments/moving_deterministic.toml"),
     ),
 ];
 
@@ -102,42 +100,38 @@ pub fn load(name_or_path: &str, dir: &Path, overrides: &[String]) -> Result<Expe
     from_source(&source, overrides)
 }
 
-/// Parses, overrides and validates an experiment from its text.
+/// Parses, overrides and validates an experiment from its text: the file first on its own
+/// (its errors carry line numbers), then with each override in order.
 pub fn from_source(source: &Source, overrides: &[String]) -> Result<Experiment> {
-    // Parsing the text directly keeps line numbers and key paths in the file's errors.
-    let parse_err = |e: toml::de::Error| Error::Parse {
+    let parse_err = |message: String| Error::Parse {
         origin: source.origin.clone(),
-        message: e.to_string().trim().to_string(),
+        message,
     };
-    let exp: Experiment = toml::from_str(&source.text).map_err(parse_err)?;
-    exp.validate(&source.origin)?;
+    let exp = crate::experiment::file::parse(&source.text).map_err(parse_err)?;
+    exp.check(&source.origin)?;
     if overrides.is_empty() {
         return Ok(exp);
     }
-    let mut table: toml::Table = toml::from_str(&source.text).map_err(parse_err)?;
+    let mut table: toml::Table =
+        toml::from_str(&source.text).map_err(|e| parse_err(e.to_string().trim().to_string()))?;
+    crate::experiment::legacy::upgrade(&mut table).map_err(parse_err)?;
     for spec in overrides {
         apply_override(&mut table, spec)?;
-        deserialize(&table).map_err(|message| Error::Override {
+        crate::experiment::file::from_table(&table).map_err(|message| Error::Override {
             spec: spec.clone(),
             message,
         })?;
     }
-    let exp = deserialize(&table).expect("checked above");
+    let exp = crate::experiment::file::from_table(&table).expect("checked above");
     let origin = format!("{} with --set {}", source.origin, overrides.join(" --set "));
-    exp.validate(&origin)?;
+    exp.check(&origin)?;
     Ok(exp)
-}
-
-fn deserialize(table: &toml::Table) -> std::result::Result<Experiment, String> {
-    Experiment::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
-        let msg = e.to_string();
-        msg.trim().to_string()
-    })
 }
 
 /// Applies `a.b.c=value` to a TOML table. The value is parsed as a TOML value (`0.01`,
 /// `true`, `[1, 2]`, `"text"`); a bare word that is not valid TOML is taken as a string.
-/// Arrays of tables are addressed by index: `obstacles.0.radius_m=300`.
+/// Arrays of tables are addressed by index: `obstacles.0.radius_m=300`. Keys of the old
+/// `[ppo]` table (`ppo.num_envs`, `ppo.threads` …) set their new homes.
 pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     let err = |message: String| Error::Override {
         spec: spec.to_string(),
@@ -154,7 +148,7 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     if raw.is_empty() {
         return Err(err("empty value".into()));
     }
-    let value = parse_value(raw);
+    let (key, value) = crate::experiment::legacy::translate_key(key, parse_value(raw));
     let parts: Vec<&str> = key.split('.').collect();
     let mut root = toml::Value::Table(std::mem::take(table));
     let result = set_path(&mut root, &parts, value).map_err(err);
@@ -223,7 +217,7 @@ pub fn list(dir: &Path) -> Vec<(String, std::result::Result<String, String>)> {
         .into_iter()
         .map(|name| {
             let summary = load(&name, dir, &[])
-                .map(|e| e.summary)
+                .map(|e| e.scenario.summary.clone())
                 .map_err(|e| e.to_string());
             (name, summary)
         })

@@ -1,20 +1,25 @@
-//! Experiment files: one TOML file per paper case, parsed into [`Experiment`], overridable
-//! field by field from the command line (`--set reward.c_g=0.01`) and validated before any work.
+//! Scenarios: the world of one case — map, goal, start, obstacles, intruders, dynamics,
+//! safety, uncertainty, observation, reward, episode cap and test protocol. An experiment
+//! file ([`crate::experiment`]) is a scenario plus the training configuration; this layer
+//! knows only the scenario.
 //!
 //! Units in files and in the API are metres, seconds and degrees. The paper's reward
 //! coefficients assume its 10 m pixel: that is the explicit field [`Reward::length_unit_m`].
 
-mod source;
+mod fields;
 mod validate;
 
 use serde::{Deserialize, Serialize};
 
-pub use source::{BUILTIN, Source, apply_override, available, from_source, list, load, locate};
+pub use fields::FIELDS;
+pub use validate::limits;
 
-/// Everything that defines one case: world, dynamics, safety, reward, episode cap, evaluation.
+/// Everything that defines one case's world: dynamics, safety, reward, episode cap,
+/// evaluation. The top-level tables of an experiment file other than `[algorithm]`,
+/// `[network]`, `[run]` and `[baselines]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct Experiment {
+pub struct Scenario {
     /// Short name, equal to the file stem.
     pub name: String,
     /// One line shown by `workbench list`.
@@ -50,20 +55,28 @@ pub struct Experiment {
     pub episode: EpisodeLimit,
     /// Test protocol.
     pub evaluation: Evaluation,
-    /// PPO schedule; absent fields take Baselines' defaults (`PpoConfig::default`).
-    #[serde(default)]
-    pub ppo: crate::agents::ppo::PpoConfig,
-    /// Tuning of the classical baselines; absent fields take their defaults.
-    #[serde(default)]
-    pub baselines: Baselines,
 }
 
-/// The `[baselines]` table: one sub-table per tunable classical baseline.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct Baselines {
-    /// `[baselines.velocity_obstacle]`.
-    pub velocity_obstacle: crate::agents::VelocityObstacleConfig,
+impl Scenario {
+    /// The top-level keys of a scenario (every field of [`Scenario`]), for telling a
+    /// misspelt table from the training tables of an experiment file.
+    pub const KEYS: &'static [&'static str] = &[
+        "name",
+        "summary",
+        "dynamics",
+        "map",
+        "goal",
+        "start",
+        "obstacles",
+        "intruders",
+        "spawn",
+        "safety",
+        "uncertainty",
+        "observation",
+        "reward",
+        "episode",
+        "evaluation",
+    ];
 }
 
 /// Point-mass kinematics (paper §3.2; experiments/README.md, "Shared dynamics").
@@ -370,7 +383,7 @@ fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Er
         .map_err(|_| serde::de::Error::invalid_length(v.len(), &"exactly 2 numbers"))
 }
 
-impl Experiment {
+impl Scenario {
     /// Episodes of the test protocol (160 for the paper's boundary starts).
     pub fn protocol_episodes(&self) -> usize {
         match self.evaluation.protocol {
@@ -388,10 +401,5 @@ impl Experiment {
     pub fn observation_dim(&self) -> usize {
         let s0 = if self.observation.goal_vector { 5 } else { 3 };
         s0 + 2 * self.obstacles.len() + 7 * self.intruders.len()
-    }
-
-    /// The resolved configuration as TOML text (written first into every run directory).
-    pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("experiment serialises")
     }
 }

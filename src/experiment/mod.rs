@@ -1,0 +1,123 @@
+//! Experiment files: a scenario (the simulation layer's [`Scenario`]) plus the training
+//! configuration — `[algorithm]` with one sub-table per algorithm, `[network]`, `[run]`,
+//! `[baselines]` — composed here, above the simulation and agents layers. Files are
+//! overridable field by field from the command line (`--set reward.c_g=0.01`) and
+//! validated against the field table ([`fields::SECTIONS`]) before any work.
+//!
+//! Old files with one `[ppo]` table still load: [`legacy`] moves each old field home.
+
+pub mod fields;
+pub mod file;
+pub mod legacy;
+pub mod run;
+mod source;
+
+use std::sync::Arc;
+
+use serde::Serialize;
+
+pub use run::RunConfig;
+pub use source::{BUILTIN, Source, apply_override, available, from_source, list, load, locate};
+
+use crate::agents::{
+    AlgorithmConfig, AlgorithmKind, Baselines, NetworkConfig, Networks, TrainSetup,
+};
+use crate::error::{Error, Result};
+use crate::fields::Violation;
+use crate::sim::Scenario;
+
+/// One experiment: the scenario and how to train on it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    /// The world (every table of the file but the training ones).
+    pub scenario: Arc<Scenario>,
+    /// `[algorithm]`: which algorithm trains, and each algorithm's hyper-parameters.
+    pub algorithm: AlgorithmConfig,
+    /// `[network]`, resolved against the algorithm's default.
+    pub network: Networks,
+    /// `[run]`: budget, threads, checkpoints, validation.
+    pub run: RunConfig,
+    /// `[baselines]`: the classical baselines' tuning.
+    pub baselines: Baselines,
+}
+
+/// The file form written into run directories.
+#[derive(Serialize)]
+struct FileForm<'a> {
+    #[serde(flatten)]
+    scenario: &'a Scenario,
+    algorithm: &'a AlgorithmConfig,
+    network: NetworkConfig,
+    run: &'a RunConfig,
+    baselines: &'a Baselines,
+}
+
+impl Experiment {
+    /// Short name, equal to the file stem.
+    pub fn name(&self) -> &str {
+        &self.scenario.name
+    }
+
+    /// The algorithm a run trains with.
+    pub fn kind(&self) -> AlgorithmKind {
+        self.algorithm.kind
+    }
+
+    /// The resolved configuration as TOML text (written first into every run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(&self.file_form()).expect("experiment serialises")
+    }
+
+    fn file_form(&self) -> FileForm<'_> {
+        FileForm {
+            scenario: &self.scenario,
+            algorithm: &self.algorithm,
+            network: self.network.to_config(),
+            run: &self.run,
+            baselines: &self.baselines,
+        }
+    }
+
+    /// What a trainer is built from.
+    pub fn train_setup(&self) -> TrainSetup {
+        TrainSetup {
+            scenario: self.scenario.clone(),
+            algorithm: self.algorithm.clone(),
+            networks: self.network.clone(),
+            total_timesteps: self.run.total_timesteps,
+            threads: self.run.threads(),
+        }
+    }
+
+    /// Every field within its limit ([`fields::SECTIONS`]), then the consistency of each
+    /// part and between them.
+    pub fn validate(&self) -> std::result::Result<(), Violation> {
+        let root = toml::Value::try_from(self.file_form()).map_err(|e| Violation {
+            field: String::new(),
+            message: e.to_string(),
+        })?;
+        crate::fields::check(&root, fields::SECTIONS)?;
+        self.scenario.check_consistency()?;
+        let within = |prefix: &str, v: Violation| Violation {
+            field: format!("{prefix}.{}", v.field),
+            message: v.message,
+        };
+        self.algorithm
+            .ppo
+            .check_consistency(self.scenario.observation_dim())
+            .map_err(|v| within("algorithm.ppo", v))?;
+        match self.algorithm.kind {
+            AlgorithmKind::Ppo => crate::agents::ppo::check_networks(&self.network)?,
+        }
+        Ok(())
+    }
+
+    /// [`Experiment::validate`], reported against `origin` (the file, and the overrides).
+    pub fn check(&self, origin: &str) -> Result<()> {
+        self.validate().map_err(|v| Error::Invalid {
+            origin: origin.to_string(),
+            field: v.field,
+            message: v.message,
+        })
+    }
+}
