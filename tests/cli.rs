@@ -304,7 +304,7 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
     );
     assert!(done.eval_time_s.unwrap() > 0.0);
     let log = std::fs::read_to_string(out.join("train_log.csv")).unwrap();
-    let rows = workbench::agents::ppo::log::from_csv(&log).unwrap();
+    let rows = workbench::agents::log::from_csv(&log).unwrap();
     assert_eq!(rows.len(), 4, "2048 steps / 512 per iteration");
     assert_eq!(rows.last().unwrap().step, 2048);
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
@@ -342,10 +342,33 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
         &run_args("static_circle", out.to_str().unwrap(), &["--steps", "512"]),
         &["already exists", "--resume"],
     );
-    // A checkpoint of another experiment is refused.
+    // A checkpoint of another experiment with the same observation and action layout
+    // evaluates, saying so; one of another layout is refused.
+    let other = dir.path().join("on-rect");
+    let o = workbench(&[
+        "eval",
+        "static_rect",
+        "--policy",
+        out.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+        "--record",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("trained on `static_circle`, evaluated on `static_rect`"),
+        "{}",
+        stderr(&o)
+    );
     fails_with(
-        &["eval", "static_rect", "--policy", out.to_str().unwrap()],
-        &["trained on experiment `static_circle`"],
+        &[
+            "eval",
+            "moving_stochastic",
+            "--policy",
+            out.to_str().unwrap(),
+        ],
+        &["trained on experiment `static_circle`", "layout differs"],
     );
     // A corrupt checkpoint is refused.
     std::fs::write(out.join("checkpoint.ckpt"), b"garbage").unwrap();
@@ -433,8 +456,7 @@ fn ctrl_c_checkpoints_and_resume_continues_the_step_count() {
         &total,
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows =
-        workbench::agents::ppo::log::from_csv(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    let rows = workbench::agents::log::from_csv(&std::fs::read_to_string(&log).unwrap()).unwrap();
     assert_eq!(rows.last().unwrap().step, steps + 512);
     assert_eq!(rows.len() as u64, steps / 512 + 1, "log rows continue");
     let summary: serde_json::Value =

@@ -6,7 +6,8 @@
 mod common;
 
 use workbench::agents::Straight;
-use workbench::agents::ppo::Trainer;
+use workbench::agents::Trainer as _;
+use workbench::agents::ppo::PpoTrainer as Trainer;
 use workbench::protocol::evaluate;
 
 #[test]
@@ -31,7 +32,7 @@ fn slow_ppo_beats_straight_on_static_circle() {
         straight.successes
     );
     // The training log went up: late success rate above the early one.
-    let early = log[5].success_rate;
-    let late = log.last().unwrap().success_rate;
+    let early = log[5].core.success_rate;
+    let late = log.last().unwrap().core.success_rate;
     assert!(late > early, "training success {early} → {late}");
 }

@@ -5,13 +5,14 @@ mod common;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use workbench::agents::Policy;
+use workbench::agents::Trainer as _;
+use workbench::agents::log::to_csv;
 use workbench::agents::ppo::gae::{GaeInput, gae};
 use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
-use workbench::agents::ppo::log::to_csv;
 use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
 use workbench::agents::ppo::team::with_team;
 use workbench::agents::ppo::update::{Minibatch, clip_global_norm, losses};
-use workbench::agents::ppo::{PpoConfig, PpoPolicy, Trainer};
+use workbench::agents::ppo::{PpoConfig, PpoPolicy, PpoTrainer as Trainer};
 use workbench::sim::{Env, UasEnv};
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
@@ -278,9 +279,12 @@ fn same_seed_gives_the_same_training_log() {
     // The new columns are filled.
     let mut t = Trainer::new(&exp.train_setup(), 7);
     let row = t.iterate().unwrap();
-    assert!(row.grad_norm > 0.0 && row.grad_norm.is_finite(), "{row:?}");
     assert!(
-        (row.action_std - 1.0).abs() < 0.05,
+        row.get("grad_norm") > 0.0 && row.get("grad_norm").is_finite(),
+        "{row:?}"
+    );
+    assert!(
+        (row.get("action_std") - 1.0).abs() < 0.05,
         "log-std starts at 0: {row:?}"
     );
 }
@@ -367,9 +371,9 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("trained on experiment `static_circle`"), "{e}");
-    // Same shapes but renamed experiment is still refused.
-    let renamed = common::short_exp("static_rect", &[]);
-    assert!(PpoPolicy::load(&path, &renamed.scenario).is_err());
+    // Another experiment of the same layout takes it.
+    let same_layout = common::short_exp("static_rect", &[]);
+    assert!(PpoPolicy::load(&path, &same_layout.scenario).is_ok());
     // Truncated and garbled files.
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
@@ -418,57 +422,88 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
 
 #[test]
 fn a_training_log_lacking_newer_columns_still_reads_by_name() {
-    use workbench::agents::ppo::log::{LogRow, METRICS, from_csv, to_csv};
-    // The header of logs written before `grad_norm` and `action_std` existed, one row before
-    // the first finished episode (empty cells) and one after.
+    use workbench::agents::log::{CORE, CoreMetrics, LogRow, from_csv, to_csv};
+    use workbench::agents::ppo::log::{METRICS, PpoMetrics};
+    // The header of logs written before `grad_norm`, `action_std` and `conflict_steps`
+    // existed, one row before the first finished episode (empty cells) and one after.
     let old = "step,wall_time_s,episode_return_mean,episode_length_mean,success_rate,policy_loss,value_loss,entropy,approx_kl,clip_fraction,explained_variance,learning_rate,steps_per_second\n\
                2048,1.5,,,,0.01,0.2,1.42,0.003,0.05,0.1,0.0003,15000\n\
                4096,3,-12.5,210,0.25,0.02,0.3,1.4,0.004,0.06,0.2,0.00029,16000\n";
     let rows = from_csv(old).unwrap();
     assert_eq!(rows.len(), 2);
     assert_eq!((rows[0].step, rows[1].step), (2048, 4096));
-    assert!(rows[0].episode_return_mean.is_nan() && rows[0].success_rate.is_nan());
-    assert_eq!(rows[1].episode_return_mean, -12.5);
-    assert_eq!(rows[1].entropy, 1.4);
-    assert_eq!(rows[1].steps_per_second, 16000.0);
+    assert!(rows[0].core.episode_return_mean.is_nan() && rows[0].core.success_rate.is_nan());
+    assert_eq!(rows[1].core.episode_return_mean, -12.5);
+    assert_eq!(rows[1].get("entropy"), 1.4);
+    assert_eq!(rows[1].core.steps_per_second, 16000.0);
     assert!(
-        rows[1].grad_norm.is_nan() && rows[1].action_std.is_nan(),
+        rows[1].get("grad_norm").is_nan()
+            && rows[1].get("action_std").is_nan()
+            && rows[1].core.conflict_steps.is_nan(),
         "absent, not an error"
     );
     // Columns in another order, and a column this build does not know, read by name.
     let shuffled = "entropy,step,some_future_metric\n1.25,512,7\n";
     let r = from_csv(shuffled).unwrap();
-    assert_eq!((r[0].step, r[0].entropy), (512, 1.25));
-    assert!(r[0].policy_loss.is_nan());
+    assert_eq!((r[0].step, r[0].get("entropy")), (512, 1.25));
+    assert!(r[0].get("policy_loss").is_nan());
     // A log without its key column, or with a malformed value, is an error naming it.
     assert!(from_csv("entropy\n1.0\n").unwrap_err().contains("step"));
     let e = from_csv("step,entropy\n512,abc\n").unwrap_err();
     assert!(e.contains("entropy") && e.contains("row 1"), "{e}");
-    // A full row round-trips through the CSV (values as f32 text).
-    let mut full = LogRow {
-        step: 8192,
-        ..LogRow::default()
+    // A full row round-trips through the CSV (values as f32 text) and through JSON.
+    let own = PpoMetrics {
+        grad_norm: 0.375,
+        action_std: 0.5,
+        ..PpoMetrics::default()
     };
-    assert!(METRICS.iter().all(|m| (m.get)(&full).is_nan()));
-    full.grad_norm = 0.375;
-    full.action_std = 0.5;
-    let back = from_csv(&to_csv(&[full])).unwrap();
+    let core = CoreMetrics {
+        conflict_steps: 12.0,
+        ..CoreMetrics::default()
+    };
+    let full = LogRow::new(8192, core, METRICS, own.values());
+    let back = from_csv(&to_csv(std::slice::from_ref(&full))).unwrap();
     assert_eq!(back[0].bits(), full.bits());
-    // The header is `step` and then every metric, once.
-    let header = to_csv(&[]).lines().next().unwrap().to_string();
+    let json: LogRow = serde_json::from_str(&serde_json::to_string(&full).unwrap()).unwrap();
+    assert_eq!(json.bits(), full.bits());
+    // The header is `step`, the core metrics, then PPO's, each once.
+    let header = to_csv(&[full]).lines().next().unwrap().to_string();
     let names: Vec<&str> = std::iter::once("step")
+        .chain(CORE.iter().map(|m| m.name))
         .chain(METRICS.iter().map(|m| m.name))
         .collect();
     assert_eq!(header, names.join(","));
-    // The shipped logs read, every column present.
+    // The shipped logs read, every column they were written with present.
     let shipped = std::fs::read_to_string(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("experiments/trained/static_circle/seed1/train_log.csv"),
     )
     .unwrap();
     let rows = from_csv(&shipped).unwrap();
-    assert!(rows.len() > 100 && rows.iter().all(|r| r.grad_norm.is_finite()));
-    assert!(rows.last().unwrap().success_rate > 0.5);
+    assert!(rows.len() > 100 && rows.iter().all(|r| r.get("grad_norm").is_finite()));
+    assert!(rows.last().unwrap().core.success_rate > 0.5);
+}
+
+#[test]
+fn training_counts_the_conflict_steps_it_meets() {
+    // Intruders at the start box: conflicts from the first steps, counted in every
+    // environment, never decreasing, and the same count again on a resume.
+    let exp = common::short_exp("moving_stochastic", &["spawn.min_intruder_distance_m=0"]);
+    let mut t = Trainer::new(&exp.train_setup(), 3);
+    let rows: Vec<f64> = (0..3)
+        .map(|_| t.iterate().unwrap().core.conflict_steps)
+        .collect();
+    assert!(
+        rows[0] >= 0.0 && rows.windows(2).all(|w| w[1] >= w[0]),
+        "{rows:?}"
+    );
+    assert!(rows[2] > 0.0, "{rows:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.ckpt");
+    t.save(&path).unwrap();
+    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
+    let next = t.iterate().unwrap().core.conflict_steps;
+    assert_eq!(r.iterate().unwrap().core.conflict_steps, next);
 }
 
 /// A random minibatch for `model`: ratios spread around 1 (some clipped), values off their
@@ -746,7 +781,7 @@ fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
         log: Vec::new(),
         evals: vec![row(b, 5), row(2 * b, 7)],
     };
-    reconcile_best(&run, &exp, &history).unwrap();
+    reconcile_best(&run, &history).unwrap();
     assert_eq!(
         std::fs::read(run.best_checkpoint()).unwrap(),
         std::fs::read(run.checkpoint()).unwrap(),
@@ -760,6 +795,6 @@ fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
     };
     t.save(&run.checkpoint()).unwrap();
     let before = std::fs::read(run.best_checkpoint()).unwrap();
-    reconcile_best(&run, &exp, &history).unwrap();
+    reconcile_best(&run, &history).unwrap();
     assert_eq!(std::fs::read(run.best_checkpoint()).unwrap(), before);
 }

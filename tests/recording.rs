@@ -10,7 +10,8 @@ use rerun::StoreKind;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 use workbench::agents::baseline;
-use workbench::agents::ppo::log::LogRow;
+use workbench::agents::log::{CORE, CoreMetrics, LogRow, Plot};
+use workbench::agents::ppo::log::{METRICS, PpoMetrics};
 use workbench::app::recording::Recorder;
 use workbench::protocol::evaluate;
 
@@ -191,12 +192,15 @@ fn run_recording_has_training_series_and_static_obstacles() {
     let path = dir.path().join("run.rrd");
     let mut rec = Recorder::create(&path, &exp, true, &Default::default()).unwrap();
     for k in 1..=5u64 {
-        let row = LogRow {
-            step: k * 2048,
+        let core = CoreMetrics {
             wall_time_s: k as f64,
             episode_return_mean: if k == 1 { f64::NAN } else { -10.0 + k as f64 },
             episode_length_mean: 100.0,
             success_rate: 0.5,
+            steps_per_second: 1e4,
+            conflict_steps: 3.0 * k as f64,
+        };
+        let own = PpoMetrics {
             policy_loss: 0.1,
             value_loss: 0.2,
             entropy: 1.4,
@@ -204,10 +208,10 @@ fn run_recording_has_training_series_and_static_obstacles() {
             clip_fraction: 0.1,
             explained_variance: 0.5,
             learning_rate: 3e-4,
-            steps_per_second: 1e4,
             grad_norm: 0.4,
             action_std: 0.9,
         };
+        let row = LogRow::new(k * 2048, core, METRICS, own.values());
         rec.log_training_row(&row).unwrap();
     }
     let mut policy = baseline("velocity_obstacle", &exp.scenario, &exp.baselines).unwrap();
@@ -253,10 +257,11 @@ fn run_recording_has_training_series_and_static_obstacles() {
     // visible range of its own), the time panel on `step`.
     let b = decode_store(&path, StoreKind::Blueprint);
     let views = |suffix: &str| b.keys().filter(|k| k.ends_with(suffix)).count();
-    let plots = 1 + workbench::agents::ppo::log::METRICS
+    let plots = 1 + CORE
         .iter()
+        .chain(METRICS)
         .filter_map(|m| match m.plot {
-            workbench::agents::ppo::log::Plot::Series { view, .. } => Some(view),
+            Plot::Series { view, .. } => Some(view),
             _ => None,
         })
         .collect::<std::collections::BTreeSet<_>>()

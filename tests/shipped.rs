@@ -8,8 +8,9 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use workbench::agents::ppo::log::to_csv;
-use workbench::agents::ppo::{PpoPolicy, Trainer};
+use workbench::agents::Trainer as _;
+use workbench::agents::log::{csv_columns, to_csv};
+use workbench::agents::ppo::{PpoPolicy, PpoTrainer as Trainer};
 use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs};
 use workbench::experiment::BUILTIN;
 use workbench::protocol::{Summary, evaluate};
@@ -86,12 +87,15 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
         let exp = common::exp(name, &[]);
         let seed = r.read_summary().unwrap().seed;
         let mut t = Trainer::new(&exp.train_setup(), seed);
+        // The columns the shipped log was written with (a newer build may log more).
+        let columns = csv_columns(&std::fs::read_to_string(r.log()).unwrap());
+        let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
         let shipped: Vec<_> = r.read_log().unwrap()[..ITERATIONS]
             .iter()
-            .map(|row| row.without_wall_clock())
+            .map(|row| row.clone().without_wall_clock())
             .collect();
         let fresh: Vec<_> = (0..ITERATIONS)
-            .map(|_| t.iterate().unwrap().without_wall_clock())
+            .map(|_| t.iterate().unwrap().without_wall_clock().only(&columns))
             .collect();
         assert_eq!(
             to_csv(&fresh),

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use workbench::agents::ppo::log::METRICS;
+use workbench::agents::log::metric;
 
 /// Whether the cluster tests run; when they do not, says so.
 fn cluster(test: &str) -> bool {
@@ -113,9 +113,7 @@ fn csv_without(path: &Path, drop: impl Fn(&str) -> bool) -> Vec<Vec<String>> {
 
 /// A training log without its wall-clock columns.
 fn log_without_wall_clock(path: &Path) -> Vec<Vec<String>> {
-    csv_without(path, |h| {
-        METRICS.iter().any(|m| m.name == h && m.wall_clock)
-    })
+    csv_without(path, |h| metric(h).is_some_and(|m| m.wall_clock))
 }
 
 /// `comparison.csv` without its wall-time column.

@@ -668,31 +668,23 @@ fn evaluate(
         })
     } else if let Ok(p) = policy.cast::<PyPolicy>() {
         let p = p.borrow();
-        // The checks `PpoPolicy::load` makes against the evaluated experiment.
-        let mismatch = if p.experiment != exp.scenario.name {
-            Some(format!(
-                "trained on experiment `{}`, not `{}`",
-                p.experiment, exp.scenario.name
-            ))
-        } else if (p.obs_dim, p.act_dim)
-            != (exp.scenario.observation_dim(), exp.scenario.action_dim())
-        {
-            Some(format!(
-                "network shapes obs {} → act {} do not match `{}` (obs {} → act {})",
-                p.obs_dim,
-                p.act_dim,
-                exp.scenario.name,
-                exp.scenario.observation_dim(),
-                exp.scenario.action_dim()
-            ))
-        } else {
-            None
-        };
-        if let Some(message) = mismatch {
-            return Err(to_py(Error::Checkpoint {
+        // The check every checkpoint's policy meets: any experiment of the same layout,
+        // with a warning when it was trained on another.
+        let note = workbench::agents::checkpoint::check_layout(
+            &p.experiment,
+            p.obs_dim,
+            p.act_dim,
+            &exp.scenario,
+        )
+        .map_err(|message| {
+            to_py(Error::Checkpoint {
                 path: PathBuf::from(&p.source),
                 message,
-            }));
+            })
+        })?;
+        if let Some(note) = note {
+            let warnings = py.import("warnings")?;
+            warnings.call_method1("warn", (format!("{}: {note}", p.source),))?;
         }
         let mut p = p.policy.clone();
         if let Some(n) = &name {

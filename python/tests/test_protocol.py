@@ -74,5 +74,8 @@ def test_policy_by_path_and_bad_policies(tmp_path):
     assert s["policy"] == "ppo (experiments/trained/static_circle/seed2/best.ckpt)"
     with pytest.raises(ValueError, match="unknown policy `nope`"):
         uas_workbench.evaluate("static_circle", "nope")
-    with pytest.raises(ValueError, match="trained on experiment `static_rect`"):
+    # Another experiment of the same layout takes it, with a warning; another layout not.
+    with pytest.warns(UserWarning, match="trained on `static_rect`, evaluated on `static_circle`"):
         uas_workbench.evaluate("static_circle", uas_workbench.load_policy("experiments/trained/static_rect/seed1"))
+    with pytest.raises(ValueError, match="trained on experiment `static_rect`"):
+        uas_workbench.evaluate("moving_stochastic", uas_workbench.load_policy("experiments/trained/static_rect/seed1"))

@@ -3,12 +3,17 @@
 //! sub-table present is validated, whichever `kind` is, so a variant may switch algorithms
 //! with `--set algorithm.kind=…`.
 
+use std::path::Path;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::checkpoint::{self, Header};
+use crate::agents::log::Metric;
 use crate::agents::network::{Activation, MlpSpec, Networks};
 use crate::agents::ppo::PpoConfig;
+use crate::agents::{Policy, Trainer};
+use crate::error::{Error, Result};
 use crate::fields::{Field, Limit};
 use crate::sim::Scenario;
 
@@ -41,6 +46,14 @@ pub struct Algorithm {
     pub about: &'static str,
     /// The networks a file without `[network]` gets.
     pub default_networks: fn() -> Networks,
+    /// Its own log columns (after the core ones).
+    pub metrics: &'static [Metric],
+    /// A fresh run.
+    pub train: fn(&TrainSetup, u64) -> Box<dyn Trainer>,
+    /// The run saved in a checkpoint of this algorithm, continued.
+    pub resume: fn(&TrainSetup, &Path) -> Result<Box<dyn Trainer>>,
+    /// The policy of a checkpoint of this algorithm, checked against a scenario.
+    pub load_policy: fn(&Path, &Scenario) -> Result<Box<dyn Policy + Send>>,
 }
 
 /// Every training algorithm. Adding one: a folder in `agents/` with its config and trainer,
@@ -53,7 +66,75 @@ pub const ALGORITHMS: &[Algorithm] = &[Algorithm {
         actor: MlpSpec::uniform(2, 64, Activation::Tanh),
         critic: MlpSpec::uniform(2, 64, Activation::Tanh),
     },
+    metrics: crate::agents::ppo::log::METRICS,
+    train: |setup, seed| Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed)),
+    resume: |setup, path| {
+        Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
+            setup, path,
+        )?))
+    },
+    load_policy: |path, scenario| {
+        Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
+            path, scenario,
+        )?))
+    },
 }];
+
+/// The registry entry called `name` (as checkpoints and paths name algorithms).
+pub fn by_name(name: &str) -> Option<&'static Algorithm> {
+    ALGORITHMS.iter().find(|a| a.name == name)
+}
+
+/// A fresh run of `setup`'s algorithm.
+pub fn new_trainer(setup: &TrainSetup, seed: u64) -> Box<dyn Trainer> {
+    (setup.algorithm.kind.entry().train)(setup, seed)
+}
+
+/// Continues the run saved at `path`, which `setup`'s algorithm must have written.
+pub fn resume_trainer(setup: &TrainSetup, path: &Path) -> Result<Box<dyn Trainer>> {
+    let header = checkpoint::peek(path)?;
+    let kind = setup.algorithm.kind.entry();
+    if header.algorithm != kind.name {
+        return Err(Error::Checkpoint {
+            path: path.to_path_buf(),
+            message: format!(
+                "written by `{}`, and the experiment trains with `{}` (algorithm.kind)",
+                header.algorithm, kind.name
+            ),
+        });
+    }
+    (kind.resume)(setup, path)
+}
+
+/// The policy of the checkpoint at `path`, by the algorithm that wrote it, checked against
+/// `scenario`; with its header, and a note when it was trained on another experiment of the
+/// same layout.
+pub fn load_policy(
+    path: &Path,
+    scenario: &Scenario,
+) -> Result<(Box<dyn Policy + Send>, Header, Option<String>)> {
+    let header = checkpoint::peek(path)?;
+    let fail = |message: String| Error::Checkpoint {
+        path: path.to_path_buf(),
+        message,
+    };
+    let entry = by_name(&header.algorithm).ok_or_else(|| {
+        fail(format!(
+            "written by `{}`, an algorithm this build does not have ({})",
+            header.algorithm,
+            ALGORITHMS
+                .iter()
+                .map(|a| a.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })?;
+    let note =
+        checkpoint::check_layout(&header.experiment, header.obs_dim, header.act_dim, scenario)
+            .map_err(fail)?;
+    let policy = (entry.load_policy)(path, scenario)?;
+    Ok((policy, header, note))
+}
 
 impl AlgorithmKind {
     /// Its registry entry.

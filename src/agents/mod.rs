@@ -4,14 +4,21 @@
 //! plain-Rust forward pass). It knows the simulation layer only.
 
 pub mod algorithm;
+pub mod checkpoint;
+pub mod log;
 pub mod network;
 pub mod ppo;
 mod straight;
+pub mod trainer;
 mod velocity_obstacle;
 
-pub use algorithm::{ALGORITHMS, AlgorithmConfig, AlgorithmKind, TrainSetup};
+pub use algorithm::{
+    ALGORITHMS, AlgorithmConfig, AlgorithmKind, TrainSetup, load_policy, new_trainer,
+    resume_trainer,
+};
 pub use network::{Activation, MlpSpec, NetworkConfig, Networks};
 pub use straight::Straight;
+pub use trainer::{Profile, Trainer};
 pub use velocity_obstacle::{VelocityObstacle, VelocityObstacleConfig};
 
 use serde::{Deserialize, Serialize};
@@ -54,6 +61,55 @@ pub trait Policy {
     /// evaluates on the calling thread only (e.g. a Python callback).
     fn fork(&self) -> Option<Box<dyn Policy + Send>> {
         None
+    }
+}
+
+/// A boxed policy is a policy (as a boxed reader is a reader).
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+    fn settings(&self) -> Option<serde_json::Value> {
+        (**self).settings()
+    }
+    fn begin_episode(&mut self, seed: u64, mode: ActionMode) {
+        (**self).begin_episode(seed, mode);
+    }
+    fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]) {
+        (**self).act(env, obs, action);
+    }
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        (**self).fork()
+    }
+}
+
+/// A policy shown under another name (a trained policy named after its run).
+pub struct Named {
+    /// The policy.
+    pub inner: Box<dyn Policy + Send>,
+    /// Its name in tables and summaries.
+    pub name: String,
+}
+
+impl Policy for Named {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn settings(&self) -> Option<serde_json::Value> {
+        self.inner.settings()
+    }
+    fn begin_episode(&mut self, seed: u64, mode: ActionMode) {
+        self.inner.begin_episode(seed, mode);
+    }
+    fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]) {
+        self.inner.act(env, obs, action);
+    }
+    fn fork(&self) -> Option<Box<dyn Policy + Send>> {
+        let inner = self.inner.fork()?;
+        Some(Box::new(Named {
+            inner,
+            name: self.name.clone(),
+        }))
     }
 }
 

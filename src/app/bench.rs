@@ -62,35 +62,17 @@ pub fn env(exp: &Arc<Experiment>, steps: u64) -> EnvBench {
 pub struct TrainBench {
     /// Experiment name.
     pub experiment: String,
-    /// Environments.
-    pub num_envs: usize,
-    /// Samples per rollout.
-    pub batch: usize,
-    /// Samples per minibatch.
-    pub minibatch: usize,
-    /// Epochs per update.
-    pub epochs: usize,
+    /// The algorithm.
+    pub algorithm: &'static str,
     /// Iterations measured.
     pub iterations: usize,
     /// Environment steps measured.
     pub steps: u64,
     /// Wall time of the measured iterations (s).
     pub wall_s: f64,
-    /// Of which stepping environments (s).
-    pub env_s: f64,
-    /// Of which rollout inference (s).
-    pub inference_s: f64,
-    /// Of which the update (s).
-    pub update_s: f64,
-    /// Rollout decisions.
-    pub decisions: u64,
-    /// Samples × epochs of the updates.
-    pub samples_epochs: u64,
-    /// Threads of the update.
-    pub threads: usize,
-    /// The update's phases.
-    pub phases: crate::agents::ppo::update::UpdateTimings,
-    /// One plain-Rust actor forward pass (normalise + MLP), batch 1.
+    /// Where the trainer's time went.
+    pub profile: crate::agents::Profile,
+    /// One decision of the trained policy through the `Policy` interface, batch 1.
     pub plain_decision_ns: f64,
     /// Writing one checkpoint (serialise, write, fsync, rename) in the system's temp folder.
     pub checkpoint_ms: f64,
@@ -101,79 +83,84 @@ pub struct TrainBench {
 impl TrainBench {
     /// The printed report.
     pub fn report(&self) -> String {
-        let other = (self.wall_s - self.env_s - self.inference_s - self.update_s).max(0.0);
-        let pct = |x: f64| 100.0 * x / self.wall_s;
-        let per =
-            |d: std::time::Duration| 1e6 * d.as_secs_f64() / self.samples_epochs.max(1) as f64;
-        let p = &self.phases;
-        let phases = format!(
-            "\nupdate phases           gather {:.3}  gradient {:.3} (forward {:.3} + backward {:.3} thread-µs)  clip {:.3}  optimizer {:.3}  µs per sample per epoch",
-            per(p.gather),
-            per(p.gradient),
-            per(p.forward),
-            per(p.backward),
-            per(p.clip),
-            per(p.optimizer),
+        let p = &self.profile;
+        let (env_s, inference_s, update_s) = (
+            p.env.as_secs_f64(),
+            p.inference.as_secs_f64(),
+            p.update.as_secs_f64(),
         );
-        let threads = format!("\nupdate threads          {}", self.threads);
+        let other = (self.wall_s - env_s - inference_s - update_s).max(0.0);
+        let pct = |x: f64| 100.0 * x / self.wall_s;
+        let per = |d: std::time::Duration| 1e6 * d.as_secs_f64() / p.update_units.max(1) as f64;
+        let phases = p
+            .phases
+            .iter()
+            .map(|(name, d)| format!("{name} {:.3}", per(*d)))
+            .collect::<Vec<_>>()
+            .join("  ");
         let report = format!(
             "experiment              {}\n\
-             schedule                {} envs, batch {}, minibatch {}, {} epochs; {} iterations measured\n\
+             algorithm               {}\n\
+             schedule                {}; {} iterations measured\n\
              env steps/s (end to end) {:.0}\n\
-             update                  {:.2} µs per sample per epoch\n\
-             rollout inference       {:.2} µs per decision (actor + critic + sampling)\n\
-             plain forward pass      {:.2} µs per decision (normalise + actor, batch 1)\n\
-             time share              env {:.1} %  inference {:.1} %  update {:.1} %  other {:.1} %",
+             update                  {:.2} µs per {}\n\
+             rollout inference       {:.2} µs per decision\n\
+             policy decision         {:.2} µs per decision (the Policy interface, batch 1)\n\
+             time share              env {:.1} %  inference {:.1} %  update {:.1} %  other {:.1} %\n\
+             update threads          {}\n\
+             update phases           {phases}  µs per {}",
             self.experiment,
-            self.num_envs,
-            self.batch,
-            self.minibatch,
-            self.epochs,
+            self.algorithm,
+            p.schedule,
             self.iterations,
             self.steps as f64 / self.wall_s,
-            1e6 * self.update_s / self.samples_epochs.max(1) as f64,
-            1e6 * self.inference_s / self.decisions.max(1) as f64,
+            1e6 * update_s / p.update_units.max(1) as f64,
+            p.update_unit,
+            1e6 * inference_s / p.decisions.max(1) as f64,
             self.plain_decision_ns / 1e3,
-            pct(self.env_s),
-            pct(self.inference_s),
-            pct(self.update_s),
+            pct(env_s),
+            pct(inference_s),
+            pct(update_s),
             pct(other),
+            p.threads,
+            p.update_unit,
         );
         let ckpt = format!(
             "\ncheckpoint              {:.2} ms per save ({:.2} % of an iteration; every 10 iterations or 20 s by default)",
             self.checkpoint_ms,
             100.0 * self.checkpoint_ms / 1e3 / self.iteration_s
         );
-        report + &threads + &phases + &ckpt
+        report + &ckpt
     }
 }
 
-/// Trains `iterations` PPO iterations (after one warm-up) with the experiment's schedule.
+/// Trains `iterations` iterations (after one warm-up) with the experiment's algorithm and
+/// schedule.
 pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBench> {
-    use crate::agents::ppo::{Timings, Trainer};
     let setup = exp.train_setup();
-    let mut t = Trainer::new(&setup, 0);
+    let mut t = crate::agents::new_trainer(&setup, 0);
     t.iterate()?;
-    t.timings = Timings::default();
+    t.reset_profile();
     let step0 = t.global_step();
     let t0 = Instant::now();
     for _ in 0..iterations {
         t.iterate()?;
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    let tm = t.timings;
+    let profile = t.profile();
 
     // Latency of one onboard decision.
     let mut policy = t.policy();
     let mut env = make_env(&exp.scenario, 1);
     let mut obs = vec![0.0f32; env.observation_dim()];
     env.reset(Some(1), &mut obs);
+    policy.begin_episode(1, crate::sim::scenario::ActionMode::Mean);
     let mut action = vec![0.0f32; env.action_dim()];
     let n = 200_000;
     let p0 = Instant::now();
     for k in 0..n {
         obs[0] += (k as f32) * 1e-9; // keep the optimiser from hoisting the call
-        policy.mean_action(&obs, &mut action);
+        policy.act(env.unwrapped(), &obs, &mut action);
         std::hint::black_box(&action);
     }
     let plain_decision_ns = p0.elapsed().as_secs_f64() * 1e9 / n as f64;
@@ -186,26 +173,16 @@ pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBen
         t.save(&path)?;
     }
     let checkpoint_ms = c0.elapsed().as_secs_f64() * 1e3 / saves as f64;
-    let cfg = t.config();
     Ok(TrainBench {
         experiment: exp.scenario.name.clone(),
-        num_envs: cfg.num_envs,
-        batch: cfg.batch_size(),
-        minibatch: cfg.minibatch_size(),
-        epochs: cfg.update_epochs,
+        algorithm: exp.kind().name(),
         iterations,
         steps: t.global_step() - step0,
         wall_s,
-        env_s: tm.env.as_secs_f64(),
-        inference_s: tm.inference.as_secs_f64(),
+        profile,
+        plain_decision_ns,
         checkpoint_ms,
         iteration_s: wall_s / iterations.max(1) as f64,
-        update_s: tm.update.as_secs_f64(),
-        decisions: tm.decisions,
-        samples_epochs: tm.samples_epochs,
-        threads: setup.threads,
-        phases: tm.phases,
-        plain_decision_ns,
     })
 }
 

@@ -7,7 +7,6 @@ use std::sync::Arc;
 use clap::{Args, Parser, Subcommand};
 
 use crate::agents;
-use crate::agents::ppo::Trainer;
 use crate::app::jobs::Executor;
 use crate::app::recording::{EpisodeSelection, Recorder};
 use crate::app::run_dir::{self, RunDir, SHIPPED_ROOT, Status};
@@ -664,7 +663,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 text: stored.to_toml(),
             };
             let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
-            let trainer = Trainer::resume(&exp.train_setup(), &dir.checkpoint())?;
+            let trainer = crate::agents::resume_trainer(&exp.train_setup(), &dir.checkpoint())?;
             if resumed_by_continue && trainer.seed() != args.seed {
                 return Err(Error::Usage(format!(
                     "{} holds a run of seed {}, not {}: --continue only continues the same run",
@@ -709,7 +708,7 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 evals: dir.read_eval_log()?,
             }
             .until(trainer.global_step());
-            train::reconcile_best(&dir, &exp, &history)?;
+            train::reconcile_best(&dir, &history)?;
             train::write_config(&dir, &exp)?;
             (exp, trainer, history, dir, lock)
         }
@@ -723,17 +722,17 @@ fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             )?);
             let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
-            let trainer = Trainer::new(&exp.train_setup(), args.seed);
+            let trainer = crate::agents::new_trainer(&exp.train_setup(), args.seed);
             (exp, trainer, train::History::default(), dir, lock)
         }
     };
     if !cli.quiet {
         println!(
-            "training {} for {} steps ({} envs × {} steps per rollout) into {}",
+            "training {} with {} for {} steps ({}) into {}",
             exp.scenario.name,
+            exp.kind().name(),
             exp.run.total_timesteps,
-            exp.algorithm.ppo.num_envs,
-            exp.algorithm.ppo.num_steps,
+            trainer.profile().schedule,
             dir.path().display()
         );
     }

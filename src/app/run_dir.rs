@@ -5,7 +5,7 @@
 //! | file | written |
 //! | --- | --- |
 //! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
-//! | `train_log.csv` | with every checkpoint and validation point (atomically), columns = `agents::ppo::log::METRICS` |
+//! | `train_log.csv` | with every checkpoint and validation point (atomically), columns: `step`, the core metrics (`agents::log::CORE`), the algorithm's own |
 //! | `checkpoint.ckpt` | every `ppo.checkpoint_every` iterations and at the end |
 //! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
 //! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |
@@ -25,7 +25,7 @@ use std::time::SystemTime;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::agents::ppo::log::{LogRow, from_csv};
+use crate::agents::log::{LogRow, from_csv};
 use crate::app::eval_log::{self, EvalRow};
 use crate::app::output;
 use crate::error::{Error, Result};
@@ -439,9 +439,10 @@ pub fn shipped_runs(root: &Path, experiment: &str) -> Vec<RunDir> {
 }
 
 /// A policy named as `eval --policy` takes it: a baseline, a run directory or a checkpoint
-/// file (checked against `exp`). `name` renames a trained policy (default `ppo (<spec>)`;
-/// a baseline keeps its own). Returns it with its label for folder names (`ppo` or the
-/// baseline's name).
+/// file (checked against `exp`: any experiment of the same layout, with a note when it was
+/// trained on another). `name` renames a trained policy (default `<algorithm> (<spec>)`; a
+/// baseline keeps its own). Returns it with its label for folder names (the algorithm's or
+/// the baseline's name).
 pub fn resolve_policy(
     spec: &str,
     exp: &Experiment,
@@ -469,9 +470,12 @@ pub fn resolve_policy(
             agents::baseline_names()
         )));
     }
-    let mut p = crate::agents::ppo::PpoPolicy::load(&file, &exp.scenario)?;
-    p.set_name(name.unwrap_or_else(|| format!("ppo ({spec})")));
-    Ok((Box::new(p), "ppo".into()))
+    let (inner, header, note) = agents::load_policy(&file, &exp.scenario)?;
+    if let Some(note) = note {
+        eprintln!("note: {spec}: {note}");
+    }
+    let name = name.unwrap_or_else(|| format!("{} ({spec})", header.algorithm));
+    Ok((Box::new(agents::Named { inner, name }), header.algorithm))
 }
 
 /// The shipped policy (the seed run holding a checkpoint) of `experiment` under `root`.

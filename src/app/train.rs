@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::agents::ppo::log::{CsvText, LogRow};
-use crate::agents::ppo::{PpoPolicy, Trainer};
+use crate::agents::Trainer;
+use crate::agents::log::{CsvText, LogRow};
 use crate::app::eval_log::{self, EvalRow};
 use crate::app::interrupt::{install_interrupt_handler, interrupted};
 use crate::app::output::{atomic_write, write_json};
@@ -69,12 +69,12 @@ pub struct TrainOptions {
 /// `run_summary.json` saying so where the disk allows.
 pub fn execute(
     exp: Arc<Experiment>,
-    mut trainer: Trainer,
+    mut trainer: Box<dyn Trainer>,
     history: History,
     dir: &RunDir,
     opts: TrainOptions,
 ) -> Result<RunOutcome> {
-    let out = train_and_evaluate(exp.clone(), &mut trainer, history, dir, opts);
+    let out = train_and_evaluate(exp.clone(), trainer.as_mut(), history, dir, opts);
     if let Err(e @ Error::Io { .. }) = &out {
         let failed = RunSummary {
             experiment: exp.scenario.name.clone(),
@@ -103,7 +103,7 @@ pub fn execute(
 
 fn train_and_evaluate(
     exp: Arc<Experiment>,
-    trainer: &mut Trainer,
+    trainer: &mut dyn Trainer,
     history: History,
     dir: &RunDir,
     opts: TrainOptions,
@@ -113,7 +113,7 @@ fn train_and_evaluate(
     let History { mut log, mut evals } = history;
     // `train_log.csv` is written with every checkpoint (before it, so that the log always
     // covers the checkpoint), at every validation point and at the end.
-    let mut log_csv = CsvText::new(&log);
+    let mut log_csv = CsvText::new(trainer.metrics(), &log);
     let write_log = |text: &CsvText| atomic_write(&dir.log(), text.as_str().as_bytes());
     let mut best = eval_log::best(&evals).copied();
     let mut eval_time = std::time::Duration::ZERO;
@@ -143,7 +143,7 @@ fn train_and_evaluate(
         b.set_position(trainer.global_step());
         b
     };
-    let summary = |trainer: &Trainer,
+    let summary = |trainer: &dyn Trainer,
                    log: &[LogRow],
                    status: Status,
                    error: Option<String>,
@@ -154,7 +154,7 @@ fn train_and_evaluate(
         steps: trainer.global_step(),
         iterations: trainer.iteration(),
         wall_time_s: trainer.wall_time_s(),
-        final_log: log.last().copied(),
+        final_log: log.last().cloned(),
         error,
         eval_successes: eval.map(|s| s.successes),
         eval_episodes: eval.map(|s| s.episodes),
@@ -185,16 +185,16 @@ fn train_and_evaluate(
             }
         };
         let before = log.last().map_or(0, |r| r.step);
-        log.push(row);
         log_csv.push(&row);
         recorder.log_training_row(&row)?;
+        log.push(row.clone());
         let every = exp.run.eval_every;
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();
-            let v = protocol::validate(&exp, &mut trainer.policy(), exp.run.eval_episodes);
+            let v = protocol::validate(&exp, trainer.policy().as_mut(), exp.run.eval_episodes);
             let test = opts.test_curve.then(|| {
                 let t = std::time::Instant::now();
-                let s = protocol::evaluate(&exp, &mut trainer.policy()).0;
+                let s = protocol::evaluate(&exp, trainer.policy().as_mut()).0;
                 (s, t.elapsed().as_secs_f64())
             });
             eval_time += t0.elapsed();
@@ -215,8 +215,8 @@ fn train_and_evaluate(
         bar.set_position(trainer.global_step());
         let status = format!(
             "return {:.2}  success {:.0} %{}",
-            row.episode_return_mean,
-            100.0 * row.success_rate,
+            row.core.episode_return_mean,
+            100.0 * row.core.success_rate,
             evals
                 .last()
                 .map(|e| format!("  validation {} / {}", e.successes, e.episodes))
@@ -228,7 +228,7 @@ fn train_and_evaluate(
             // Not a terminal (a file, a pipe, a cluster log): a plain line now and then.
             eprintln!(
                 "step {}/{total}  {status}  {:.0} steps/s",
-                row.step, row.steps_per_second
+                row.step, row.core.steps_per_second
             );
             *t = std::time::Instant::now();
         }
@@ -274,13 +274,20 @@ fn train_and_evaluate(
             eval: None,
         })
     };
-    let Some((eval, episodes)) = protocol::evaluate_until(&exp, &mut policy, &stop) else {
+    let Some((eval, episodes)) = protocol::evaluate_until(&exp, policy.as_mut(), &stop) else {
         return stopped_early(recorder);
     };
     let best_eval = match best {
         Some(_) if dir.best_checkpoint().is_file() => {
-            let mut p = PpoPolicy::load(&dir.best_checkpoint(), &exp.scenario)?;
-            p.set_name(format!("ppo best validation ({})", dir.path().display()));
+            let (inner, _, _) = crate::agents::load_policy(&dir.best_checkpoint(), &exp.scenario)?;
+            let mut p = crate::agents::Named {
+                inner,
+                name: format!(
+                    "{} best validation ({})",
+                    exp.kind().name(),
+                    dir.path().display()
+                ),
+            };
             match protocol::evaluate_until(&exp, &mut p, &stop) {
                 Some((s, _)) => Some(s),
                 None => return stopped_early(recorder),
@@ -313,17 +320,15 @@ pub fn write_config(dir: &RunDir, exp: &Experiment) -> Result<()> {
 /// Makes `best.ckpt` agree with the best row of a resumed run's validation log: the best
 /// policy is always checkpointed first, so when `best.ckpt` is missing or holds another step
 /// (a kill between the two writes), the checkpoint at the best row's step is that policy.
-pub fn reconcile_best(dir: &RunDir, exp: &Experiment, history: &History) -> Result<()> {
-    use crate::agents::ppo::checkpoint;
+pub fn reconcile_best(dir: &RunDir, history: &History) -> Result<()> {
     let Some(best) = eval_log::best(&history.evals) else {
         return Ok(());
     };
-    let device = burn::prelude::Device::flex();
     let step_of = |p: &std::path::Path| -> Option<u64> {
         p.is_file()
-            .then(|| checkpoint::load(p, &exp.scenario, &device).ok())
+            .then(|| crate::agents::checkpoint::peek(p).ok())
             .flatten()
-            .map(|c| c.state.global_step)
+            .map(|h| h.global_step)
     };
     if step_of(&dir.best_checkpoint()) != Some(best.step)
         && step_of(&dir.checkpoint()) == Some(best.step)

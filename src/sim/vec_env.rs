@@ -33,6 +33,9 @@ pub struct VecEnv<E> {
     pub terminated: Vec<bool>,
     /// Episode cut by a time limit at the last step.
     pub truncated: Vec<bool>,
+    /// The last step was a conflict (its segment came inside a separation zone): the
+    /// per-step cost of constrained algorithms and the count of unsafe exploration.
+    pub conflicts: Vec<bool>,
     returns: Vec<f64>,
     /// Episodes finished since the last [`VecEnv::drain_finished`].
     finished: Vec<EpisodeStats>,
@@ -54,6 +57,7 @@ impl<E: Env> VecEnv<E> {
             rewards: vec![0.0; n],
             terminated: vec![false; n],
             truncated: vec![false; n],
+            conflicts: vec![false; n],
             returns: vec![0.0; n],
             finished: Vec::new(),
         };
@@ -119,6 +123,7 @@ impl<E: Env> VecEnv<E> {
             self.rewards[i] = t.reward;
             self.terminated[i] = t.terminated;
             self.truncated[i] = t.truncated;
+            self.conflicts[i] = t.info.conflict;
             self.returns[i] += t.reward as f64;
             if t.done() {
                 self.final_obs[i * d..(i + 1) * d].copy_from_slice(obs);

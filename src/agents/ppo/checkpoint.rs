@@ -4,10 +4,8 @@
 //! is not in it: it lives in the run directory's `train_log.csv`.
 //! Written atomically; a truncated, corrupt or mismatched file is a clear error.
 //!
-//! Layout (formats 3 and 4): `UASWBCK3` magic, three length-prefixed (u64 little-endian) sections
-//! — state JSON, model burnpack, optimizer burnpack — and the CRC-32 (little-endian) of
-//! everything before it, checked before anything is parsed: a flipped bit anywhere is
-//! reported as corruption. Formats 1 and 2 (magic `UASWBCK1`, no checksum) still load.
+//! Layout: the container of [`crate::agents::checkpoint`] with three sections — state JSON,
+//! model burnpack, optimizer burnpack. Formats 1 and 2 (no checksum) still load.
 
 use std::path::Path;
 
@@ -18,17 +16,14 @@ use burn::tensor::Bytes;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
+use crate::agents::checkpoint as container;
 use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
-use crate::atomic::atomic_write;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
 use crate::sim::uas_env::EnvState;
 
-const MAGIC: &[u8; 8] = b"UASWBCK3";
-/// The magic of formats 1 and 2, which carry no checksum.
-const LEGACY_MAGIC: &[u8; 8] = b"UASWBCK1";
 /// Bumped when the layout changes. Version 1 also embedded the training log (now ignored
 /// when read); version 2 does not; version 3 adds the checksum; version 4 the rollout state
 /// (a run resumed from version 1–3 starts fresh episodes).
@@ -41,6 +36,9 @@ const OLDEST_READABLE: u32 = 1;
 pub struct TrainerState {
     /// Layout version of this file ([`FORMAT_VERSION`] when written).
     pub format_version: u32,
+    /// The algorithm that wrote it (`ppo`; files before it was named are PPO's).
+    #[serde(default = "ppo_name")]
+    pub algorithm: String,
     /// Name of the experiment (scenario) trained.
     pub experiment: String,
     /// Observation width.
@@ -57,6 +55,10 @@ pub struct TrainerState {
     pub global_step: u64,
     /// Seconds of training so far.
     pub wall_time_s: f64,
+    /// Conflict steps met in training so far (absent in files written before it was
+    /// counted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conflict_steps: Option<u64>,
     /// Observation normaliser statistics.
     pub obs_norm: ObsNormalizer,
     /// Reward scaler statistics.
@@ -67,6 +69,10 @@ pub struct TrainerState {
     /// bit as an uninterrupted one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rollout: Option<RolloutState>,
+}
+
+fn ppo_name() -> String {
+    "ppo".into()
 }
 
 /// The rollout between two iterations: every environment's episode, the observations the
@@ -112,57 +118,7 @@ pub fn save(path: &Path, state: &TrainerState, model: &ActorCritic, optim: &Adam
     let optim_bytes = optim
         .to_bytes(&model.slots())
         .map_err(|e| fail(format!("serialising optimizer: {e}")))?;
-    let mut out = Vec::with_capacity(8 + 24 + json.len() + model_bytes.len() + optim_bytes.len());
-    out.extend_from_slice(MAGIC);
-    for section in [&json[..], &model_bytes[..], &optim_bytes[..]] {
-        out.extend_from_slice(&(section.len() as u64).to_le_bytes());
-        out.extend_from_slice(section);
-    }
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    atomic_write(path, &out)
-}
-
-fn sections(bytes: &[u8]) -> std::result::Result<[&[u8]; 3], String> {
-    let body = match bytes.get(..8) {
-        Some(m) if m == MAGIC => {
-            if bytes.len() < 12 {
-                return Err("truncated before its checksum".into());
-            }
-            let (body, crc) = bytes.split_at(bytes.len() - 4);
-            let stored = u32::from_le_bytes(crc.try_into().expect("4 bytes"));
-            if crc32fast::hash(body) != stored {
-                return Err(
-                    "checksum mismatch: the file is corrupt (changed or truncated after it was written)"
-                        .into(),
-                );
-            }
-            body
-        }
-        Some(m) if m == LEGACY_MAGIC => bytes,
-        _ => return Err("not a workbench checkpoint (bad magic)".into()),
-    };
-    let mut rest = &body[8..];
-    let mut out: [&[u8]; 3] = [&[]; 3];
-    for (k, name) in ["state", "model", "optimizer"].iter().enumerate() {
-        if rest.len() < 8 {
-            return Err(format!("truncated before the {name} section"));
-        }
-        let len = u64::from_le_bytes(rest[..8].try_into().expect("8 bytes")) as usize;
-        rest = &rest[8..];
-        if rest.len() < len {
-            return Err(format!(
-                "truncated {name} section ({} of {len} bytes)",
-                rest.len()
-            ));
-        }
-        out[k] = &rest[..len];
-        rest = &rest[len..];
-    }
-    if !rest.is_empty() {
-        return Err(format!("{} trailing bytes", rest.len()));
-    }
-    Ok(out)
+    container::write(path, &[&json, &model_bytes, &optim_bytes])
 }
 
 /// Loads a checkpoint and checks it against `exp`: same experiment name, observation and
@@ -173,7 +129,9 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
         message: m,
     };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let [json, model_bytes, optim_bytes] = sections(&bytes).map_err(fail)?;
+    let (sections, legacy) =
+        container::read(&bytes, &["state", "model", "optimizer"], true).map_err(fail)?;
+    let [json, model_bytes, optim_bytes] = [sections[0], sections[1], sections[2]];
     let state: TrainerState =
         serde_json::from_slice(json).map_err(|e| fail(format!("corrupt state section: {e}")))?;
     if !(OLDEST_READABLE..=FORMAT_VERSION).contains(&state.format_version) {
@@ -182,28 +140,21 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
             state.format_version
         )));
     }
-    if (&bytes[..8] == LEGACY_MAGIC) != (state.format_version < 3) {
+    if legacy != (state.format_version < 3) {
         return Err(fail(format!(
             "format version {} does not match the file's header",
             state.format_version
         )));
     }
-    if state.experiment != exp.name {
+    if state.algorithm != "ppo" {
         return Err(fail(format!(
-            "trained on experiment `{}`, not `{}`",
-            state.experiment, exp.name
+            "written by `{}`, not by PPO",
+            state.algorithm
         )));
     }
-    if state.obs_dim != exp.observation_dim() || state.act_dim != exp.action_dim() {
-        return Err(fail(format!(
-            "network shapes obs {} → act {} do not match `{}` (obs {} → act {})",
-            state.obs_dim,
-            state.act_dim,
-            exp.name,
-            exp.observation_dim(),
-            exp.action_dim()
-        )));
-    }
+    // Any experiment of the same observation and action layout takes the policy (the
+    // caller says so when the names differ).
+    container::check_layout(&state.experiment, state.obs_dim, state.act_dim, exp).map_err(fail)?;
     if state.obs_norm.stats.mean.len() != state.obs_dim {
         return Err(fail("observation normaliser has the wrong size".into()));
     }

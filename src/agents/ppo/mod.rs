@@ -52,4 +52,4 @@ pub fn check_networks(networks: &Networks) -> Result<(), Violation> {
     Ok(())
 }
 pub use policy::PpoPolicy;
-pub use trainer::{Timings, Trainer};
+pub use trainer::{PpoTrainer, Timings};

@@ -12,17 +12,20 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::agents::Trainer as _;
 use crate::agents::algorithm::TrainSetup;
+use crate::agents::log::{CoreMetrics, LogRow, Metric};
 use crate::agents::ppo::adam::Adam;
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, MlpParams};
 use crate::agents::ppo::gae::{GaeInput, gae};
 use crate::agents::ppo::gaussian;
-use crate::agents::ppo::log::LogRow;
+use crate::agents::ppo::log::{METRICS, PpoMetrics};
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::agents::ppo::update::{self, Batch, UpdateTimings};
+use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
@@ -46,7 +49,7 @@ pub struct Timings {
 }
 
 /// A PPO run in progress.
-pub struct Trainer {
+pub struct PpoTrainer {
     exp: Arc<Scenario>,
     cfg: PpoConfig,
     /// Environment steps of the whole run.
@@ -79,6 +82,9 @@ struct Progress {
     iteration: usize,
     global_step: u64,
     wall_before: f64,
+    /// Conflict steps met in training so far (`None`: resumed from a checkpoint that did
+    /// not count them).
+    conflict_steps: Option<u64>,
 }
 
 /// Episodes averaged in the log's return / length / success columns.
@@ -95,7 +101,7 @@ fn env_seed(seed: u64, iteration: usize) -> u64 {
         .wrapping_add(iteration as u64)
 }
 
-impl Trainer {
+impl PpoTrainer {
     /// A fresh run of `setup` with `seed`.
     pub fn new(setup: &TrainSetup, seed: u64) -> Self {
         let cfg = setup.algorithm.ppo.clone();
@@ -128,6 +134,7 @@ impl Trainer {
             iteration: 0,
             global_step: 0,
             wall_before: 0.0,
+            conflict_steps: Some(0),
         };
         Self::assemble(setup, model, optim, progress, true)
     }
@@ -170,6 +177,7 @@ impl Trainer {
             iteration: s.iteration,
             global_step: s.global_step,
             wall_before: s.wall_time_s,
+            conflict_steps: s.conflict_steps,
         };
         let mut t = Self::assemble(setup, ck.model, optim, progress, s.rollout.is_none());
         if let Some(r) = &s.rollout {
@@ -257,7 +265,7 @@ impl Trainer {
             |s| make_env(&exp, s),
         );
         let plain = PlainActorCritic::from_module(&model);
-        let mut t = Trainer {
+        let mut t = PpoTrainer {
             next_obs: envs.obs.clone(),
             exp,
             cfg,
@@ -281,42 +289,18 @@ impl Trainer {
         t
     }
 
-    /// Training seed.
-    pub fn seed(&self) -> u64 {
-        self.p.seed
-    }
-    /// Iterations done.
-    pub fn iteration(&self) -> usize {
-        self.p.iteration
-    }
-    /// Environment steps done.
-    pub fn global_step(&self) -> u64 {
-        self.p.global_step
-    }
     /// The PPO schedule.
     pub fn config(&self) -> &PpoConfig {
         &self.cfg
     }
-    /// Environment steps of the whole run.
-    pub fn total_timesteps(&self) -> u64 {
-        self.total_timesteps
-    }
-    /// Whether the step budget is spent.
-    pub fn done(&self) -> bool {
-        self.p.global_step >= self.total_timesteps
-    }
-    /// Seconds of training, earlier sessions included.
-    pub fn wall_time_s(&self) -> f64 {
-        self.p.wall_before + self.started.elapsed().as_secs_f64()
-    }
 
     /// The trained policy (plain forward pass + observation normaliser).
-    pub fn policy(&self) -> crate::agents::ppo::PpoPolicy {
+    pub fn ppo_policy(&self) -> crate::agents::ppo::PpoPolicy {
         crate::agents::ppo::PpoPolicy::new(self.plain.clone(), self.p.obs_norm.clone())
     }
 
-    /// Runs one iteration: rollout, GAE, update. Returns its log row.
-    pub fn iterate(&mut self) -> Result<LogRow> {
+    /// One iteration: rollout, GAE, update, and its log row.
+    fn run_iteration(&mut self) -> Result<LogRow> {
         let it_start = Instant::now();
         let cfg = &self.cfg;
         let (n, t_len) = (cfg.num_envs, cfg.num_steps);
@@ -376,6 +360,9 @@ impl Trainer {
             let t1 = Instant::now();
             self.envs.step(&actions);
             let t2 = Instant::now();
+            if let Some(c) = &mut self.p.conflict_steps {
+                *c += self.envs.conflicts.iter().filter(|&&c| c).count() as u64;
+            }
             self.timings.env += t2 - t1;
 
             let mut r = self.envs.rewards.clone();
@@ -455,8 +442,7 @@ impl Trainer {
 
         let k = self.recent.len().max(1) as f64;
         let nan_if_empty = |v: f64| if self.recent.is_empty() { f64::NAN } else { v };
-        let row = LogRow {
-            step: self.p.global_step,
+        let core = CoreMetrics {
             wall_time_s: self.wall_time_s(),
             episode_return_mean: nan_if_empty(
                 self.recent.iter().map(|e| e.return_).sum::<f64>() / k,
@@ -465,6 +451,10 @@ impl Trainer {
                 self.recent.iter().map(|e| e.length as f64).sum::<f64>() / k,
             ),
             success_rate: nan_if_empty(self.recent.iter().filter(|e| e.success).count() as f64 / k),
+            steps_per_second: total as f64 / it_start.elapsed().as_secs_f64(),
+            conflict_steps: self.p.conflict_steps.map_or(f64::NAN, |c| c as f64),
+        };
+        let own = PpoMetrics {
             policy_loss: stats.policy_loss,
             value_loss: stats.value_loss,
             entropy: stats.entropy,
@@ -472,7 +462,6 @@ impl Trainer {
             clip_fraction: stats.clip_fraction,
             explained_variance,
             learning_rate: lr,
-            steps_per_second: total as f64 / it_start.elapsed().as_secs_f64(),
             grad_norm: stats.grad_norm,
             action_std: {
                 let a = self.plain.log_std.len().max(1) as f64;
@@ -484,13 +473,15 @@ impl Trainer {
                     / a
             },
         };
+        let row = LogRow::new(self.p.global_step, core, METRICS, own.values());
         Ok(row)
     }
 
-    /// Writes a checkpoint (atomically).
-    pub fn save(&self, path: &Path) -> Result<()> {
+    fn write_checkpoint(&self, path: &Path) -> Result<()> {
         let state = TrainerState {
             format_version: FORMAT_VERSION,
+            algorithm: "ppo".into(),
+            conflict_steps: self.p.conflict_steps,
             experiment: self.exp.name.clone(),
             obs_dim: self.exp.observation_dim(),
             act_dim: self.exp.action_dim(),
@@ -505,6 +496,66 @@ impl Trainer {
             rollout: Some(self.rollout_state()),
         };
         checkpoint::save(path, &state, &self.model, &self.optim)
+    }
+}
+
+impl crate::agents::Trainer for PpoTrainer {
+    fn iterate(&mut self) -> Result<LogRow> {
+        self.run_iteration()
+    }
+    fn metrics(&self) -> &'static [Metric] {
+        METRICS
+    }
+    fn seed(&self) -> u64 {
+        self.p.seed
+    }
+    fn iteration(&self) -> usize {
+        self.p.iteration
+    }
+    fn global_step(&self) -> u64 {
+        self.p.global_step
+    }
+    fn total_timesteps(&self) -> u64 {
+        self.total_timesteps
+    }
+    fn wall_time_s(&self) -> f64 {
+        self.p.wall_before + self.started.elapsed().as_secs_f64()
+    }
+    fn save(&self, path: &Path) -> Result<()> {
+        self.write_checkpoint(path)
+    }
+    fn policy(&self) -> Box<dyn crate::agents::Policy + Send> {
+        Box::new(self.ppo_policy())
+    }
+    fn profile(&self) -> Profile {
+        let (t, p, c) = (&self.timings, &self.timings.phases, &self.cfg);
+        Profile {
+            schedule: format!(
+                "{} envs, batch {}, minibatch {}, {} epochs",
+                c.num_envs,
+                c.batch_size(),
+                c.minibatch_size(),
+                c.update_epochs
+            ),
+            threads: self.threads,
+            env: t.env,
+            inference: t.inference,
+            update: t.update,
+            decisions: t.decisions,
+            update_units: t.samples_epochs,
+            update_unit: "sample per epoch",
+            phases: vec![
+                ("gather", p.gather),
+                ("gradient", p.gradient),
+                ("forward (thread time)", p.forward),
+                ("backward (thread time)", p.backward),
+                ("clip", p.clip),
+                ("optimizer", p.optimizer),
+            ],
+        }
+    }
+    fn reset_profile(&mut self) {
+        self.timings = Timings::default();
     }
 }
 

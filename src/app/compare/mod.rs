@@ -25,7 +25,7 @@ use serde::Deserialize;
 
 pub use table::{Row, table};
 
-use crate::agents::ppo::log::LogRow;
+use crate::agents::log::LogRow;
 use crate::app::jobs::{Job, Outcome as JobsOutcome, Runner};
 use crate::app::output::{atomic_write, prepare_dir};
 use crate::app::run_dir::RunDir;

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::agents::ppo::log::LogRow;
+use crate::agents::log::LogRow;
 use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::canvas::{FONT, draw_err, save_png, text};
 use crate::app::figures::curves::{self, Band, PALETTE, band};

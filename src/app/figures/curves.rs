@@ -5,7 +5,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::canvas::{FONT, draw_err, text};
-use crate::agents::ppo::log::LogRow;
+use crate::agents::log::LogRow;
 use crate::sim::scenario::Reward;
 
 /// Mean and band (min–max over seeds) of `episode_return_mean` on a common step grid.
@@ -33,7 +33,7 @@ pub fn band(logs: &[Vec<LogRow>]) -> Option<Band> {
     for k in 0..n {
         let vals: Vec<f64> = logs
             .iter()
-            .map(|l| l[k].episode_return_mean)
+            .map(|l| l[k].core.episode_return_mean)
             .filter(|v| v.is_finite())
             .collect();
         if vals.is_empty() {

@@ -17,8 +17,7 @@ use std::sync::Arc;
 
 use plotters::prelude::*;
 
-use crate::agents::ppo::PpoPolicy;
-use crate::agents::ppo::log::LogRow;
+use crate::agents::log::LogRow;
 use crate::app::output::prepare_dir;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
@@ -79,11 +78,11 @@ struct Evaluated {
 }
 
 fn evaluate_policy(exp: &Arc<Experiment>, ckpt: &Path) -> Result<Evaluated> {
-    let mut policy = PpoPolicy::load(ckpt, &exp.scenario)?;
-    let (summary, episodes) = protocol::evaluate(exp, &mut policy);
+    let (mut policy, _, _) = crate::agents::load_policy(ckpt, &exp.scenario)?;
+    let (summary, episodes) = protocol::evaluate(exp, policy.as_mut());
     let spec: EpisodeSpec = protocol::episodes(&exp.scenario)[0];
     let mut env = make_env(&exp.scenario, 0);
-    let demo = protocol::run_episode(&mut env, &mut policy, &spec, ActionMode::Mean);
+    let demo = protocol::run_episode(&mut env, policy.as_mut(), &spec, ActionMode::Mean);
     Ok(Evaluated {
         summary,
         episodes,
@@ -331,10 +330,12 @@ fn failed_episodes(exp: &Arc<Experiment>, case: &Case) -> Result<Vec<(String, Ve
         }
         let mut episodes = Vec::new();
         if !failed.is_empty() {
-            let mut policy = PpoPolicy::load(&run.checkpoint(), &exp.scenario)?;
+            let (mut policy, _, _) = crate::agents::load_policy(&run.checkpoint(), &exp.scenario)?;
             let (_, flown) =
-                protocol::evaluate_episodes(exp, &mut policy, &failed, String::new(), &|| false)
-                    .expect("never stopped");
+                protocol::evaluate_episodes(exp, policy.as_mut(), &failed, String::new(), &|| {
+                    false
+                })
+                .expect("never stopped");
             if let Some(e) = flown.iter().find(|e| e.metrics.success) {
                 return Err(mismatch(format!(
                     "test episode {} is recorded as failed and succeeds when flown again",

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::agents::ppo::log;
+use crate::agents::log::{CORE, Plot};
 use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::curves::PALETTE;
 use crate::error::{Error, Result};
@@ -16,12 +16,32 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
     use rerun::external::re_sdk_types::blueprint::components::ContainerKind;
     let fail =
         |e: &dyn std::fmt::Display| Error::Runtime(format!("recording {}: {e}", path.display()));
-    let metrics = [
-        "episode_return_mean",
-        "success_rate",
-        "entropy",
-        "approx_kl",
-    ];
+    // The plotted core metrics (every algorithm reports them: variants of different
+    // algorithms overlay), then the plotted metrics every compared run's log shares.
+    let shared = |name: &str| {
+        results.iter().all(|r| {
+            r.log
+                .first()
+                .is_some_and(|row| row.algorithm.iter().any(|(m, _)| m.name == name))
+        })
+    };
+    let first: Vec<&str> = results
+        .first()
+        .and_then(|r| r.log.first())
+        .map(|row| {
+            row.algorithm
+                .iter()
+                .filter(|(m, _)| m.plot != Plot::None)
+                .map(|(m, _)| m.name)
+                .collect()
+        })
+        .unwrap_or_default();
+    let metrics: Vec<&str> = CORE
+        .iter()
+        .filter(|m| m.plot != Plot::None)
+        .map(|m| m.name)
+        .chain(first.into_iter().filter(|n| shared(n)))
+        .collect();
     // One plot per metric, every variant × seed in it (colour = variant), spanning the
     // longest run.
     let views: Vec<Node> = metrics
@@ -50,7 +70,7 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
     for (k, v) in plan.variants.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         for r in results.iter().filter(|r| r.variant == v.name) {
-            for m in metrics {
+            for m in &metrics {
                 rec.log_static(
                     format!("compare/{m}/{}/seed{}", v.name, r.seed),
                     &rerun::SeriesLines::new()
@@ -62,9 +82,7 @@ pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<
             }
             for row in &r.log {
                 rec.set_time_sequence("step", row.step as i64);
-                let vals = metrics
-                    .iter()
-                    .map(|m| log::metric(m).map_or(f64::NAN, |x| (x.get)(row)));
+                let vals = metrics.iter().map(|m| row.get(m));
                 for (m, val) in metrics.iter().zip(vals) {
                     if val.is_finite() {
                         rec.log(

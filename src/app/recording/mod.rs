@@ -17,7 +17,7 @@
 //!   separation ring; turns red while the ownship is inside); at its last step:
 //!   `eval/min_separation`, `eval/success`;
 //! - per training iteration: `train/<metric>` for every plotted column of
-//!   `agents::ppo::log::METRICS` (the metric's `plot` names its view and colour);
+//!   `agents::log::CORE` and the algorithm's metrics (the metric's `plot` names its view and colour);
 //!   per validation: `validation/<column>`, `test/success_rate`;
 //! - static, after the final evaluation (visible on every timeline, so the first view shows
 //!   the outcome): `map/test_paths/successes`, `map/test_paths/failures`, the per-episode
@@ -36,7 +36,7 @@ use rerun::{
     Scalars, SeriesLines, Transform3D,
 };
 
-use crate::agents::ppo::log::{LogRow, METRICS, Plot};
+use crate::agents::log::{CORE, LogRow, Metric, Plot};
 use crate::app::eval_log::EvalRow;
 use crate::error::{Error, Result};
 use crate::experiment::Experiment;
@@ -125,13 +125,13 @@ fn ring(center: [f64; 2], radius: f64) -> Vec<[f32; 2]> {
 /// The layout: the airspace over the minimum-separation figure and the how-to text (tabs),
 /// beside the time series — training metrics and validation for `run.rrd`, the per-step
 /// separation for `eval.rrd`.
-fn layout(with_training: bool) -> Node {
+fn layout(training: Option<&[&Metric]>) -> Node {
     let q = |s: &str| vec![s.to_string()];
     let mut series: Vec<Node> = Vec::new();
-    if with_training {
+    if let Some(metrics) = training {
         // One view per `Plot::Series` view name, in the order the metrics first name it.
         let mut views: Vec<(&str, Vec<String>)> = Vec::new();
-        for m in METRICS {
+        for m in metrics {
             if let Plot::Series { view, .. } = m.plot {
                 let entry = format!("+ /train/{}", m.name);
                 match views.iter_mut().find(|(v, _)| *v == view) {
@@ -314,6 +314,8 @@ pub struct Recorder {
     eval_step: i64,
     /// The live stream to a viewer, when one was asked for.
     live: Option<live::LiveSink>,
+    /// The training log's columns: the core metrics, then the experiment's algorithm's.
+    metrics: Vec<&'static Metric>,
 }
 
 impl Recorder {
@@ -350,7 +352,9 @@ impl Recorder {
                 extent: None,
             }
         };
-        blueprint::send(&rec, APPLICATION, &layout(with_training), &opening)
+        let metrics: Vec<&'static Metric> = CORE.iter().chain(exp.kind().entry().metrics).collect();
+        let training = with_training.then_some(metrics.as_slice());
+        blueprint::send(&rec, APPLICATION, &layout(training), &opening)
             .map_err(|e| rr_err(path, e))?;
         let r = Recorder {
             rec,
@@ -358,6 +362,7 @@ impl Recorder {
             partial,
             eval_step: 0,
             live,
+            metrics,
         };
         r.log_world(exp)?;
         if with_training {
@@ -485,7 +490,8 @@ impl Recorder {
     }
 
     fn log_series_styles(&self) -> Result<()> {
-        let train: Vec<(String, &str, [u8; 3])> = METRICS
+        let train: Vec<(String, &str, [u8; 3])> = self
+            .metrics
             .iter()
             .filter_map(|m| match m.plot {
                 Plot::Series { color, .. } => Some((format!("train/{}", m.name), m.name, color)),
@@ -539,8 +545,8 @@ impl Recorder {
     pub fn log_training_row(&self, row: &LogRow) -> Result<()> {
         self.rec.reset_time();
         self.rec.set_time_sequence("step", row.step as i64);
-        for m in METRICS.iter().filter(|m| m.plot != Plot::None) {
-            let v = (m.get)(row);
+        for m in self.metrics.iter().filter(|m| m.plot != Plot::None) {
+            let v = row.get(m.name);
             if v.is_finite() {
                 self.check(
                     self.rec
