@@ -87,7 +87,7 @@ fn fast_tanh_matches_tanh() {
 }
 
 fn tiny_model(obs: usize, act: usize, device: &Device) -> ActorCritic {
-    ActorCritic::new(obs, act, 16, -0.5, 3, device)
+    ActorCritic::new(obs, act, &ActorCritic::two_tanh(16), -0.5, 3, device)
 }
 
 #[test]
@@ -211,7 +211,7 @@ fn global_norm_clipping_scales_all_gradients_together() {
     use workbench::agents::ppo::fused::{LossGrads, MlpParams};
     // Every gradient entry is 1: the global norm is √(#params).
     let ones = |dims: [usize; 4]| {
-        let mut p = MlpParams::zeros(dims);
+        let mut p = MlpParams::zeros(&dims);
         p.values_mut().for_each(|g| *g = 1.0);
         p
     };
@@ -225,12 +225,12 @@ fn global_norm_clipping_scales_all_gradients_together() {
         actor: if fill {
             ones([4, 64, 64, 2])
         } else {
-            MlpParams::zeros([4, 64, 64, 2])
+            MlpParams::zeros(&[4, 64, 64, 2])
         },
         critic: if fill {
             ones([4, 64, 64, 1])
         } else {
-            MlpParams::zeros([4, 64, 64, 1])
+            MlpParams::zeros(&[4, 64, 64, 1])
         },
         log_std,
         forward: std::time::Duration::ZERO,
@@ -403,14 +403,14 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     let body = &bytes[8..bytes.len() - 4];
     let json_len = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
     let json = std::str::from_utf8(&body[8..8 + json_len]).unwrap();
-    let json = json.replace("\"format_version\":4", "\"format_version\":2");
+    let json = json.replace("\"format_version\":5", "\"format_version\":2");
     let mut legacy = b"UASWBCK1".to_vec();
     legacy.extend_from_slice(&(json.len() as u64).to_le_bytes());
     legacy.extend_from_slice(json.as_bytes());
     legacy.extend_from_slice(&body[8 + json_len..]);
     std::fs::write(&path, &legacy).unwrap();
     PpoPolicy::load(&path, &exp.scenario).expect("format 2 loads");
-    // …but a format-4 state behind the old magic (a checksum stripped off) does not.
+    // …but a format-5 state behind the old magic (a checksum stripped off) does not.
     let mut stripped = b"UASWBCK1".to_vec();
     stripped.extend_from_slice(body);
     std::fs::write(&path, &stripped).unwrap();
@@ -581,7 +581,14 @@ fn hand_derived_gradient_matches_burn_autodiff() {
         (11, 2, false, false, 3),
     ] {
         let device = Device::flex().autodiff();
-        let model = ActorCritic::new(obs_dim, act_dim, 64, -0.3, seed, &device);
+        let model = ActorCritic::new(
+            obs_dim,
+            act_dim,
+            &ActorCritic::two_tanh(64),
+            -0.3,
+            seed,
+            &device,
+        );
         let m = 200;
         let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, seed + 10);
         let cfg = PpoConfig {
@@ -670,7 +677,7 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             (&model.actor, &g.actor, "actor"),
             (&model.critic, &g.critic, "critic"),
         ] {
-            for (k, l) in [&net.l1, &net.l2, &net.l3].into_iter().enumerate() {
+            for (k, l) in net.layers.iter().enumerate() {
                 let w = grads
                     .get::<2>(l.weight.id)
                     .unwrap()
@@ -701,7 +708,7 @@ fn hand_derived_gradient_matches_burn_autodiff() {
 fn the_gradient_does_not_depend_on_the_thread_count() {
     use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
     let device = Device::flex().autodiff();
-    let model = ActorCritic::new(26, 1, 64, 0.0, 9, &device);
+    let model = ActorCritic::new(26, 1, &ActorCritic::two_tanh(64), 0.0, 9, &device);
     let m = 1000;
     let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, 77);
     let data = MinibatchData {
@@ -797,4 +804,110 @@ fn a_kill_between_the_checkpoint_and_best_ckpt_is_repaired_on_resume() {
     let before = std::fs::read(run.best_checkpoint()).unwrap();
     reconcile_best(&run, &history).unwrap();
     assert_eq!(std::fs::read(run.best_checkpoint()).unwrap(), before);
+}
+
+#[test]
+fn the_autodiff_path_computes_the_fast_paths_loss_and_gradient_on_its_shape() {
+    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    use workbench::agents::ppo::update::{autodiff_loss_and_grads, normalize_advantages};
+    let device = Device::flex().autodiff();
+    let (obs_dim, act_dim, m) = (26, 2, 200);
+    let model = ActorCritic::new(
+        obs_dim,
+        act_dim,
+        &ActorCritic::two_tanh(64),
+        -0.3,
+        4,
+        &device,
+    );
+    let (obs, actions, old_lp, mut adv, ret, old_v) = random_minibatch(&model, m, 21);
+    normalize_advantages(&mut adv);
+    let data = MinibatchData {
+        obs_dim,
+        act_dim,
+        obs: &obs,
+        actions: &actions,
+        old_log_probs: &old_lp,
+        advantages: &adv,
+        returns: &ret,
+        old_values: &old_v,
+        clip_coef: 0.2,
+        clip_vloss: true,
+        ent_coef: 0.01,
+        vf_coef: 0.5,
+    };
+    let fast = with_team(1, |team| {
+        fused::loss_and_grads(
+            &MlpParams::from_module(&model.actor),
+            &MlpParams::from_module(&model.critic),
+            &model.log_std_values(),
+            &data,
+            team,
+        )
+    });
+    let slow = autodiff_loss_and_grads(&model, &data);
+    for (a, b, what) in [
+        (fast.total, slow.total, "total"),
+        (fast.policy_loss, slow.policy_loss, "policy"),
+        (fast.value_loss, slow.value_loss, "value"),
+        (fast.entropy, slow.entropy, "entropy"),
+    ] {
+        assert!(close(a, b, 1e-5 * (1.0 + b.abs())), "{what}: {a} vs {b}");
+    }
+    let (gf, gs) = (fast.tensors(), slow.tensors());
+    assert_eq!(gf.len(), gs.len());
+    for (k, (a, b)) in gf.iter().zip(&gs).enumerate() {
+        let diff: f64 = a
+            .iter()
+            .zip(b.iter())
+            .map(|(x, y)| ((x - y) as f64).powi(2))
+            .sum();
+        let norm: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
+        assert!(norm > 0.0, "tensor {k}: zero gradient");
+        assert!(
+            (diff / norm).sqrt() < 1e-5,
+            "tensor {k}: relative error {}",
+            (diff / norm).sqrt()
+        );
+    }
+}
+
+#[test]
+fn other_network_shapes_train_through_autodiff_deterministically_and_resume() {
+    for set in [
+        &["network.hidden=[32, 32, 32]"][..],
+        &["network.activation=\"relu\""],
+        &["network.actor.hidden=[16]", "network.critic.hidden=[24, 8]"],
+    ] {
+        let exp = common::short_exp("static_circle", set);
+        let run = |iterations: usize| {
+            let mut t = Trainer::new(&exp.train_setup(), 5);
+            (0..iterations)
+                .map(|_| t.iterate().unwrap().without_wall_clock().bits())
+                .collect::<Vec<_>>()
+        };
+        let a = run(2);
+        assert_eq!(a, run(2), "{set:?}: the same bits twice on one machine");
+        // A checkpoint carries the shapes; resuming continues the same run.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.ckpt");
+        let mut t = Trainer::new(&exp.train_setup(), 5);
+        t.iterate().unwrap();
+        t.save(&path).unwrap();
+        let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
+        assert_eq!(
+            r.iterate().unwrap().without_wall_clock().bits(),
+            a[1],
+            "{set:?}: resumed"
+        );
+        let p = PpoPolicy::load(&path, &exp.scenario).unwrap();
+        assert_eq!(p.name(), format!("ppo ({})", path.display()));
+        // Another experiment's shapes refuse it as a resume.
+        let other = common::short_exp("static_circle", &[]);
+        let e = Trainer::resume(&other.train_setup(), &path)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("differ from the experiment's [network]"), "{e}");
+    }
 }

@@ -84,3 +84,31 @@ def test_export_refuses_what_is_not_a_run(workbench, tmp_path):
     assert p.returncode == 2 and "not a trained run" in p.stderr
     with pytest.raises(ValueError, match="not a trained run"):
         uas_workbench.load_policy(str(tmp_path))
+
+
+@pytest.mark.parametrize(
+    "shape, activations",
+    [
+        ("network.hidden=[64, 64, 64]", ["tanh", "tanh", "tanh", "none"]),
+        ('network.activation="relu"', ["relu", "relu", "none"]),
+    ],
+)
+def test_other_network_shapes_train_evaluate_export_and_load(shape, activations, workbench, tmp_path):
+    # Through the CLI: a short run of another shape (burn's autodiff path), its evaluation,
+    # its export; then the Rust policy and the numpy reader agree bit for bit in Python.
+    run = tmp_path / "run"
+    short = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.num_minibatches=2", "ppo.update_epochs=1"]
+    sets = [a for s in [shape, *short, "run.eval_every=0"] for a in ("--set", s)]
+    workbench("run", "static_circle", "--steps", "1024", "--out", str(run), *sets)
+    summary = json.loads((run / "eval_summary.json").read_text())
+    assert summary["episodes"] == 160
+    workbench("export", str(run), "--out", str(tmp_path / "x"))
+    desc = json.loads((tmp_path / "x" / "policy.json").read_text())
+    assert [l["activation"] for l in desc["actor"]["layers"]] == activations
+    exported = uas_workbench.load_exported(tmp_path / "x")
+    policy = uas_workbench.load_policy(str(run))
+    obs = _observations("static_circle", policy, 200)
+    assert np.array_equal(exported.act(obs), policy.act(obs))
+    assert np.allclose(exported.act_reference(obs), policy.act(obs), rtol=1e-5, atol=1e-5)
+    # Its evaluation from Python is the CLI's.
+    assert uas_workbench.evaluate("static_circle", policy)["successes"] == summary["successes"]

@@ -5,8 +5,9 @@ The steps are those ``policy.json`` spells out:
 
 1. normalise: ``float32(clip((float64(obs) - mean) / sqrt(var + epsilon), -clip, clip))``
    (the identity when ``normalizer.enabled`` is false);
-2. the actor: ``Linear, tanh, Linear, tanh, Linear`` with PyTorch's layout
-   (``y = x @ weight.T + bias``);
+2. the actor: its Linear layers with PyTorch's layout (``y = x @ weight.T + bias``), each
+   hidden one followed by the activation ``policy.json`` names for it (``tanh`` for the
+   paper's ``Linear, tanh, Linear, tanh, Linear``; ``relu``; any depth);
 3. the output is the Gaussian's mean: the deterministic action, which the environment clips to
    [-1, 1].
 
@@ -104,7 +105,7 @@ class ExportedPolicy:
             terms[:, 0] = b
             np.multiply(x[:, :, None], w.T[None, :, :], out=terms[:, 1:])
             h = np.add.accumulate(terms, axis=1, dtype=np.float32)[:, -1]
-            x = _fast_tanh(h) if activation == "tanh" else h
+            x = _ACTIVATIONS[activation](h)
         return x
 
     def _forward_reference(self, which: str, obs) -> np.ndarray:
@@ -113,6 +114,8 @@ class ExportedPolicy:
             h = h @ w.astype(np.float64).T + b.astype(np.float64)
             if activation == "tanh":
                 h = np.tanh(h)
+            elif activation == "relu":
+                h = np.maximum(h, 0.0)
         return h
 
     def act(self, obs) -> np.ndarray:
@@ -151,6 +154,15 @@ def _fast_tanh(x: np.ndarray) -> np.ndarray:
     for b in _B[2:]:
         q = x2 * q + b
     return p / q
+
+
+# Each hidden layer's activation as `policy.json` names it (the head has "none"), as the
+# Rust forward pass computes it in float32.
+_ACTIVATIONS = {
+    "tanh": lambda h: _fast_tanh(h),
+    "relu": lambda h: np.maximum(h, np.float32(0.0)),
+    "none": lambda h: h,
+}
 
 
 def load_exported(directory: str | os.PathLike) -> ExportedPolicy:

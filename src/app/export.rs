@@ -3,7 +3,7 @@
 //!
 //! | file | what |
 //! | --- | --- |
-//! | `policy.safetensors` | float32 tensors named as PyTorch's `nn.Sequential(Linear, Tanh, Linear, Tanh, Linear)` state dict: `actor.{0,2,4}.{weight,bias}`, `critic.{0,2,4}.{weight,bias}` (weights `[out, in]`, `y = x @ W.T + b`), and `log_std` `[act_dim]` |
+//! | `policy.safetensors` | float32 tensors named as a PyTorch `nn.Sequential(Linear, act, …, Linear)` state dict — for the paper's 2×64 tanh `actor.{0,2,4}.{weight,bias}`, `critic.{0,2,4}.{weight,bias}`; a deeper network has more even indices — (weights `[out, in]`, `y = x @ W.T + b`), and `log_std` `[act_dim]` |
 //! | `policy.json` | format and version, the experiment, the source checkpoint and its step, the observation normaliser (mean, var, ε, clip, formula), the layer layout, the observation's components, the action's scale |
 //!
 //! The deterministic action is `actor(normalise(obs))`, clipped to [-1, 1] by the
@@ -18,6 +18,7 @@ use burn::prelude::Device;
 use safetensors::{Dtype, View};
 use serde_json::json;
 
+use crate::agents::network::Activation;
 use crate::agents::ppo::checkpoint;
 use crate::agents::ppo::network::PlainMlp;
 use crate::app::output::atomic_write;
@@ -105,9 +106,9 @@ impl View for &F32Tensor {
     }
 }
 
-/// The tensors of one MLP (`prefix.0`, `.2`, `.4`: the Linear layers of a PyTorch
-/// `nn.Sequential` with Tanh between them), weights transposed to PyTorch's `[out, in]`;
-/// and its layer layout for `policy.json`.
+/// The tensors of one MLP of any depth (`prefix.0`, `.2`, `.4`, …: the Linear layers of a
+/// PyTorch `nn.Sequential` with the activation between them), weights transposed to
+/// PyTorch's `[out, in]`; and its layer layout for `policy.json`.
 fn mlp_tensors(
     prefix: &str,
     mlp: &PlainMlp,
@@ -137,7 +138,14 @@ fn mlp_tensors(
             "bias": format!("{name}.bias"),
             "in": d_in,
             "out": d_out,
-            "activation": if k + 1 < mlp.layers.len() { "tanh" } else { "none" },
+            "activation": if k + 1 < mlp.layers.len() {
+                match mlp.activation {
+                    Activation::Tanh => "tanh",
+                    Activation::Relu => "relu",
+                }
+            } else {
+                "none"
+            },
         }));
     }
     serde_json::Value::Array(layers)
@@ -216,7 +224,9 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
         "seed": ck.state.seed,
         "weights": WEIGHTS,
         "weight_layout": "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
-                          float32; actor and critic are nn.Sequential(Linear, Tanh, Linear, Tanh, Linear)",
+                          float32; actor and critic are nn.Sequential(Linear, act, …, Linear, act, \
+                          Linear) with the activation each hidden layer names (tanh or relu), \
+                          the Linear layers at the even indices",
         "observation": {
             "dim": exp.scenario.observation_dim(),
             "components": components,

@@ -106,9 +106,6 @@ impl Experiment {
             .ppo
             .check_consistency(self.scenario.observation_dim())
             .map_err(|v| within("algorithm.ppo", v))?;
-        match self.algorithm.kind {
-            AlgorithmKind::Ppo => crate::agents::ppo::check_networks(&self.network)?,
-        }
         Ok(())
     }
 

@@ -299,7 +299,7 @@ mod tests {
     #[test]
     fn steps_are_bit_for_bit_burns_adam_and_the_records_load_both_ways() {
         let device = Device::flex().autodiff();
-        let model = ActorCritic::new(26, 2, 64, -0.5, 7, &device);
+        let model = ActorCritic::new(26, 2, &ActorCritic::two_tanh(64), -0.5, 7, &device);
         let slots = model.slots();
         let mut rng = Pcg64Mcg::seed_from_u64(3);
         let mut burn_model = model.clone();
@@ -360,7 +360,7 @@ mod tests {
     #[test]
     fn an_empty_record_is_a_fresh_optimizer_and_a_partial_one_an_error() {
         let device = Device::flex().autodiff();
-        let model = ActorCritic::new(5, 1, 8, 0.0, 1, &device);
+        let model = ActorCritic::new(5, 1, &ActorCritic::two_tanh(8), 0.0, 1, &device);
         let slots = model.slots();
         let fresh = Adam::new(1e-5);
         let empty = AdamConfig::new().init().into_bytes().unwrap().to_vec();

@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
@@ -17,8 +17,9 @@ use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::checkpoint as container;
+use crate::agents::network::Networks;
 use crate::agents::ppo::adam::Adam;
-use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
+use crate::agents::ppo::network::{ActorCritic, Mlp3, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
@@ -26,8 +27,10 @@ use crate::sim::uas_env::EnvState;
 
 /// Bumped when the layout changes. Version 1 also embedded the training log (now ignored
 /// when read); version 2 does not; version 3 adds the checksum; version 4 the rollout state
-/// (a run resumed from version 1–3 starts fresh episodes).
-pub const FORMAT_VERSION: u32 = 4;
+/// (a run resumed from version 1–3 starts fresh episodes); version 5 networks of any shape
+/// (`networks` in the state, the model record's layers as `layers.<k>`; up to version 4
+/// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`).
+pub const FORMAT_VERSION: u32 = 5;
 /// The oldest format version this build reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -45,8 +48,12 @@ pub struct TrainerState {
     pub obs_dim: usize,
     /// Action width.
     pub act_dim: usize,
-    /// Hidden units per layer.
+    /// Hidden units of each of the two tanh layers (formats 1–4; 0 from format 5).
+    #[serde(default)]
     pub hidden_units: usize,
+    /// The networks' shapes (format 5 on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub networks: Option<Networks>,
     /// Training seed.
     pub seed: u64,
     /// PPO iterations done.
@@ -91,6 +98,26 @@ pub struct RolloutState {
     pub next_obs: Vec<u32>,
     /// The recent finished episodes: (return bits, length, success).
     pub recent: Vec<(u64, u32, bool)>,
+}
+
+/// The model record of formats 1–4: two tanh layers per network, `l1`, `l2`, `l3`.
+#[derive(Module, Debug)]
+struct LegacyActorCritic {
+    actor: Mlp3,
+    critic: Mlp3,
+    log_std: Param<Tensor<1>>,
+}
+
+impl LegacyActorCritic {
+    /// The same parameters (ids kept, so the optimizer state stays attached) in today's
+    /// layout.
+    fn into_model(self) -> ActorCritic {
+        ActorCritic {
+            actor: self.actor.into_mlp(),
+            critic: self.critic.into_mlp(),
+            log_std: self.log_std,
+        }
+    }
 }
 
 /// A loaded checkpoint.
@@ -160,16 +187,30 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     }
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
         .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;
-    let model = ActorCritic::new(
-        state.obs_dim,
-        state.act_dim,
-        state.hidden_units,
-        0.0,
-        0, // the weights are replaced by the record
-        device,
-    )
-    .try_load_record(record)
-    .map_err(|e| fail(format!("model does not fit the stated shapes: {e:?}")))?;
+    let model = match &state.networks {
+        Some(shapes) => ActorCritic::new(
+            state.obs_dim,
+            state.act_dim,
+            shapes,
+            0.0,
+            0, // the weights are replaced by the record
+            device,
+        )
+        .try_load_record(record)
+        .map_err(|e| fail(format!("model does not fit the stated shapes: {e:?}")))?,
+        None if state.format_version < 5 && state.hidden_units > 0 => {
+            let h = state.hidden_units;
+            LegacyActorCritic {
+                actor: Mlp3::new(state.obs_dim, h, state.act_dim, device),
+                critic: Mlp3::new(state.obs_dim, h, 1, device),
+                log_std: Param::from_tensor(Tensor::zeros([state.act_dim], device)),
+            }
+            .try_load_record(record)
+            .map_err(|e| fail(format!("model does not fit the stated shapes: {e:?}")))?
+            .into_model()
+        }
+        None => return Err(fail("the state names no network shapes".into())),
+    };
     Ok(Checkpoint {
         state,
         model,

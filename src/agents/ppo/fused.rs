@@ -1,6 +1,7 @@
 //! The PPO minibatch loss (paper §3.5, eqs. 15–18) and its gradient, derived by hand for the
-//! fixed network shape: two 3-layer tanh MLPs (actor mean, critic) and a state-independent
-//! log-std. One pass over the rows computes both networks' forward, the loss terms and
+//! paper's network shape: actor mean and critic, each two tanh hidden layers (of any width),
+//! and a state-independent log-std ([`covers`] says which shapes; any other trains through
+//! burn's autodiff, `update.rs`). One pass over the rows computes both networks' forward, the loss terms and
 //! every parameter's gradient, with fixed-order matrix products (the same bits on every CPU)
 //! and no tensor allocation per operation.
 //!
@@ -15,6 +16,7 @@ use std::time::{Duration, Instant};
 use burn::prelude::*;
 use multiversion::multiversion;
 
+use crate::agents::network::Activation;
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
 use crate::agents::ppo::network::{ActorCritic, Mlp, fast_tanh};
 use crate::agents::ppo::team::Team;
@@ -22,41 +24,51 @@ use crate::agents::ppo::team::Team;
 /// Row chunks of a minibatch (computed in parallel when there are threads for them).
 pub const CHUNKS: usize = 4;
 
-/// The weights of one 3-layer MLP, row-major `[d_in][d_out]` as burn's `Linear` keeps them.
+/// Whether the hand-derived gradient covers `shapes`: each network two tanh hidden layers.
+pub fn covers(shapes: &crate::agents::network::Networks) -> bool {
+    [&shapes.actor, &shapes.critic]
+        .iter()
+        .all(|m| m.hidden.len() == 2 && m.activation == crate::agents::network::Activation::Tanh)
+}
+
+/// The weights of one MLP as flat buffers, row-major `[d_in][d_out]` as burn's `Linear`
+/// keeps them, layer by layer from the input side.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MlpParams {
-    /// `[d_in, hidden, hidden, d_out]`.
-    pub dims: [usize; 4],
+    /// Widths: input, each hidden layer, output.
+    pub dims: Vec<usize>,
     /// Layer weights.
-    pub w: [Vec<f32>; 3],
+    pub w: Vec<Vec<f32>>,
     /// Layer biases.
-    pub b: [Vec<f32>; 3],
+    pub b: Vec<Vec<f32>>,
 }
 
 impl MlpParams {
     /// The current weights of a burn [`Mlp`].
     pub fn from_module(m: &Mlp) -> Self {
-        let layers = [&m.l1, &m.l2, &m.l3];
         let read = |d: TensorData| d.try_into_vec::<f32>().expect("f32 parameters");
-        let dims = [
-            layers[0].weight.val().dims()[0],
-            layers[0].weight.val().dims()[1],
-            layers[1].weight.val().dims()[1],
-            layers[2].weight.val().dims()[1],
-        ];
+        let dims = std::iter::once(m.layers[0].weight.val().dims()[0])
+            .chain(m.layers.iter().map(|l| l.weight.val().dims()[1]))
+            .collect();
         MlpParams {
             dims,
-            w: layers.map(|l| read(l.weight.val().into_data())),
-            b: layers.map(|l| read(l.bias.as_ref().expect("biased layers").val().into_data())),
+            w: m.layers
+                .iter()
+                .map(|l| read(l.weight.val().into_data()))
+                .collect(),
+            b: m.layers
+                .iter()
+                .map(|l| read(l.bias.as_ref().expect("biased layers").val().into_data()))
+                .collect(),
         }
     }
 
-    /// Zeros of the given shape (gradient accumulators).
-    pub fn zeros(dims: [usize; 4]) -> Self {
+    /// Zeros of the given widths (gradient accumulators).
+    pub fn zeros(dims: &[usize]) -> Self {
         MlpParams {
-            dims,
-            w: std::array::from_fn(|l| vec![0.0; dims[l] * dims[l + 1]]),
-            b: std::array::from_fn(|l| vec![0.0; dims[l + 1]]),
+            dims: dims.to_vec(),
+            w: dims.windows(2).map(|d| vec![0.0; d[0] * d[1]]).collect(),
+            b: dims[1..].iter().map(|&d| vec![0.0; d]).collect(),
         }
     }
 
@@ -72,17 +84,21 @@ impl MlpParams {
     }
 
     /// The tensors layer by layer: weight, bias.
-    pub fn tensors(&self) -> [&[f32]; 6] {
-        [
-            &self.w[0], &self.b[0], &self.w[1], &self.b[1], &self.w[2], &self.b[2],
-        ]
+    pub fn tensors(&self) -> Vec<&[f32]> {
+        self.w
+            .iter()
+            .zip(&self.b)
+            .flat_map(|(w, b)| [w.as_slice(), b.as_slice()])
+            .collect()
     }
 
     /// The tensors layer by layer, mutable.
-    pub fn tensors_mut(&mut self) -> [&mut [f32]; 6] {
-        let [w0, w1, w2] = &mut self.w;
-        let [b0, b1, b2] = &mut self.b;
-        [w0, b0, w1, b1, w2, b2]
+    pub fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        self.w
+            .iter_mut()
+            .zip(self.b.iter_mut())
+            .flat_map(|(w, b)| [w.as_mut_slice(), b.as_mut_slice()])
+            .collect()
     }
 
     /// Every value, for norms and scaling.
@@ -723,7 +739,9 @@ struct Activations {
 }
 
 fn forward(p: &MlpParams, x: &[f32], rows: usize) -> Activations {
-    let [d, h, h2d, o] = p.dims;
+    let [d, h, h2d, o] = p.dims[..] else {
+        unreachable!("the fast path trains two hidden layers")
+    };
     let mut h1 = bias_rows(&p.b[0], rows);
     matmul(View::n(x, rows, d), View::n(&p.w[0], d, h), &mut h1, true);
     tanh_in_place(&mut h1);
@@ -745,16 +763,38 @@ fn forward(p: &MlpParams, x: &[f32], rows: usize) -> Activations {
     Activations { h1, h2, out }
 }
 
-/// The MLP's outputs for `rows` rows of `x` (`rows × d_out`): the rollout's batched
-/// policy and value passes.
-pub fn forward_rows(p: &MlpParams, x: &[f32], rows: usize) -> Vec<f32> {
-    forward(p, x, rows).out
+/// The MLP's outputs for `rows` rows of `x` (`rows × d_out`), any depth: the rollout's
+/// batched policy and value passes. Layer by layer the same operations as the fast path's
+/// forward pass, so for its shape the same bits.
+pub fn forward_rows(p: &MlpParams, activation: Activation, x: &[f32], rows: usize) -> Vec<f32> {
+    let layers = p.w.len();
+    let mut h = x.to_vec();
+    for k in 0..layers {
+        let (d_in, d_out) = (p.dims[k], p.dims[k + 1]);
+        let mut next = bias_rows(&p.b[k], rows);
+        matmul(
+            View::n(&h, rows, d_in),
+            View::n(&p.w[k], d_in, d_out),
+            &mut next,
+            true,
+        );
+        if k + 1 < layers {
+            match activation {
+                Activation::Tanh => tanh_in_place(&mut next),
+                Activation::Relu => next.iter_mut().for_each(|v| *v = v.max(0.0)),
+            }
+        }
+        h = next;
+    }
+    h
 }
 
 /// Gradients of an MLP's parameters from the gradient `g_out` of its output.
 fn backward(p: &MlpParams, x: &[f32], rows: usize, act: &Activations, g_out: &[f32]) -> MlpParams {
-    let [d, h, h2d, o] = p.dims;
-    let mut g = MlpParams::zeros(p.dims);
+    let [d, h, h2d, o] = p.dims[..] else {
+        unreachable!("the fast path trains two hidden layers")
+    };
+    let mut g = MlpParams::zeros(&p.dims);
     matmul(
         View::t(&act.h2, rows, h2d),
         View::n(g_out, rows, o),
@@ -927,8 +967,8 @@ pub fn loss_and_grads(
         total: 0.0,
         approx_kl: 0.0,
         clip_fraction: 0.0,
-        actor: MlpParams::zeros(actor.dims),
-        critic: MlpParams::zeros(critic.dims),
+        actor: MlpParams::zeros(&actor.dims),
+        critic: MlpParams::zeros(&critic.dims),
         // The entropy bonus: d(−β·H)/d log σ_k = −β.
         log_std: vec![-mb.ent_coef; a],
         forward: Duration::ZERO,

@@ -1,6 +1,7 @@
-//! Separate actor and critic, each two tanh layers of 64 units (paper §3.5), as a burn
-//! module for training, and the same weights as a plain-Rust forward pass for rollouts,
-//! evaluation and onboard use (no autodiff, no tensor allocation).
+//! Separate actor and critic MLPs — the paper's two tanh layers of 64 units (§3.5) by
+//! default, any depth, widths and activation through `[network]` — as a burn module for
+//! training, and the same weights as a plain-Rust forward pass for rollouts, evaluation and
+//! onboard use (no autodiff, no tensor allocation).
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
@@ -10,18 +11,51 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::agents::network::{Activation, MlpSpec, Networks};
 use crate::agents::ppo::adam::Slot;
 use crate::agents::ppo::fused::{MlpParams, Params};
 
-/// A 3-layer MLP: in → hidden (tanh) → hidden (tanh) → out.
+/// An MLP: in → hidden layers (each followed by the activation) → out (no activation).
 #[derive(Module, Debug)]
 pub struct Mlp {
+    /// The linear layers, input side first; the last one is the output head.
+    pub layers: Vec<Linear>,
+    /// The nonlinearity after each hidden layer.
+    #[module(skip)]
+    pub activation: Activation,
+}
+
+/// The layout of checkpoints up to format 4: exactly two hidden tanh layers, named
+/// `l1`, `l2`, `l3` in the model record. Read, then moved into an [`Mlp`].
+#[derive(Module, Debug)]
+pub struct Mlp3 {
     /// Input → hidden.
     pub l1: Linear,
     /// Hidden → hidden.
     pub l2: Linear,
-    /// Hidden → output (no activation).
+    /// Hidden → output.
     pub l3: Linear,
+}
+
+impl Mlp3 {
+    /// Fresh layers of `in → hidden → hidden → out` (their values are replaced by a record).
+    pub fn new(d_in: usize, hidden: usize, d_out: usize, device: &Device) -> Self {
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
+        let g = std::f64::consts::SQRT_2;
+        Mlp3 {
+            l1: orthogonal_linear(d_in, hidden, g, &mut rng, device),
+            l2: orthogonal_linear(hidden, hidden, g, &mut rng, device),
+            l3: orthogonal_linear(hidden, d_out, 1.0, &mut rng, device),
+        }
+    }
+
+    /// The same layers (ids kept) as a tanh [`Mlp`].
+    pub fn into_mlp(self) -> Mlp {
+        Mlp {
+            layers: vec![self.l1, self.l2, self.l3],
+            activation: Activation::Tanh,
+        }
+    }
 }
 
 /// A `[d_in, d_out]` weight with orthonormal rows or columns times `gain` (PyTorch's
@@ -77,29 +111,62 @@ fn orthogonal_linear(
 }
 
 impl Mlp {
-    /// Orthogonal init: gain √2 on the hidden layers, `head_gain` on the output layer
-    /// (0.01 policy head, 1 value head), zero biases — Baselines' and CleanRL's scheme.
+    /// Orthogonal init, layer by layer from the input side: gain √2 on the hidden layers,
+    /// `head_gain` on the output layer (0.01 policy head, 1 value head), zero biases —
+    /// Baselines' and CleanRL's scheme.
     pub fn new(
         d_in: usize,
-        hidden: usize,
+        spec: &MlpSpec,
         d_out: usize,
         head_gain: f64,
         rng: &mut Pcg64Mcg,
         device: &Device,
     ) -> Self {
         let g = std::f64::consts::SQRT_2;
+        let widths: Vec<usize> = std::iter::once(d_in)
+            .chain(spec.hidden.iter().copied())
+            .chain(std::iter::once(d_out))
+            .collect();
+        let last = widths.len() - 2;
+        let layers = widths
+            .windows(2)
+            .enumerate()
+            .map(|(k, w)| {
+                let gain = if k == last { head_gain } else { g };
+                orthogonal_linear(w[0], w[1], gain, rng, device)
+            })
+            .collect();
         Mlp {
-            l1: orthogonal_linear(d_in, hidden, g, rng, device),
-            l2: orthogonal_linear(hidden, hidden, g, rng, device),
-            l3: orthogonal_linear(hidden, d_out, head_gain, rng, device),
+            layers,
+            activation: spec.activation,
         }
     }
 
     /// The MLP on a batch of rows.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let h = tanh(self.l1.forward(x));
-        let h = tanh(self.l2.forward(h));
-        self.l3.forward(h)
+        let last = self.layers.len() - 1;
+        let mut h = x;
+        for (k, l) in self.layers.iter().enumerate() {
+            h = l.forward(h);
+            if k < last {
+                h = match self.activation {
+                    Activation::Tanh => tanh(h),
+                    Activation::Relu => burn::tensor::activation::relu(h),
+                };
+            }
+        }
+        h
+    }
+
+    /// Its shape: hidden widths and activation.
+    pub fn spec(&self) -> MlpSpec {
+        MlpSpec {
+            hidden: self.layers[..self.layers.len() - 1]
+                .iter()
+                .map(|l| l.weight.val().dims()[1])
+                .collect(),
+            activation: self.activation,
+        }
     }
 }
 
@@ -156,20 +223,36 @@ pub struct ActorCritic {
 }
 
 impl ActorCritic {
-    /// Fresh networks, initialised from `seed`.
+    /// Fresh networks of `shapes`, initialised from `seed` (the actor's layers first).
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
-        hidden: usize,
+        shapes: &Networks,
         log_std_init: f64,
         seed: u64,
         device: &Device,
     ) -> Self {
         let mut rng = Pcg64Mcg::seed_from_u64(seed);
         ActorCritic {
-            actor: Mlp::new(obs_dim, hidden, act_dim, 0.01, &mut rng, device),
-            critic: Mlp::new(obs_dim, hidden, 1, 1.0, &mut rng, device),
+            actor: Mlp::new(obs_dim, &shapes.actor, act_dim, 0.01, &mut rng, device),
+            critic: Mlp::new(obs_dim, &shapes.critic, 1, 1.0, &mut rng, device),
             log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
+        }
+    }
+
+    /// The paper's shape: two tanh layers of `hidden` units in each network.
+    pub fn two_tanh(hidden: usize) -> Networks {
+        Networks {
+            actor: MlpSpec::uniform(2, hidden, Activation::Tanh),
+            critic: MlpSpec::uniform(2, hidden, Activation::Tanh),
+        }
+    }
+
+    /// Both networks' shapes.
+    pub fn shapes(&self) -> Networks {
+        Networks {
+            actor: self.actor.spec(),
+            critic: self.critic.spec(),
         }
     }
 
@@ -185,19 +268,19 @@ impl ActorCritic {
     /// Every trained tensor — id, shape, module path — in the order of [`Params`]: the
     /// actor's layers (weight, bias), the critic's, the log-std.
     pub fn slots(&self) -> Vec<Slot> {
-        let mut out = Vec::with_capacity(13);
+        let mut out = Vec::new();
         for (net, m) in [("actor", &self.actor), ("critic", &self.critic)] {
-            for (name, l) in [("l1", &m.l1), ("l2", &m.l2), ("l3", &m.l3)] {
+            for (k, l) in m.layers.iter().enumerate() {
                 let bias = l.bias.as_ref().expect("biased layers");
                 out.push(Slot {
                     id: l.weight.id,
                     shape: l.weight.val().dims().to_vec(),
-                    path: format!("{net}.{name}.weight"),
+                    path: format!("{net}.layers.{k}.weight"),
                 });
                 out.push(Slot {
                     id: bias.id,
                     shape: bias.val().dims().to_vec(),
-                    path: format!("{net}.{name}.bias"),
+                    path: format!("{net}.layers.{k}.bias"),
                 });
             }
         }
@@ -226,14 +309,18 @@ impl ActorCritic {
             })
         }
         fn set_mlp(m: Mlp, p: &MlpParams) -> Mlp {
-            let layer = |l: Linear, k: usize| Linear {
-                weight: set(l.weight, &p.w[k]),
-                bias: l.bias.map(|b| set(b, &p.b[k])),
-            };
+            let layers = m
+                .layers
+                .into_iter()
+                .enumerate()
+                .map(|(k, l)| Linear {
+                    weight: set(l.weight, &p.w[k]),
+                    bias: l.bias.map(|b| set(b, &p.b[k])),
+                })
+                .collect();
             Mlp {
-                l1: layer(m.l1, 0),
-                l2: layer(m.l2, 1),
-                l3: layer(m.l3, 2),
+                layers,
+                activation: m.activation,
             }
         }
         ActorCritic {
@@ -269,11 +356,11 @@ impl Dense {
         Dense { d_in, d_out, w, b }
     }
 
-    /// `out = x·W + b`, optionally followed by tanh. The inner loop runs over the output
+    /// `out = x·W + b`, then the activation if any. The inner loop runs over the output
     /// units so that it vectorises.
     #[inline]
-    fn forward(&self, x: &[f32], out: &mut [f32], tanh: bool) {
-        dense_forward(&self.w, &self.b, x, out, tanh);
+    fn forward(&self, x: &[f32], out: &mut [f32], activation: Option<Activation>) {
+        dense_forward(&self.w, &self.b, x, out, activation);
     }
 }
 
@@ -285,7 +372,7 @@ impl Dense {
     "x86_64+avx2+fma",
     "x86_64+sse4.1"
 ))]
-fn dense_forward(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32], tanh: bool) {
+fn dense_forward(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32], activation: Option<Activation>) {
     // Blocks of output units whose sums stay in registers across the whole input (a 64-unit
     // layer: 8 AVX2 registers), then the rest one unit at a time. Every unit is its bias
     // plus xᵢ·wᵢ added for ascending i, whichever path computes it: the blocks change
@@ -308,8 +395,10 @@ fn dense_forward(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32], tanh: bool) {
         }
         out[c] = o;
     }
-    if tanh {
-        out.iter_mut().for_each(|o| *o = fast_tanh(*o));
+    match activation {
+        Some(Activation::Tanh) => out.iter_mut().for_each(|o| *o = fast_tanh(*o)),
+        Some(Activation::Relu) => out.iter_mut().for_each(|o| *o = o.max(0.0)),
+        None => {}
     }
 }
 
@@ -331,19 +420,18 @@ fn dense_block<const N: usize>(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32],
 /// Plain-Rust copy of an [`Mlp`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlainMlp {
-    /// The three layers.
-    pub layers: [Dense; 3],
+    /// The layers, input side first; the last is the output head.
+    pub layers: Vec<Dense>,
+    /// The nonlinearity after each hidden layer.
+    pub activation: Activation,
 }
 
 impl PlainMlp {
     /// Copies the weights of a burn [`Mlp`].
     pub fn from_module(m: &Mlp) -> Self {
         PlainMlp {
-            layers: [
-                Dense::from_linear(&m.l1),
-                Dense::from_linear(&m.l2),
-                Dense::from_linear(&m.l3),
-            ],
+            layers: m.layers.iter().map(Dense::from_linear).collect(),
+            activation: m.activation,
         }
     }
 
@@ -353,20 +441,35 @@ impl PlainMlp {
     }
     /// Output width.
     pub fn d_out(&self) -> usize {
-        self.layers[2].d_out
+        self.layers[self.layers.len() - 1].d_out
     }
-    /// Hidden width.
-    pub fn hidden(&self) -> usize {
-        self.layers[0].d_out
+    /// The widest hidden layer (the scratch a forward pass needs is twice this).
+    pub fn widest(&self) -> usize {
+        self.layers.iter().map(|l| l.d_out).max().unwrap_or(0)
     }
 
-    /// Forward pass of one input; `scratch` holds two hidden vectors.
+    /// Forward pass of one input; `scratch` holds two vectors of [`PlainMlp::widest`].
     pub fn forward(&self, x: &[f32], scratch: &mut [f32], out: &mut [f32]) {
-        let h = self.hidden();
-        let (h1, h2) = scratch[..2 * h].split_at_mut(h);
-        self.layers[0].forward(x, h1, true);
-        self.layers[1].forward(h1, h2, true);
-        self.layers[2].forward(h2, out, false);
+        let w = self.widest();
+        let (a, b) = scratch[..2 * w].split_at_mut(w);
+        let last = self.layers.len() - 1;
+        // Hidden layers alternate between the two scratch vectors.
+        let (mut input, mut spare): (&mut [f32], &mut [f32]) = (a, b);
+        for (k, l) in self.layers.iter().enumerate() {
+            if k == last {
+                let x_in: &[f32] = if k == 0 { x } else { &input[..l.d_in] };
+                l.forward(x_in, out, None);
+            } else if k == 0 {
+                l.forward(x, &mut input[..l.d_out], Some(self.activation));
+            } else {
+                l.forward(
+                    &input[..l.d_in],
+                    &mut spare[..l.d_out],
+                    Some(self.activation),
+                );
+                std::mem::swap(&mut input, &mut spare);
+            }
+        }
     }
 }
 
@@ -387,7 +490,7 @@ impl PlainActorCritic {
     pub fn from_module(m: &ActorCritic) -> Self {
         let actor = PlainMlp::from_module(&m.actor);
         let critic = PlainMlp::from_module(&m.critic);
-        let scratch = vec![0.0; 2 * actor.hidden().max(critic.hidden())];
+        let scratch = vec![0.0; 2 * actor.widest().max(critic.widest())];
         PlainActorCritic {
             log_std: m.log_std_values(),
             actor,
@@ -423,6 +526,44 @@ mod dense_tests {
     use super::*;
 
     #[test]
+    fn the_plain_forward_pass_is_burns_for_any_depth_and_activation() {
+        let device = Device::flex();
+        for (hidden, activation) in [
+            (vec![64, 64], Activation::Tanh),
+            (vec![64, 64, 64], Activation::Tanh),
+            (vec![7], Activation::Relu),
+            (vec![32, 8, 16], Activation::Relu),
+        ] {
+            let spec = MlpSpec { hidden, activation };
+            let shapes = Networks {
+                actor: spec.clone(),
+                critic: spec.clone(),
+            };
+            let m = ActorCritic::new(11, 2, &shapes, 0.0, 5, &device);
+            let x: Vec<f32> = (0..11).map(|k| (k as f32 * 0.7).sin() * 2.0).collect();
+            let burn_out = m
+                .actor
+                .forward(Tensor::<2>::from_data(
+                    TensorData::new(x.clone(), [1, 11]),
+                    &device,
+                ))
+                .into_data()
+                .try_into_vec::<f32>()
+                .unwrap();
+            let mut plain = PlainActorCritic::from_module(&m);
+            let mut out = [0.0f32; 2];
+            plain.mean(&x, &mut out);
+            for (a, b) in out.iter().zip(&burn_out) {
+                assert!(
+                    (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                    "{spec:?}: {out:?} vs {burn_out:?}"
+                );
+            }
+            assert_eq!(m.shapes(), shapes);
+        }
+    }
+
+    #[test]
     fn blocked_dense_forward_is_the_plain_loop_bit_for_bit() {
         for (d_in, d_out) in [
             (26, 64),
@@ -439,20 +580,22 @@ mod dense_tests {
                 .collect();
             let b: Vec<f32> = (0..d_out).map(|k| (k as f32 * 0.31).cos()).collect();
             let x: Vec<f32> = (0..d_in).map(|k| (k as f32 * 1.7).sin() * 3.0).collect();
-            for tanh in [false, true] {
+            for activation in [None, Some(Activation::Tanh), Some(Activation::Relu)] {
                 let mut want = b.clone();
                 for (i, &xi) in x.iter().enumerate() {
                     for (c, o) in want.iter_mut().enumerate() {
                         *o += xi * w[i * d_out + c];
                     }
                 }
-                if tanh {
-                    want.iter_mut().for_each(|o| *o = fast_tanh(*o));
+                match activation {
+                    Some(Activation::Tanh) => want.iter_mut().for_each(|o| *o = fast_tanh(*o)),
+                    Some(Activation::Relu) => want.iter_mut().for_each(|o| *o = o.max(0.0)),
+                    None => {}
                 }
                 let mut got = vec![f32::NAN; d_out];
-                dense_forward(&w, &b, &x, &mut got, tanh);
+                dense_forward(&w, &b, &x, &mut got, activation);
                 let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&got), bits(&want), "{d_in} × {d_out}, tanh {tanh}");
+                assert_eq!(bits(&got), bits(&want), "{d_in} × {d_out}, {activation:?}");
             }
         }
     }

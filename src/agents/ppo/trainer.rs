@@ -56,8 +56,8 @@ pub struct PpoTrainer {
     total_timesteps: u64,
     /// Threads of the update.
     threads: usize,
-    /// Hidden width of the two tanh layers.
-    hidden_units: usize,
+    /// The networks' shapes.
+    networks: crate::agents::network::Networks,
     model: ActorCritic,
     optim: Adam,
     plain: PlainActorCritic,
@@ -108,12 +108,11 @@ impl PpoTrainer {
         let device = Device::flex().autodiff();
         let exp = setup.scenario.clone();
         let (d, a) = (exp.observation_dim(), exp.action_dim());
-        let hidden_units = super::hidden_width(&setup.networks);
         // The networks' init has its own stream, apart from action sampling and shuffling.
         let model = ActorCritic::new(
             d,
             a,
-            hidden_units,
+            &setup.networks,
             cfg.log_std_init,
             seed ^ 0x1A17_0000_0000_0001,
             &device,
@@ -147,13 +146,13 @@ impl PpoTrainer {
         let cfg = &setup.algorithm.ppo;
         let device = Device::flex().autodiff();
         let ck = checkpoint::load(path, &setup.scenario, &device)?;
-        let hidden_units = super::hidden_width(&setup.networks);
-        if ck.state.hidden_units != hidden_units {
+        let trained = ck.model.shapes();
+        if trained != setup.networks {
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
                 message: format!(
-                    "hidden width {} differs from the experiment's network.hidden [{hidden_units}, {hidden_units}]",
-                    ck.state.hidden_units
+                    "networks {trained:?} differ from the experiment's [network] {:?}",
+                    setup.networks
                 ),
             });
         }
@@ -271,7 +270,7 @@ impl PpoTrainer {
             cfg,
             total_timesteps: setup.total_timesteps,
             threads: setup.threads,
-            hidden_units: super::hidden_width(&setup.networks),
+            networks: setup.networks.clone(),
             model,
             optim,
             plain,
@@ -341,10 +340,14 @@ impl PpoTrainer {
             let t0 = Instant::now();
             batch.obs.extend_from_slice(&self.next_obs);
             // One batched policy and value pass over the environments.
-            let means = fused::forward_rows(&actor, &self.next_obs, n);
-            batch
-                .values
-                .extend(fused::forward_rows(&critic, &self.next_obs, n));
+            let means =
+                fused::forward_rows(&actor, self.networks.actor.activation, &self.next_obs, n);
+            batch.values.extend(fused::forward_rows(
+                &critic,
+                self.networks.critic.activation,
+                &self.next_obs,
+                n,
+            ));
             for i in 0..n {
                 let mean = &means[i * a..(i + 1) * a];
                 let act = &mut actions[i * a..(i + 1) * a];
@@ -393,7 +396,8 @@ impl PpoTrainer {
         }
         self.timings.decisions += total as u64;
         self.p.global_step += total as u64;
-        let last_values = fused::forward_rows(&critic, &self.next_obs, n);
+        let last_values =
+            fused::forward_rows(&critic, self.networks.critic.activation, &self.next_obs, n);
 
         // --- Advantages ---------------------------------------------------------------------
         let (adv, ret) = gae(&GaeInput {
@@ -485,7 +489,8 @@ impl PpoTrainer {
             experiment: self.exp.name.clone(),
             obs_dim: self.exp.observation_dim(),
             act_dim: self.exp.action_dim(),
-            hidden_units: self.hidden_units,
+            hidden_units: 0,
+            networks: Some(self.networks.clone()),
             seed: self.p.seed,
             iteration: self.p.iteration,
             global_step: self.p.global_step,

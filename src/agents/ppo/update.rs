@@ -219,7 +219,7 @@ pub fn update(
 
 #[allow(clippy::too_many_arguments)]
 fn update_with(
-    model: ActorCritic,
+    mut model: ActorCritic,
     adam: &mut Adam,
     batch: &Batch,
     cfg: &PpoConfig,
@@ -235,6 +235,7 @@ fn update_with(
     let mut stats = UpdateStats::default();
     let mut grad_norm_sum = 0.0;
     let mut steps = 0usize;
+    let fast = fused::covers(&model.shapes());
     let t_read = Instant::now();
     let mut params = Params::from_model(&model);
     timings.gather += t_read.elapsed();
@@ -286,8 +287,14 @@ fn update_with(
             };
             let tg = Instant::now();
             timings.gather += tg - t0;
-            let mut g =
-                fused::loss_and_grads(&params.actor, &params.critic, &params.log_std, &mb, team);
+            let mut g = if fast {
+                fused::loss_and_grads(&params.actor, &params.critic, &params.log_std, &mb, team)
+            } else {
+                // Any other shape: the same loss in burn's tensor ops, differentiated by
+                // burn's autodiff, on the weights as Adam left them.
+                model = model.with_params(&params);
+                autodiff_loss_and_grads(&model, &mb)
+            };
             timings.gradient += tg.elapsed();
             timings.forward += g.forward;
             timings.backward += g.backward;
@@ -332,6 +339,87 @@ fn update_with(
     let model = model.with_params(&params);
     timings.optimizer += t_write.elapsed();
     Ok((model, stats))
+}
+
+/// The loss terms and every parameter's gradient of one minibatch through burn's autodiff
+/// ([`losses`] then `backward`), in the flat layout the fast path returns, for the shapes
+/// [`fused::covers`] does not. `mb`'s advantages are already normalised when the schedule
+/// says so.
+pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossGrads {
+    use burn::optim::GradientsParams;
+    let t0 = Instant::now();
+    let device = model.log_std.val().device();
+    let m = mb.old_log_probs.len();
+    let t1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [m]), &device);
+    let batch = Minibatch {
+        obs: Tensor::<2>::from_data(TensorData::new(mb.obs.to_vec(), [m, mb.obs_dim]), &device),
+        actions: Tensor::<2>::from_data(
+            TensorData::new(mb.actions.to_vec(), [m, mb.act_dim]),
+            &device,
+        ),
+        old_log_probs: t1(mb.old_log_probs),
+        advantages: t1(mb.advantages),
+        returns: t1(mb.returns),
+        old_values: t1(mb.old_values),
+    };
+    let cfg = PpoConfig {
+        clip_coef: mb.clip_coef as f64,
+        clip_vloss: mb.clip_vloss,
+        ent_coef: mb.ent_coef as f64,
+        vf_coef: mb.vf_coef as f64,
+        norm_adv: false,
+        ..PpoConfig::default()
+    };
+    let l = losses(model, &batch, &cfg);
+    let scalar = |t: &Tensor<1>| t.clone().into_scalar::<f32>() as f64;
+    let (total, policy_loss, value_loss, entropy, approx_kl, clip_fraction) = (
+        scalar(&l.total),
+        scalar(&l.policy),
+        scalar(&l.value),
+        scalar(&l.entropy),
+        scalar(&l.approx_kl),
+        scalar(&l.clip_fraction),
+    );
+    let forward = t0.elapsed();
+    let t1 = Instant::now();
+    let grads = GradientsParams::from_grads(l.total.backward(), model);
+    let read2 = |id, len: usize| -> Vec<f32> {
+        grads
+            .get::<2>(id)
+            .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"))
+            .unwrap_or_else(|| vec![0.0; len])
+    };
+    let read1 = |id, len: usize| -> Vec<f32> {
+        grads
+            .get::<1>(id)
+            .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"))
+            .unwrap_or_else(|| vec![0.0; len])
+    };
+    let mlp = |net: &crate::agents::ppo::network::Mlp| {
+        let mut p = fused::MlpParams::from_module(net);
+        for (k, layer) in net.layers.iter().enumerate() {
+            p.w[k] = read2(layer.weight.id, p.w[k].len());
+            let bias = layer.bias.as_ref().expect("biased layers");
+            p.b[k] = read1(bias.id, p.b[k].len());
+        }
+        p
+    };
+    let actor = mlp(&model.actor);
+    let critic = mlp(&model.critic);
+    let log_std = read1(model.log_std.id, mb.act_dim);
+    LossGrads {
+        policy_loss,
+        value_loss,
+        entropy,
+        total,
+        approx_kl,
+        clip_fraction,
+        actor,
+        critic,
+        log_std,
+        forward,
+        backward: t1.elapsed(),
+    }
 }
 
 /// Per-minibatch advantage normalisation: `(A − mean) / (sd + 1e-8)` with the sample
