@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+mod commands;
 pub mod compare;
 pub mod eval_log;
 pub mod export;
@@ -15,4 +16,5 @@ pub mod ranges;
 pub mod recording;
 pub mod results;
 pub mod run_dir;
+pub mod start;
 pub mod train;

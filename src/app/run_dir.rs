@@ -222,11 +222,11 @@ impl RunDir {
         self.file(Self::CHECKPOINT)
     }
     /// `eval_summary.json`.
-    pub fn eval(&self) -> PathBuf {
+    pub fn eval_summary(&self) -> PathBuf {
         self.file(Self::EVAL)
     }
     /// `run_summary.json`.
-    pub fn summary(&self) -> PathBuf {
+    pub fn run_summary(&self) -> PathBuf {
         self.file(Self::SUMMARY)
     }
     /// `run.rrd`.
@@ -276,7 +276,7 @@ impl RunDir {
     pub fn is_completed(&self) -> bool {
         self.read_summary()
             .is_ok_and(|s| s.status == Status::Completed)
-            && self.eval().is_file()
+            && self.eval_summary().is_file()
     }
 
     /// Every file a run directory may hold (the layout above).
@@ -364,7 +364,7 @@ impl RunDir {
 
     /// The evaluation summary.
     pub fn read_eval(&self) -> Result<Summary> {
-        read_json(&self.eval())
+        read_json(&self.eval_summary())
     }
 
     /// The test protocol's summary of `best.ckpt` (`None` when the run has none).
@@ -378,7 +378,7 @@ impl RunDir {
 
     /// The run summary.
     pub fn read_summary(&self) -> Result<RunSummary> {
-        read_json(&self.summary())
+        read_json(&self.run_summary())
     }
 
     /// Run directories under `roots`: a root may itself be a run directory, or hold them up

@@ -94,7 +94,7 @@ pub fn execute(
         // The unfinished recording goes first (a full disk needs the room; `--resume`
         // rewrites it anyway); then the summary, best effort: the disk may refuse it too.
         let _ = std::fs::remove_file(crate::app::output::temp_path(&dir.run_recording()));
-        if let Err(w) = write_json(&dir.summary(), &failed) {
+        if let Err(w) = write_json(&dir.run_summary(), &failed) {
             eprintln!("warning: could not write the failure summary either: {w}");
         }
     }
@@ -178,7 +178,7 @@ fn train_and_evaluate(
                 };
                 write_log(&log_csv)?;
                 write_json(
-                    &dir.summary(),
+                    &dir.run_summary(),
                     &summary(trainer, &log, Status::Failed, Some(e.to_string()), None),
                 )?;
                 return Err(e);
@@ -191,7 +191,11 @@ fn train_and_evaluate(
         let every = exp.run.eval_every;
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();
-            let v = protocol::validate(&exp, trainer.policy().as_mut(), exp.run.eval_episodes);
+            let v = protocol::evaluate_validation(
+                &exp,
+                trainer.policy().as_mut(),
+                exp.run.eval_episodes,
+            );
             let test = opts.test_curve.then(|| {
                 let t = std::time::Instant::now();
                 let s = protocol::evaluate(&exp, trainer.policy().as_mut()).0;
@@ -246,7 +250,7 @@ fn train_and_evaluate(
             bar.abandon_with_message("interrupted: checkpoint written");
             recorder.finish()?;
             write_json(
-                &dir.summary(),
+                &dir.run_summary(),
                 &summary(trainer, &log, Status::Interrupted, None, None),
             )?;
             return Ok(RunOutcome {
@@ -266,7 +270,7 @@ fn train_and_evaluate(
         eprintln!("interrupted during the final evaluation: checkpoint written");
         recorder.finish()?;
         write_json(
-            &dir.summary(),
+            &dir.run_summary(),
             &summary(trainer, &log, Status::Interrupted, None, None),
         )?;
         Ok(RunOutcome {
@@ -295,7 +299,7 @@ fn train_and_evaluate(
         }
         _ => None,
     };
-    write_json(&dir.eval(), &eval)?;
+    write_json(&dir.eval_summary(), &eval)?;
     if let Some(s) = &best_eval {
         write_json(&dir.eval_best(), s)?;
     }
@@ -305,7 +309,7 @@ fn train_and_evaluate(
     done.best_step = best.map(|b| b.step);
     done.best_eval_successes = best_eval.as_ref().map(|s| s.successes);
     done.eval_time_s = Some(eval_time.as_secs_f64());
-    write_json(&dir.summary(), &done)?;
+    write_json(&dir.run_summary(), &done)?;
     Ok(RunOutcome {
         status: Status::Completed,
         eval: Some(eval),

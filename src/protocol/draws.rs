@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
 use crate::experiment::Experiment;
-use crate::protocol::summary::{Summary, evaluate, mean_sd, wilson_interval};
+use crate::protocol::runner::evaluate;
+use crate::protocol::stats::{mean_sd, wilson_interval};
+use crate::protocol::summary::Summary;
 use crate::sim::scenario::{ActionMode, Protocol, Uncertainty};
 
 /// Seed distance between two draws: draw `k` runs with `evaluation.seed + k·2⁴⁰`, so its

@@ -4,12 +4,13 @@
 
 pub mod draws;
 pub mod episodes;
+pub mod runner;
+pub mod stats;
 pub mod summary;
 
 pub use episodes::{
     Episode, EpisodeSpec, Trajectory, boundary_starts, episodes, run_episode, validation_episodes,
 };
-pub use summary::{
-    EpisodeMetrics, Spread, Summary, evaluate, evaluate_episodes, evaluate_until, mean_sd,
-    percentile, validate, wilson_interval,
-};
+pub use runner::{evaluate, evaluate_episodes, evaluate_until, evaluate_validation};
+pub use stats::{mean_sd, wilson_interval};
+pub use summary::{EpisodeMetrics, Spread, Summary, percentile};

@@ -1,15 +1,11 @@
 //! The protocol's metrics: per episode, their order statistics, and the summary of one
-//! policy on one experiment (`eval_summary.json`).
-
-use std::sync::Arc;
+//! policy on one experiment (`eval_summary.json`) with its text table. The episodes are
+//! flown by [`crate::protocol::runner`].
 
 use serde::{Deserialize, Serialize};
 
-use crate::agents::Policy;
-use crate::experiment::Experiment;
-use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
-use crate::sim::make_env;
-use crate::sim::scenario::{ActionMode, Protocol};
+use crate::protocol::stats::wilson_interval;
+use crate::sim::scenario::ActionMode;
 
 /// Serde helper: infinite separations (no hazard in the experiment) as JSON `null`.
 mod f32_non_finite_as_null {
@@ -202,31 +198,6 @@ pub struct Summary {
     pub per_episode: Vec<EpisodeMetrics>,
 }
 
-/// Mean and sample standard deviation (0 for fewer than two values).
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (m, sd)
-}
-
-/// Wilson score interval (95 %, z = 1.96) of a success rate of `k` in `n`: it stays inside
-/// [0, 1] and is honest at 0 and `n` successes (160 / 160 gives [0.977, 1]).
-pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
-    if n == 0 {
-        return [0.0, 1.0];
-    }
-    let (k, n, z) = (k as f64, n as f64, 1.959_963_984_540_054_f64);
-    let z2 = z * z;
-    let center = (k + z2 / 2.0) / (n + z2);
-    let half = z / (n + z2) * (k * (n - k) / n + z2 / 4.0).sqrt();
-    [(center - half).max(0.0), (center + half).min(1.0)]
-}
-
 /// Failed episodes listed by [`Summary::table`].
 pub const FAILURES_LISTED: usize = 12;
 /// Radius of the starts whose successful returns a failure is compared with (m).
@@ -243,160 +214,6 @@ impl Summary {
     pub fn spread(&self, key: &str) -> Option<Spread> {
         self.spreads.get(key).copied().flatten()
     }
-}
-
-/// Runs the experiment's protocol with `policy`. Returns the summary and every episode.
-pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec<Episode>) {
-    evaluate_until(exp, policy, &|| false).expect("never stopped")
-}
-
-/// [`evaluate`], abandoned (`None`) as soon as `stop` says so between two episodes — how
-/// Ctrl-C during a run's final evaluation is honoured.
-pub fn evaluate_until(
-    exp: &Arc<Experiment>,
-    policy: &mut dyn Policy,
-    stop: &dyn Fn() -> bool,
-) -> Option<(Summary, Vec<Episode>)> {
-    let specs = episodes(&exp.scenario);
-    let n = specs.len();
-    let protocol = match exp.scenario.evaluation.protocol {
-        Protocol::BoundaryStarts { spacing_m } => {
-            format!("{n} boundary starts every {spacing_m} m")
-        }
-        Protocol::SeededEpisodes { episodes } => {
-            format!(
-                "{episodes} episodes, seeds {}..",
-                exp.scenario.evaluation.seed
-            )
-        }
-    };
-    evaluate_episodes(exp, policy, &specs, protocol, stop)
-}
-
-/// The validation protocol's summary ([`crate::protocol::episodes::validation_episodes`]):
-/// what training may choose a policy by.
-pub fn validate(exp: &Arc<Experiment>, policy: &mut dyn Policy, n: usize) -> Summary {
-    let specs = crate::protocol::episodes::validation_episodes(&exp.scenario, n);
-    let label = format!("validation: {n} episodes disjoint from the test protocol");
-    evaluate_episodes(exp, policy, &specs, label, &|| false)
-        .expect("never stopped")
-        .0
-}
-
-/// Threads a protocol's episodes run on: `run.threads` where the experiment sets it (one
-/// per training when trainings share the machine), else the machine's cores.
-fn eval_threads(exp: &Experiment, episodes: usize) -> usize {
-    exp.run.threads().clamp(1, episodes.max(1))
-}
-
-/// Flies every episode of `specs`, in order; `None` when `stop` said so first. Each
-/// episode depends only on its spec (the environment and the policy are reseeded per
-/// episode), so the episodes are shared out among [`eval_threads`] threads — copies of
-/// `policy` ([`Policy::fork`]) with their own environment — and the result is the same on
-/// any number of them. Only the calling thread asks `stop`.
-fn fly(
-    exp: &Arc<Experiment>,
-    policy: &mut dyn Policy,
-    specs: &[EpisodeSpec],
-    stop: &dyn Fn() -> bool,
-) -> Option<Vec<Episode>> {
-    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
-    let mode = exp.scenario.evaluation.actions;
-    let threads = eval_threads(exp, specs.len());
-    let forks: Vec<Box<dyn Policy + Send>> = (1..threads).map_while(|_| policy.fork()).collect();
-    let next = AtomicUsize::new(0);
-    let abandoned = AtomicBool::new(false);
-    // One participant's share: episodes taken one at a time until none is left or the run
-    // is abandoned. Helpers pass a `stop` that never fires; only the caller's is real.
-    let share = |policy: &mut dyn Policy, stop: &dyn Fn() -> bool| {
-        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
-        let mut done = Vec::new();
-        while !abandoned.load(Relaxed) {
-            if stop() {
-                abandoned.store(true, Relaxed);
-                break;
-            }
-            let i = next.fetch_add(1, Relaxed);
-            let Some(spec) = specs.get(i) else { break };
-            done.push((i, run_episode(&mut env, policy, spec, mode)));
-        }
-        done
-    };
-    let mut slots: Vec<Option<Episode>> = (0..specs.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let helpers: Vec<_> = forks
-            .into_iter()
-            .map(|mut p| scope.spawn(move || share(p.as_mut(), &|| false)))
-            .collect();
-        let mut done = share(policy, stop);
-        for h in helpers {
-            match h.join() {
-                Ok(theirs) => done.extend(theirs),
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-        for (i, e) in done {
-            slots[i] = Some(e);
-        }
-    });
-    if abandoned.load(Relaxed) {
-        return None;
-    }
-    Some(
-        slots
-            .into_iter()
-            .map(|e| e.expect("every episode was flown"))
-            .collect(),
-    )
-}
-
-/// Flies `specs` with `policy` (the experiment's action mode) and summarises them; `None`
-/// when `stop` said so before the last episode.
-pub fn evaluate_episodes(
-    exp: &Arc<Experiment>,
-    policy: &mut dyn Policy,
-    specs: &[EpisodeSpec],
-    protocol: String,
-    stop: &dyn Fn() -> bool,
-) -> Option<(Summary, Vec<Episode>)> {
-    let mode = exp.scenario.evaluation.actions;
-    let runs = fly(exp, policy, specs, stop)?;
-    let mean_action_episode = (mode == ActionMode::Sampled).then(|| {
-        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
-        run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics
-    });
-    let metrics: Vec<EpisodeMetrics> = runs.iter().map(|e| e.metrics.clone()).collect();
-    let n = metrics.len();
-    let successes = metrics.iter().filter(|m| m.success).count();
-    let summary = Summary {
-        experiment: exp.scenario.name.clone(),
-        policy: policy.name(),
-        policy_settings: policy.settings(),
-        protocol,
-        actions: mode,
-        episodes: n,
-        successes,
-        success_rate: successes as f64 / n.max(1) as f64,
-        success_interval: Some(wilson_interval(successes, n)),
-        goal_reached: metrics.iter().filter(|m| m.goal_reached).count(),
-        conflict_episodes: metrics.iter().filter(|m| m.conflict_steps > 0).count(),
-        conflict_steps: metrics.iter().map(|m| m.conflict_steps as u64).sum(),
-        truncated: metrics.iter().filter(|m| m.truncated).count(),
-        separation_m: exp.scenario.safety.separation_m,
-        spreads: SPREADS
-            .iter()
-            .map(|s| {
-                (
-                    s.key.to_string(),
-                    Spread::of(metrics.iter().filter_map(s.of)),
-                )
-            })
-            .collect(),
-        mean_return: metrics.iter().map(|m| m.return_).sum::<f64>() / n.max(1) as f64,
-        mean_action_episode,
-        per_episode: metrics,
-    };
-    Some((summary, runs))
 }
 
 impl Summary {
@@ -505,53 +322,5 @@ impl Summary {
             );
         }
         out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn on_threads(name: &str, threads: usize, episodes: u32) -> Arc<Experiment> {
-        let overrides = [
-            format!("run.threads={threads}"),
-            format!("evaluation.protocol.episodes={episodes}"),
-        ];
-        let seeded = name.starts_with("moving");
-        let set: &[String] = if seeded { &overrides } else { &overrides[..1] };
-        Arc::new(crate::experiment::load(name, std::path::Path::new("no-such-dir"), set).unwrap())
-    }
-
-    #[test]
-    fn episodes_shared_among_threads_give_the_serial_result() {
-        for name in ["static_circle_noisy_position", "moving_stochastic"] {
-            let score = |threads: usize| {
-                let exp = on_threads(name, threads, 40);
-                let mut p =
-                    crate::agents::baseline("velocity_obstacle", &exp.scenario, &exp.baselines)
-                        .unwrap();
-                let s = evaluate(&exp, p.as_mut()).0;
-                serde_json::to_string(&s.per_episode).unwrap()
-            };
-            let serial = score(1);
-            assert_eq!(score(2), serial, "{name}: 2 threads");
-            assert_eq!(score(5), serial, "{name}: 5 threads");
-        }
-        // The thread count is capped by the episodes.
-        assert_eq!(eval_threads(&on_threads("moving_stochastic", 8, 3), 3), 3);
-        assert_eq!(eval_threads(&on_threads("moving_stochastic", 8, 3), 0), 1);
-    }
-
-    #[test]
-    fn a_stop_abandons_a_parallel_evaluation() {
-        let exp = on_threads("moving_stochastic", 2, 200);
-        let mut p = crate::agents::baseline("straight", &exp.scenario, &exp.baselines).unwrap();
-        let asked = std::cell::Cell::new(0);
-        let stop = || {
-            asked.set(asked.get() + 1);
-            asked.get() > 3
-        };
-        assert!(evaluate_until(&exp, p.as_mut(), &stop).is_none());
-        assert!(evaluate_until(&exp, p.as_mut(), &|| false).is_some());
     }
 }

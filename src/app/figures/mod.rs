@@ -306,7 +306,7 @@ fn failed_episodes(exp: &Arc<Experiment>, case: &Case) -> Result<Vec<(String, Ve
     let mut sets = Vec::new();
     for (dir, _) in &case.logs {
         let run = RunDir::at(dir.clone());
-        if !run.has_checkpoint() || !run.eval().is_file() {
+        if !run.has_checkpoint() || !run.eval_summary().is_file() {
             continue;
         }
         let recorded = run.read_eval()?;

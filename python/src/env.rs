@@ -1,0 +1,124 @@
+//! One environment (`uas_workbench.UasEnv`'s core): reset, step, info and state as Python
+//! objects.
+
+use crate::*;
+
+/// The step's facts as the `info` dict of a Gymnasium step.
+pub(crate) fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item(intern!(py, "steps"), i.steps)?;
+    d.set_item(intern!(py, "goal_distance_m"), i.goal_distance_m as f64)?;
+    d.set_item(intern!(py, "separation_m"), i.separation_m as f64)?;
+    d.set_item(intern!(py, "min_separation_m"), i.min_separation_m as f64)?;
+    d.set_item(intern!(py, "conflict"), i.conflict)?;
+    d.set_item(intern!(py, "conflict_steps"), i.conflict_steps)?;
+    d.set_item(intern!(py, "goal_reached"), i.goal_reached)?;
+    d.set_item(intern!(py, "path_length_m"), i.path_length_m as f64)?;
+    d.set_item(intern!(py, "is_success"), success(i))?;
+    Ok(d)
+}
+
+/// The protocol's success: the goal reached without any conflict step.
+pub(crate) fn success(i: &StepInfo) -> bool {
+    i.goal_reached && i.conflict_steps == 0
+}
+
+pub(crate) fn vector(p: Option<(f64, f64)>) -> Option<Vector> {
+    p.map(|(x, y)| Vector::new(x as f32, y as f32))
+}
+
+/// The ground truth of the core environment, for plotting and classical controllers.
+pub(crate) fn state_dict<'py>(py: Python<'py>, env: &UasEnv) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let p = env.position();
+    let s = env.start();
+    let g = env.goal();
+    d.set_item("position_m", (p.x as f64, p.y as f64))?;
+    d.set_item("start_m", (s.x as f64, s.y as f64))?;
+    d.set_item("goal_m", (g.x as f64, g.y as f64))?;
+    d.set_item("heading_rad", env.heading() as f64)?;
+    d.set_item("speed_mps", env.speed() as f64)?;
+    let intruders: Vec<(f64, f64, f64, f64)> = env
+        .intruders()
+        .iter()
+        .map(|i| {
+            (
+                i.position.x as f64,
+                i.position.y as f64,
+                i.velocity.x as f64,
+                i.velocity.y as f64,
+            )
+        })
+        .collect();
+    d.set_item("intruders", intruders)?;
+    Ok(d)
+}
+
+/// One environment: the experiment's `UasEnv` under its time limit (`sim::make_env`).
+#[pyclass(name = "Env", module = "uas_workbench._native")]
+pub(crate) struct PyEnv {
+    env: MadeEnv,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
+#[pymethods]
+impl PyEnv {
+    #[new]
+    fn new(experiment: &PyExperiment, seed: u64) -> Self {
+        let exp = &experiment.exp;
+        PyEnv {
+            env: make_env(&exp.scenario, seed),
+            obs: vec![0.0; exp.scenario.observation_dim()],
+            action: vec![0.0; exp.scenario.action_dim()],
+        }
+    }
+
+    /// Starts an episode: `seed` reseeds the generator (else its stream continues), `start`
+    /// fixes the ownship's start (m) as the static protocols do. Writes the observation into
+    /// `obs` (float32 buffer) and returns the info dict.
+    #[pyo3(signature = (obs, seed = None, start = None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        seed: Option<u64>,
+        start: Option<(f64, f64)>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let out = buffer::<f32>(obs, self.obs.len(), "obs")?;
+        self.env.unwrapped_mut().set_next_start(vector(start));
+        let info = self.env.reset(seed, &mut self.obs);
+        out.copy_from_slice(py, &self.obs)?;
+        info_dict(py, &info)
+    }
+
+    /// One step with `action` (float32 buffer; clipped to [-1, 1]). Writes the observation
+    /// into `obs`; returns `(reward, terminated, truncated, info)`.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+        obs: &Bound<'py, PyAny>,
+    ) -> PyResult<(f32, bool, bool, Bound<'py, PyDict>)> {
+        buffer::<f32>(action, self.action.len(), "action")?.copy_to_slice(py, &mut self.action)?;
+        let out = buffer::<f32>(obs, self.obs.len(), "obs")?;
+        let t = self.env.step(&self.action, &mut self.obs);
+        out.copy_from_slice(py, &self.obs)?;
+        Ok((t.reward, t.terminated, t.truncated, info_dict(py, &t.info)?))
+    }
+
+    /// The ground truth now: positions (m), heading (rad), speed (m/s), intruders
+    /// `(x, y, vx, vy)`.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        state_dict(py, self.env.unwrapped())
+    }
+
+    /// A copy in the same state (generator included): it continues as this one would.
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        PyEnv {
+            env: self.env.clone(),
+            obs: self.obs.clone(),
+            action: self.action.clone(),
+        }
+    }
+}

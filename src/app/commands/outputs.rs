@@ -1,0 +1,117 @@
+//! `workbench list`, `figures`, `results` and `export`: what the shipped and given runs show.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use crate::app::cli::*;
+use crate::app::run_dir::SHIPPED_ROOT;
+use crate::app::{figures, results};
+use crate::error::exit;
+use crate::error::{Error, Result};
+use crate::experiment::{self};
+
+pub(crate) fn cmd_list(cli: &Cli) -> Result<i32> {
+    for (name, summary) in experiment::list(&cli.experiments_dir) {
+        match summary {
+            Ok(s) => println!("{name:<30} {s}"),
+            Err(e) => println!("{name:<30} (invalid: {e})"),
+        }
+    }
+    Ok(exit::OK)
+}
+
+pub(crate) fn cmd_figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
+    let roots = if args.runs.is_empty() {
+        let shipped = PathBuf::from(SHIPPED_ROOT);
+        if shipped.is_dir() {
+            vec![shipped]
+        } else {
+            Vec::new()
+        }
+    } else {
+        args.runs.clone()
+    };
+    let t0 = std::time::Instant::now();
+    let cases = figures::discover(&roots)?;
+    let report = figures::generate(
+        &cases,
+        &cli.experiments_dir,
+        args.experiment.as_deref(),
+        &args.out,
+    )?;
+    if !cli.quiet {
+        for p in &report.written {
+            println!("wrote {}", p.display());
+        }
+        println!(
+            "{} files in {:.1} s",
+            report.written.len(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    if report.skipped.is_empty() {
+        return Ok(exit::OK);
+    }
+    for (fig, why) in &report.skipped {
+        eprintln!("not drawn: {fig}: {why}");
+    }
+    Err(Error::Runtime(format!(
+        "{} figures lack data; pass --runs with run directories of those experiments",
+        report.skipped.len()
+    )))
+}
+
+pub(crate) fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
+    let names: Vec<String> = if args.experiments.is_empty() {
+        experiment::BUILTIN
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect()
+    } else {
+        args.experiments.clone()
+    };
+    let exps = names
+        .iter()
+        .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
+        .collect::<Result<Vec<_>>>()?;
+    let old = match &args.update {
+        Some(f) => {
+            let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+            if results::update(&text, "").is_none() {
+                return Err(Error::Usage(format!(
+                    "{} lacks the results markers `{}` … `{}`",
+                    f.display(),
+                    results::MARKERS[0],
+                    results::MARKERS[1]
+                )));
+            }
+            Some((f, text))
+        }
+        None => None,
+    };
+    let table = results::markdown(&exps, &args.root)?;
+    match old {
+        Some((f, text)) => {
+            let new = results::update(&text, &table).expect("markers checked");
+            crate::app::output::atomic_write(f, new.as_bytes())?;
+            if !cli.quiet {
+                println!("results table written into {}", f.display());
+            }
+        }
+        None => print!("{table}"),
+    }
+    Ok(exit::OK)
+}
+
+pub(crate) fn cmd_export(cli: &Cli, args: &ExportArgs) -> Result<i32> {
+    let written = crate::app::export::export(&args.run, &args.out)?;
+    if !cli.quiet {
+        println!(
+            "wrote {} ({} tensors) and {}",
+            written.weights.display(),
+            written.tensors,
+            written.description.display()
+        );
+    }
+    Ok(exit::OK)
+}
