@@ -158,7 +158,7 @@ fn bad_variants_stop_before_any_training() {
             .unwrap()
     {
         let path = entry.unwrap().path();
-        let (exp, base, variants) = workbench::app::compare::read_variants_file(&path).unwrap();
+        let (exp, base, variants) = workbench::app::study::read_variants_file(&path).unwrap();
         assert!(variants.len() >= 2, "{}", path.display());
         for v in &variants {
             let mut set = base.clone();

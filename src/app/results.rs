@@ -3,7 +3,6 @@
 //! seeds, the steps and training time to the paper's level (from `--test-curve` logs), and
 //! the baselines flown now on the same protocol.
 
-use std::fmt::Write as _;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -147,11 +146,20 @@ pub fn update(text: &str, table: &str) -> Option<String> {
 /// The Markdown table for the experiments `exps`, from the runs under `root`
 /// (`<root>/<experiment>/seed<k>/`), with every baseline flown now.
 pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
-    let mut md = String::new();
-    md.push_str(
-        "| experiment | paper | seed | final policy: successes [Wilson 95 %] | best-validation policy: successes (step) | conflict episodes | min separation min / p5 (m) | path / straight | time to goal (s) | paper's level first met: steps / training s | steps | training s |\n",
-    );
-    md.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    let mut table = crate::app::table::Markdown::new(&[
+        "experiment",
+        "paper",
+        "seed",
+        "final policy: successes [Wilson 95 %]",
+        "best-validation policy: successes (step)",
+        "conflict episodes",
+        "min separation min / p5 (m)",
+        "path / straight",
+        "time to goal (s)",
+        "paper's level first met: steps / training s",
+        "steps",
+        "training s",
+    ]);
     for exp in exps {
         let n = exp.scenario.protocol_episodes();
         let paper = exp
@@ -164,22 +172,21 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
             .iter()
             .map(|d| read_seed(d, paper))
             .collect::<Result<Vec<_>>>()?;
+        // The experiment and the paper's count head its first row only.
         let mut first = true;
-        let mut head = |md: &mut String| {
-            let h = if first {
-                format!(
-                    "{} | {}",
-                    exp.scenario.name,
-                    paper.map_or("–".into(), |k| format!("{k} / {n}"))
-                )
+        let mut row = |cells: Vec<String>| {
+            let head = if first {
+                vec![
+                    exp.scenario.name.clone(),
+                    paper.map_or("–".into(), |k| format!("{k} / {n}")),
+                ]
             } else {
-                " | ".into()
+                vec![String::new(), String::new()]
             };
             first = false;
-            md.push_str(&format!("| {h} | "));
+            table.row(head.into_iter().chain(cells).collect());
         };
         for s in &seeds {
-            head(&mut md);
             let to_paper = match s.to_paper {
                 ToPaper::At { step, training_s } => format!(
                     "{} / {}",
@@ -193,52 +200,47 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
                 format!("{} ({})", successes(b), millions(*step))
             });
             let l = &s.last;
-            let _ = writeln!(
-                md,
-                "{} | {} | {best} | {} | {} | {} | {} | {to_paper} | {} | {:.0} |",
-                s.seed,
+            row(vec![
+                s.seed.to_string(),
                 successes(l),
-                l.conflict_episodes,
+                best,
+                l.conflict_episodes.to_string(),
                 min_sep(l),
                 mean_of(l, PATH_RATIO, 3),
                 mean_of(l, TIME_TO_GOAL, 1),
+                to_paper,
                 millions(s.run.steps),
-                s.run.wall_time_s - s.test_time_s,
-            );
+                format!("{:.0}", s.run.wall_time_s - s.test_time_s),
+            ]);
         }
         if !seeds.is_empty() {
-            head(&mut md);
             let last: Vec<usize> = seeds.iter().map(|s| s.last.successes).collect();
             let best: Vec<usize> = seeds
                 .iter()
                 .filter_map(|s| s.best.as_ref().map(|b| b.1.successes))
                 .collect();
-            let _ = writeln!(
-                md,
-                "**{} seeds** | {} | {} | | | | | | | |",
-                seeds.len(),
+            row(vec![
+                format!("**{} seeds**", seeds.len()),
                 over_seeds(&last, paper),
                 if best.is_empty() {
                     "–".into()
                 } else {
                     over_seeds(&best, paper)
                 },
-            );
+            ]);
         }
         for b in BASELINES {
             let (s, _) = protocol::evaluate(exp, (b.make)(&exp.scenario, &exp.baselines).as_mut());
-            head(&mut md);
-            let _ = writeln!(
-                md,
-                "`{}` | {} | | {} | {} | {} | {} | | | |",
-                b.name,
+            row(vec![
+                format!("`{}`", b.name),
                 successes(&s),
-                s.conflict_episodes,
+                String::new(),
+                s.conflict_episodes.to_string(),
                 min_sep(&s),
                 mean_of(&s, PATH_RATIO, 3),
                 mean_of(&s, TIME_TO_GOAL, 1),
-            );
+            ]);
         }
     }
-    Ok(md)
+    Ok(table.render())
 }

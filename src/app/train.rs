@@ -4,8 +4,6 @@
 use std::io::IsTerminal;
 use std::sync::Arc;
 
-use indicatif::{ProgressBar, ProgressStyle};
-
 use crate::agents::Trainer;
 use crate::agents::log::{CsvText, LogRow};
 use crate::app::eval_log::{self, EvalRow};
@@ -76,21 +74,14 @@ pub fn execute(
 ) -> Result<RunOutcome> {
     let out = train_and_evaluate(exp.clone(), trainer.as_mut(), history, dir, opts);
     if let Err(e @ Error::Io { .. }) = &out {
-        let failed = RunSummary {
-            experiment: exp.scenario.name.clone(),
-            seed: trainer.seed(),
-            status: Status::Failed,
-            steps: trainer.global_step(),
-            iterations: trainer.iteration(),
-            wall_time_s: trainer.wall_time_s(),
-            final_log: None,
-            error: Some(e.to_string()),
-            eval_successes: None,
-            eval_episodes: None,
-            best_step: None,
-            best_eval_successes: None,
-            eval_time_s: None,
-        };
+        let failed = summary_of(
+            &exp,
+            trainer.as_ref(),
+            None,
+            Status::Failed,
+            Some(e.to_string()),
+            None,
+        );
         // The unfinished recording goes first (a full disk needs the room; `--resume`
         // rewrites it anyway); then the summary, best effort: the disk may refuse it too.
         let _ = std::fs::remove_file(crate::app::output::temp_path(&dir.run_recording()));
@@ -129,38 +120,13 @@ fn train_and_evaluate(
     let quiet = opts.quiet;
     let total = trainer.total_timesteps();
     let mut lines = (!quiet && !std::io::stderr().is_terminal()).then(std::time::Instant::now);
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(total);
-        b.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}  {msg}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        b.set_position(trainer.global_step());
-        b
-    };
+    let bar = crate::app::progress::steps_bar(total, trainer.global_step(), quiet, true);
     let summary = |trainer: &dyn Trainer,
                    log: &[LogRow],
                    status: Status,
                    error: Option<String>,
-                   eval: Option<&Summary>| RunSummary {
-        experiment: exp.scenario.name.clone(),
-        seed: trainer.seed(),
-        status,
-        steps: trainer.global_step(),
-        iterations: trainer.iteration(),
-        wall_time_s: trainer.wall_time_s(),
-        final_log: log.last().cloned(),
-        error,
-        eval_successes: eval.map(|s| s.successes),
-        eval_episodes: eval.map(|s| s.episodes),
-        best_step: None,
-        best_eval_successes: None,
-        eval_time_s: None,
+                   eval: Option<&Summary>| {
+        summary_of(&exp, trainer, log.last().cloned(), status, error, eval)
     };
     while !trainer.done() {
         let row = match trainer.iterate() {
@@ -314,6 +280,34 @@ fn train_and_evaluate(
         status: Status::Completed,
         eval: Some(eval),
     })
+}
+
+/// `run_summary.json` of a run at this point: how it ended, its step count and time, its
+/// last log row, the test protocol's count when there is one (the best-validation fields are
+/// filled in by the completed run).
+fn summary_of(
+    exp: &Experiment,
+    trainer: &dyn Trainer,
+    final_log: Option<LogRow>,
+    status: Status,
+    error: Option<String>,
+    eval: Option<&Summary>,
+) -> RunSummary {
+    RunSummary {
+        experiment: exp.name().to_string(),
+        seed: trainer.seed(),
+        status,
+        steps: trainer.global_step(),
+        iterations: trainer.iteration(),
+        wall_time_s: trainer.wall_time_s(),
+        final_log,
+        error,
+        eval_successes: eval.map(|s| s.successes),
+        eval_episodes: eval.map(|s| s.episodes),
+        best_step: None,
+        best_eval_successes: None,
+        eval_time_s: None,
+    }
 }
 
 /// Writes the resolved configuration (the first file of a run directory).

@@ -4,17 +4,17 @@ use std::path::Path;
 
 use super::run::run_study;
 use crate::app::cli::*;
-use crate::app::run_dir::{self};
+use crate::app::run_dir;
 use crate::error::{Error, Result};
 
 pub(crate) fn cmd_compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
-    use crate::app::compare::{self, ComparePlan};
+    use crate::app::study::{self, ComparePlan};
     let mut base_set = Vec::new();
     let mut variants = Vec::new();
     let mut label = "variants".to_string();
     let experiment = match &args.variants_file {
         Some(f) => {
-            let (exp, set, vs) = compare::read_variants_file(f)?;
+            let (exp, set, vs) = study::read_variants_file(f)?;
             if let Some(e) = &args.experiment
                 && *e != exp
             {
@@ -37,7 +37,7 @@ pub(crate) fn cmd_compare(cli: &Cli, args: &CompareArgs) -> Result<i32> {
     };
     base_set.extend(args.set.iter().cloned());
     for v in &args.variants {
-        variants.push(compare::parse_variant(v)?);
+        variants.push(study::parse_variant(v)?);
     }
     let out = args.out.clone().unwrap_or_else(|| {
         Path::new(run_dir::OUTPUT_ROOT)

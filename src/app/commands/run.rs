@@ -167,7 +167,7 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
 
 /// `run --seeds`: one configuration over seeds, as a study of one variant.
 pub(crate) fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
-    use crate::app::compare::{ComparePlan, Variant};
+    use crate::app::study::{ComparePlan, Variant};
     let seeds =
         crate::app::jobs::parse_seeds(seeds).map_err(|m| Error::Usage(format!("--seeds {m}")))?;
     if args.viewer.connect.is_some() || args.viewer.spawn || args.test_curve {
@@ -214,17 +214,17 @@ pub(crate) fn cmd_study(cli: &Cli, args: &RunArgs, seeds: &str) -> Result<i32> {
 /// Runs a study's plan on its executor (or prints its dry run), then prints its table.
 pub(crate) fn run_study(
     cli: &Cli,
-    plan: &crate::app::compare::ComparePlan,
+    plan: &crate::app::study::ComparePlan,
     executor: &ExecutorArgs,
     label: &str,
 ) -> Result<i32> {
-    use crate::app::compare;
+    use crate::app::study;
     let (runner, threads) = executor.runner(cli.quiet, label, &plan.out)?;
     if executor.dry_run {
-        print!("{}", compare::dry_run(plan, runner.as_ref(), threads)?);
+        print!("{}", study::dry_run(plan, runner.as_ref(), threads)?);
         return Ok(exit::OK);
     }
-    let outcome = compare::compare(plan, runner.as_ref(), threads)?;
+    let outcome = study::compare(plan, runner.as_ref(), threads)?;
     if let Some(pending) = &outcome.pending {
         println!("{pending}");
         return Ok(exit::OK);

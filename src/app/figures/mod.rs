@@ -5,7 +5,6 @@
 //! them.
 
 pub(crate) mod canvas;
-pub(crate) mod compare;
 pub(crate) mod curves;
 pub(crate) mod gif;
 pub(crate) mod map;

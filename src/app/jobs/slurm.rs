@@ -27,7 +27,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use super::{Job, Outcome, Runner, shell_line, shell_quote};
@@ -454,19 +453,7 @@ impl SlurmRunner {
         crate::app::interrupt::install_interrupt_handler();
         let total: u64 = jobs.iter().map(|j| j.steps).sum();
         let terminal = std::io::stderr().is_terminal();
-        let bar = if self.quiet || !terminal {
-            ProgressBar::hidden()
-        } else {
-            let b = ProgressBar::new(total);
-            b.set_style(
-                ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  ETA {eta}  {msg}",
-                )
-                .expect("valid template")
-                .progress_chars("=> "),
-            );
-            b
-        };
+        let bar = crate::app::progress::steps_bar(total, 0, self.quiet || !terminal, false);
         let mut last_line: Option<Instant> = None;
         let start = Instant::now();
         loop {

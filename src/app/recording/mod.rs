@@ -25,7 +25,6 @@
 //!   text `about` (how to replay one episode).
 
 pub(crate) mod blueprint;
-pub(crate) mod compare;
 mod episodes;
 mod layout;
 pub mod live;

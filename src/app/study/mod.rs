@@ -1,7 +1,9 @@
-//! `workbench compare`: reward-coefficient (and PPO-schedule) variants × seeds, each an
-//! ordinary run directory trained by its own `workbench run` process, scored with the
-//! experiment's protocol — never with the training reward, which the variants change.
-//! `workbench run --seeds` is the same study with one configuration. The processes run
+//! Studies: `workbench compare` — variants (any fields of the experiment: reward, schedule,
+//! algorithm, network, scenario) × seeds, each an ordinary run directory trained by its own
+//! `workbench run` process, scored with the experiment's protocol, never with the training
+//! reward, which the variants may change — and `workbench run --seeds`, the same study with
+//! one configuration. The study owns its outputs: the table (`table.rs`), the figures
+//! (`figures.rs`) and the recording (`recording.rs`). The processes run
 //! on an executor (`crate::app::jobs`): this machine, or a Slurm cluster.
 //!
 //! Output folder:
@@ -16,6 +18,8 @@
 //! | `success_min_separation.png` | success rate per run, and the per-episode minimum separations |
 //! | `comparison.rrd` | every variant's training curves, one blueprint |
 
+pub(crate) mod figures;
+pub(crate) mod recording;
 pub(crate) mod table;
 
 use std::collections::BTreeMap;
@@ -406,16 +410,8 @@ fn write_outputs(plan: &ComparePlan, results: &[RunResult]) -> Result<String> {
         &plan.out.join("comparison.csv"),
         table::csv(&rows).as_bytes(),
     )?;
-    crate::app::figures::compare::reward_curves(
-        &plan.out.join("reward_curves.png"),
-        plan,
-        results,
-    )?;
-    crate::app::figures::compare::scores(
-        &plan.out.join("success_min_separation.png"),
-        plan,
-        results,
-    )?;
-    crate::app::recording::compare::record(&plan.out.join("comparison.rrd"), plan, results)?;
+    figures::reward_curves(&plan.out.join("reward_curves.png"), plan, results)?;
+    figures::scores(&plan.out.join("success_min_separation.png"), plan, results)?;
+    recording::record(&plan.out.join("comparison.rrd"), plan, results)?;
     Ok(md)
 }

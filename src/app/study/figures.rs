@@ -6,9 +6,9 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::agents::log::LogRow;
-use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::canvas::{FONT, draw_err, save_png, text};
 use crate::app::figures::curves::{self, Band, PALETTE, band};
+use crate::app::study::{ComparePlan, RunResult};
 use crate::error::Result;
 use crate::protocol::mean_sd;
 

@@ -1,7 +1,7 @@
 //! The comparison table: statistics over seeds per variant, and its Markdown and CSV forms,
 //! both written from one list of columns.
 
-use crate::app::compare::{ComparePlan, RunResult, Variant};
+use crate::app::study::{ComparePlan, RunResult, Variant};
 use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO, TIME_TO_GOAL};
 use crate::protocol::{mean_sd, wilson_interval};
 
@@ -166,20 +166,19 @@ const COLUMNS: &[Column] = &[
 
 /// `comparison.md`.
 pub fn markdown(plan: &ComparePlan, episodes: usize, rows: &[Row]) -> String {
-    let mut md = format!(
+    let md = format!(
         "# {}: {} variants × {} seeds ({})\n\nScores from the protocol ({episodes} episodes, the same evaluation seeds for every run), never from the training reward.\n\n",
         plan.experiment,
         plan.variants.len(),
         plan.seeds.len(),
         crate::app::jobs::seed_list(&plan.seeds),
     );
-    let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
-    md.push_str(&line(COLUMNS.iter().map(|c| c.md.to_string()).collect()));
-    md.push_str(&line(COLUMNS.iter().map(|_| "---".to_string()).collect()));
+    let header: Vec<&str> = COLUMNS.iter().map(|c| c.md).collect();
+    let mut table = crate::app::table::Markdown::new(&header);
     for r in rows {
-        md.push_str(&line(COLUMNS.iter().map(|c| (c.md_cell)(r)).collect()));
+        table.row(COLUMNS.iter().map(|c| (c.md_cell)(r)).collect());
     }
-    md
+    md + &table.render()
 }
 
 /// `comparison.csv`.

@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use crate::agents::log::{CORE, Plot};
-use crate::app::compare::{ComparePlan, RunResult};
 use crate::app::figures::curves::PALETTE;
+use crate::app::study::{ComparePlan, RunResult};
 use crate::error::{Error, Result};
 
 /// The rerun application id of comparison recordings.
@@ -12,7 +12,7 @@ const APPLICATION: &str = "uas_workbench_compare";
 
 /// `comparison.rrd`: every variant's training curves, one blueprint.
 pub fn record(path: &Path, plan: &ComparePlan, results: &[RunResult]) -> Result<()> {
-    use super::blueprint::{self, Node, Opening};
+    use crate::app::recording::blueprint::{self, Node, Opening};
     use rerun::external::re_sdk_types::blueprint::components::ContainerKind;
     let fail =
         |e: &dyn std::fmt::Display| Error::Runtime(format!("recording {}: {e}", path.display()));
