@@ -33,7 +33,7 @@ mkdir -p "$shots"
 echo "== recordings"
 # A tiny training: four validation points, so every training plot has a line.
 "$bin" -q run static_circle --steps 65536 --seed 1 --out "$work/run" \
-  --set ppo.eval_every=16384 --set ppo.eval_episodes=20 >/dev/null
+  --set run.eval_every=16384 --set run.eval_episodes=20 >/dev/null
 # An evaluation of the shipped moving_stochastic policy (its 500 episodes).
 "$bin" -q eval moving_stochastic --out "$work/eval" >/dev/null
 # A comparison of two variants, one seed each.

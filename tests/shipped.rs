@@ -1,6 +1,8 @@
-//! The shipped reference runs (`experiments/trained/<experiment>/seed<k>/`): three seeds per
-//! paper case, each trained by `workbench run <experiment> --seed <k>` from the experiment
-//! file as it is now, each with its final and its best-validation policy. The fast tests
+//! The shipped reference runs: `experiments/trained/<experiment>/seed<k>/` (PPO, three seeds
+//! per paper case) and `experiments/trained/<experiment>/<algorithm>/seed<k>/` for every
+//! other registered algorithm, each trained by `workbench run <experiment> --seed <k>` (with
+//! `--set algorithm.kind=…` for another algorithm) from the experiment file as it is now,
+//! each with its final and its best-validation policy. The fast tests
 //! check that the files say so and that the first iterations retrain bit for bit; the slow
 //! one (`slow_` prefix) re-scores every policy with its protocol.
 
@@ -8,10 +10,9 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use workbench::agents::Trainer as _;
 use workbench::agents::log::{csv_columns, to_csv};
-use workbench::agents::ppo::{PpoPolicy, PpoTrainer as Trainer};
-use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs};
+use workbench::agents::{ALGORITHMS, AlgorithmKind};
+use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs, shipped_runs_of};
 use workbench::experiment::BUILTIN;
 use workbench::protocol::{Summary, evaluate};
 
@@ -19,16 +20,54 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/trained")
 }
 
-/// Every paper case's shipped seed runs, with the experiment as its file defines it now.
-fn all_runs() -> Vec<(&'static str, RunDir)> {
+/// Every paper case's shipped seed runs of every algorithm.
+fn all_runs() -> Vec<(&'static str, AlgorithmKind, RunDir)> {
     BUILTIN
         .iter()
         .flat_map(|(name, _)| {
-            shipped_runs(&root(), name)
-                .into_iter()
-                .map(move |r| (*name, r))
+            ALGORITHMS.iter().flat_map(move |a| {
+                shipped_runs_of(&root(), name, a.kind)
+                    .into_iter()
+                    .map(move |r| (*name, a.kind, r))
+            })
         })
         .collect()
+}
+
+/// The experiment as its file defines it now, trained by `kind`.
+fn current(name: &str, kind: AlgorithmKind) -> std::sync::Arc<workbench::experiment::Experiment> {
+    common::exp(name, &[&format!("algorithm.kind=\"{}\"", kind.name())])
+}
+
+/// One shipped run: complete, at its file's budget, trained from the file as it is now (with
+/// `kind`), both policies present and scored as its summaries say.
+fn check_run(name: &str, kind: AlgorithmKind, r: &RunDir) {
+    let now = current(name, kind);
+    let at = r.path().display().to_string();
+    let s = r.read_summary().unwrap();
+    assert_eq!(s.status, Status::Completed, "{at}");
+    assert_eq!(s.steps, r.read_log().unwrap().last().unwrap().step, "{at}");
+    assert!(
+        s.steps >= now.run.total_timesteps,
+        "{at}: the file's budget"
+    );
+    // The command beside the README row: the file as it is now. The update thread count
+    // changes speed only; the paper count is metadata added to the files.
+    let mut stored = r.read_experiment().unwrap();
+    stored.run.threads = now.run.threads;
+    std::sync::Arc::make_mut(&mut stored.scenario)
+        .evaluation
+        .paper_successes = now.scenario.evaluation.paper_successes;
+    assert_eq!(&stored, now.as_ref(), "{at}: trained from the current file");
+    assert!(r.has_checkpoint() && r.best_checkpoint().is_file(), "{at}");
+    let evals = r.read_eval_log().unwrap();
+    assert!(
+        evals.iter().all(|e| e.test_successes.is_some()),
+        "{at}: trained with --test-curve"
+    );
+    assert_eq!(r.read_eval().unwrap().successes, s.eval_successes.unwrap());
+    let best = r.read_eval_best().unwrap().expect("eval_best_summary.json");
+    assert_eq!(Some(best.successes), s.best_eval_successes, "{at}");
 }
 
 #[test]
@@ -40,40 +79,18 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
             .map(|r| r.read_summary().unwrap().seed)
             .collect();
         assert_eq!(seeds, [1, 2, 3], "{name}: seeds 1, 2, 3 shipped");
-        let now = common::exp(name, &[]);
-        for r in &runs {
-            let at = r.path().display().to_string();
-            let s = r.read_summary().unwrap();
-            assert_eq!(s.status, Status::Completed, "{at}");
-            assert_eq!(s.steps, r.read_log().unwrap().last().unwrap().step, "{at}");
-            assert!(
-                s.steps >= now.run.total_timesteps,
-                "{at}: the file's budget"
-            );
-            // The command beside the README row: the file as it is now. The update thread
-            // count changes speed only; the paper count is metadata added to the files.
-            let mut stored = r.read_experiment().unwrap();
-            stored.run.threads = now.run.threads;
-            std::sync::Arc::make_mut(&mut stored.scenario)
-                .evaluation
-                .paper_successes = now.scenario.evaluation.paper_successes;
-            assert_eq!(&stored, now.as_ref(), "{at}: trained from the current file");
-            assert!(r.has_checkpoint() && r.best_checkpoint().is_file(), "{at}");
-            let evals = r.read_eval_log().unwrap();
-            assert!(
-                evals.iter().all(|e| e.test_successes.is_some()),
-                "{at}: trained with --test-curve"
-            );
-            assert_eq!(r.read_eval().unwrap().successes, s.eval_successes.unwrap());
-            let best = r.read_eval_best().unwrap().expect("eval_best_summary.json");
-            assert_eq!(Some(best.successes), s.best_eval_successes, "{at}");
-        }
         let default = shipped_policy(&root(), name).unwrap();
         assert_eq!(
             default.path(),
             runs[0].path(),
             "{name}: `eval` defaults to seed 1"
         );
+    }
+    // Every shipped run of every algorithm.
+    let all = all_runs();
+    assert!(all.len() >= 3 * BUILTIN.len());
+    for (name, kind, r) in &all {
+        check_run(name, *kind, r);
     }
 }
 
@@ -83,10 +100,10 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
 #[test]
 fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
     const ITERATIONS: usize = 4;
-    for (name, r) in all_runs() {
-        let exp = common::exp(name, &[]);
+    for (name, kind, r) in all_runs() {
+        let exp = current(name, kind);
         let seed = r.read_summary().unwrap().seed;
-        let mut t = Trainer::new(&exp.train_setup(), seed);
+        let mut t = workbench::agents::new_trainer(&exp.train_setup(), seed);
         // The columns the shipped log was written with (a newer build may log more).
         let columns = csv_columns(&std::fs::read_to_string(r.log()).unwrap());
         let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
@@ -132,12 +149,15 @@ fn same_scores(now: &Summary, recorded: &Summary, what: &str) {
 
 #[test]
 fn slow_every_shipped_policy_scores_as_recorded() {
-    for (name, r) in all_runs() {
-        let exp = common::exp(name, &[]);
+    for (name, kind, r) in all_runs() {
+        let exp = current(name, kind);
         let at = r.path().display().to_string();
-        let mut last = PpoPolicy::load(&r.checkpoint(), &exp.scenario).unwrap();
+        let (mut last, header, _) =
+            workbench::agents::load_policy(&r.checkpoint(), &exp.scenario).unwrap();
+        assert_eq!(header.algorithm, kind.name(), "{at}");
         same_scores(&evaluate(&exp, &mut last).0, &r.read_eval().unwrap(), &at);
-        let mut best = PpoPolicy::load(&r.best_checkpoint(), &exp.scenario).unwrap();
+        let (mut best, _, _) =
+            workbench::agents::load_policy(&r.best_checkpoint(), &exp.scenario).unwrap();
         let recorded = r.read_eval_best().unwrap().unwrap();
         same_scores(
             &evaluate(&exp, &mut best).0,

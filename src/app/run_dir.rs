@@ -6,11 +6,11 @@
 //! | --- | --- |
 //! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
 //! | `train_log.csv` | with every checkpoint and validation point (atomically), columns: `step`, the core metrics (`agents::log::CORE`), the algorithm's own |
-//! | `checkpoint.ckpt` | every `ppo.checkpoint_every` iterations and at the end |
+//! | `checkpoint.ckpt` | every `run.checkpoint_every` iterations and at the end |
 //! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
 //! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |
 //! | `eval.rrd` | rerun recording of an evaluation folder |
-//! | `eval_log.csv` | after every validation evaluation during training (`ppo.eval_every`) |
+//! | `eval_log.csv` | after every validation evaluation during training (`run.eval_every`) |
 //! | `best.ckpt` | the policy with the best validation score so far (successes, then p5 separation) |
 //! | `eval_best_summary.json` | after training: the test protocol's summary of `best.ckpt` |
 //! | `run_summary.json` | at the end of a run, also after an interruption or a failure |
@@ -25,6 +25,7 @@ use std::time::SystemTime;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::agents::AlgorithmKind;
 use crate::agents::log::{LogRow, from_csv};
 use crate::app::eval_log::{self, EvalRow};
 use crate::app::output;
@@ -419,9 +420,25 @@ impl RunDir {
     }
 }
 
-/// The seed run directories shipped for `experiment` under `root`, sorted.
+/// Where the shipped runs of `experiment` trained by `algorithm` live under `root`: the
+/// experiment's folder for PPO (the paper's algorithm and every file's default), its
+/// `<algorithm>/` subfolder for another (`experiments/trained/<experiment>/<algorithm>/seed<k>`).
+pub fn shipped_folder(root: &Path, experiment: &str, algorithm: AlgorithmKind) -> PathBuf {
+    match algorithm {
+        AlgorithmKind::Ppo => root.join(experiment),
+        #[allow(unreachable_patterns)]
+        other => root.join(experiment).join(other.name()),
+    }
+}
+
+/// The seed run directories shipped for `experiment` under `root` (PPO's), sorted.
 pub fn shipped_runs(root: &Path, experiment: &str) -> Vec<RunDir> {
-    let dir = root.join(experiment);
+    shipped_runs_of(root, experiment, AlgorithmKind::Ppo)
+}
+
+/// The seed run directories of `algorithm` shipped for `experiment` under `root`, sorted.
+pub fn shipped_runs_of(root: &Path, experiment: &str, algorithm: AlgorithmKind) -> Vec<RunDir> {
+    let dir = shipped_folder(root, experiment, algorithm);
     let mut runs: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map(|it| {
             it.flatten()

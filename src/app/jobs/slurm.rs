@@ -44,7 +44,7 @@ pub struct SlurmOptions {
     pub time: Option<String>,
     /// `--mem` per task (`4G`, `500M`, …); `None`: the cluster's default.
     pub mem: Option<String>,
-    /// `--cpus-per-task`; also each training's `ppo.threads` unless set.
+    /// `--cpus-per-task`; also each training's `run.threads` unless set.
     pub cpus_per_task: usize,
     /// Seconds before the time limit at which a task checkpoints and requeues itself.
     pub warning_s: u64,
