@@ -5,6 +5,7 @@ mod common;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use workbench::agents::Trainer as _;
+use workbench::agents::ppo::fused::MinibatchData;
 use workbench::agents::ppo::gae::{GaeInput, gae};
 use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
 use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
@@ -269,6 +270,33 @@ fn global_norm_clipping_scales_all_gradients_together() {
 /// (observations, actions, old log-probabilities, advantages, returns, old values).
 type Rows = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
 
+/// The hand-derived loss's view of `rows` (observations, actions, old log-probabilities,
+/// `advantages` — normalised or not, as the caller chose — returns, old values), clip 0.2,
+/// value coefficient 0.5.
+fn minibatch<'a>(
+    rows: &'a Rows,
+    advantages: &'a [f32],
+    (obs_dim, act_dim): (usize, usize),
+    clip_vloss: bool,
+    ent_coef: f32,
+) -> MinibatchData<'a> {
+    let (obs, actions, old_lp, _, ret, old_v) = rows;
+    MinibatchData {
+        obs_dim,
+        act_dim,
+        obs,
+        actions,
+        old_log_probs: old_lp,
+        advantages,
+        returns: ret,
+        old_values: old_v,
+        clip_coef: 0.2,
+        clip_vloss,
+        ent_coef,
+        vf_coef: 0.5,
+    }
+}
+
 fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, StandardNormal};
@@ -328,7 +356,7 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
 
 #[test]
 fn hand_derived_gradient_matches_burn_autodiff() {
-    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    use workbench::agents::ppo::fused::{self, MlpParams};
     use workbench::agents::ppo::update::normalize_advantages;
     for (obs_dim, act_dim, clip_vloss, norm_adv, seed) in [
         (26, 1, true, true, 1u64),
@@ -345,7 +373,8 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             &device,
         );
         let m = 200;
-        let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, seed + 10);
+        let rows = random_minibatch(&model, m, seed + 10);
+        let (obs, actions, old_lp, adv, ret, old_v) = rows.clone();
         let cfg = PpoConfig {
             clip_vloss,
             norm_adv,
@@ -376,20 +405,7 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             normalize_advantages(&mut adv_n);
         }
         let log_std: Vec<f32> = model.log_std.val().into_data().try_into_vec().unwrap();
-        let data = MinibatchData {
-            obs_dim,
-            act_dim,
-            obs: &obs,
-            actions: &actions,
-            old_log_probs: &old_lp,
-            advantages: &adv_n,
-            returns: &ret,
-            old_values: &old_v,
-            clip_coef: 0.2,
-            clip_vloss,
-            ent_coef: 0.01,
-            vf_coef: 0.5,
-        };
+        let data = minibatch(&rows, &adv_n, (obs_dim, act_dim), clip_vloss, 0.01);
         let actor = MlpParams::from_module(&model.actor);
         let critic = MlpParams::from_module(&model.critic);
         let g = with_team(1, |team| {
@@ -461,25 +477,12 @@ fn hand_derived_gradient_matches_burn_autodiff() {
 
 #[test]
 fn the_gradient_does_not_depend_on_the_thread_count() {
-    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    use workbench::agents::ppo::fused::{self, MlpParams};
     let device = Device::flex().autodiff();
     let model = ActorCritic::new(26, 1, &ActorCritic::two_tanh(64), 0.0, 9, &device);
     let m = 1000;
-    let (obs, actions, old_lp, adv, ret, old_v) = random_minibatch(&model, m, 77);
-    let data = MinibatchData {
-        obs_dim: 26,
-        act_dim: 1,
-        obs: &obs,
-        actions: &actions,
-        old_log_probs: &old_lp,
-        advantages: &adv,
-        returns: &ret,
-        old_values: &old_v,
-        clip_coef: 0.2,
-        clip_vloss: true,
-        ent_coef: 0.0,
-        vf_coef: 0.5,
-    };
+    let rows = random_minibatch(&model, m, 77);
+    let data = minibatch(&rows, &rows.3, (26, 1), true, 0.0);
     let actor = MlpParams::from_module(&model.actor);
     let critic = MlpParams::from_module(&model.critic);
     let bits = |g: &fused::LossGrads| {
@@ -513,7 +516,7 @@ fn the_gradient_does_not_depend_on_the_thread_count() {
 
 #[test]
 fn the_autodiff_path_computes_the_fast_paths_loss_and_gradient_on_its_shape() {
-    use workbench::agents::ppo::fused::{self, MinibatchData, MlpParams};
+    use workbench::agents::ppo::fused::{self, MlpParams};
     use workbench::agents::ppo::update::{autodiff_loss_and_grads, normalize_advantages};
     let device = Device::flex().autodiff();
     let (obs_dim, act_dim, m) = (26, 2, 200);
@@ -525,22 +528,10 @@ fn the_autodiff_path_computes_the_fast_paths_loss_and_gradient_on_its_shape() {
         4,
         &device,
     );
-    let (obs, actions, old_lp, mut adv, ret, old_v) = random_minibatch(&model, m, 21);
+    let rows = random_minibatch(&model, m, 21);
+    let mut adv = rows.3.clone();
     normalize_advantages(&mut adv);
-    let data = MinibatchData {
-        obs_dim,
-        act_dim,
-        obs: &obs,
-        actions: &actions,
-        old_log_probs: &old_lp,
-        advantages: &adv,
-        returns: &ret,
-        old_values: &old_v,
-        clip_coef: 0.2,
-        clip_vloss: true,
-        ent_coef: 0.01,
-        vf_coef: 0.5,
-    };
+    let data = minibatch(&rows, &adv, (obs_dim, act_dim), true, 0.01);
     let fast = with_team(1, |team| {
         fused::loss_and_grads(
             &MlpParams::from_module(&model.actor),

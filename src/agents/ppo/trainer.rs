@@ -298,22 +298,13 @@ impl PpoTrainer {
         crate::agents::ppo::PpoPolicy::new(self.plain.clone(), self.p.obs_norm.clone())
     }
 
-    /// One iteration: rollout, GAE, update, and its log row.
-    fn run_iteration(&mut self) -> Result<LogRow> {
-        let it_start = Instant::now();
+    /// `num_steps` steps of every environment with the current policy (sampled actions),
+    /// then GAE: the batch the update trains on, advantages and returns filled.
+    fn rollout(&mut self) -> Batch {
         let cfg = &self.cfg;
         let (n, t_len) = (cfg.num_envs, cfg.num_steps);
         let (d, a) = (self.envs.observation_dim(), self.envs.action_dim());
         let total = n * t_len;
-
-        // Learning-rate annealing: linear from lr to 0 over the run.
-        let lr = if cfg.anneal_lr {
-            let frac = 1.0
-                - self.p.iteration as f64 / cfg.num_iterations(self.total_timesteps).max(1) as f64;
-            cfg.learning_rate * frac.max(0.0)
-        } else {
-            cfg.learning_rate
-        };
 
         // --- Rollout ------------------------------------------------------------------------
         let mut batch = Batch {
@@ -413,7 +404,30 @@ impl PpoTrainer {
         });
         batch.advantages = adv;
         batch.returns = ret;
+        batch
+    }
+
+    /// This iteration's learning rate: annealed linearly from `learning_rate` to 0 over the
+    /// run when `anneal_lr`.
+    fn learning_rate(&self) -> f64 {
+        let cfg = &self.cfg;
+        if cfg.anneal_lr {
+            let frac = 1.0
+                - self.p.iteration as f64 / cfg.num_iterations(self.total_timesteps).max(1) as f64;
+            cfg.learning_rate * frac.max(0.0)
+        } else {
+            cfg.learning_rate
+        }
+    }
+
+    /// One iteration: rollout and GAE ([`PpoTrainer::rollout`]), the update, its log row.
+    fn run_iteration(&mut self) -> Result<LogRow> {
+        let it_start = Instant::now();
+        let lr = self.learning_rate();
+        let batch = self.rollout();
+        let total = batch.len();
         let explained_variance = explained_variance(&batch.values, &batch.returns);
+        let cfg = &self.cfg;
 
         // --- Update -------------------------------------------------------------------------
         let t_up = Instant::now();
