@@ -157,19 +157,8 @@ fn train_and_evaluate(
         let every = exp.run.eval_every;
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();
-            let v = protocol::evaluate_validation(
-                &exp,
-                trainer.policy().as_mut(),
-                exp.run.eval_episodes,
-            );
-            let test = opts.test_curve.then(|| {
-                let t = std::time::Instant::now();
-                let s = protocol::evaluate(&exp, trainer.policy().as_mut()).0;
-                (s, t.elapsed().as_secs_f64())
-            });
+            let e = validation_point(&exp, trainer, row.step, opts.test_curve);
             eval_time += t0.elapsed();
-            let test = test.as_ref().map(|(s, t)| (s, *t));
-            let e = EvalRow::new(row.step, trainer.wall_time_s(), &v, test);
             evals.push(e);
             write_log(&log_csv)?;
             atomic_write(&dir.eval_log(), eval_log::to_csv(&evals).as_bytes())?;
@@ -183,15 +172,7 @@ fn train_and_evaluate(
             }
         }
         bar.set_position(trainer.global_step());
-        let status = format!(
-            "return {:.2}  success {:.0} %{}",
-            row.core.episode_return_mean,
-            100.0 * row.core.success_rate,
-            evals
-                .last()
-                .map(|e| format!("  validation {} / {}", e.successes, e.episodes))
-                .unwrap_or_default()
-        );
+        let status = status_line(&row, evals.last());
         if let Some(t) = &mut lines
             && t.elapsed() >= PROGRESS_LINE_EVERY
         {
@@ -228,8 +209,6 @@ fn train_and_evaluate(
     write_log(&log_csv)?;
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
-    let mut policy = trainer.policy();
-    let stop = interrupted;
     let stopped_early = |recorder: Recorder| -> Result<RunOutcome> {
         // Ctrl-C during the final evaluations: training is complete and checkpointed;
         // `--resume` runs them.
@@ -244,26 +223,13 @@ fn train_and_evaluate(
             eval: None,
         })
     };
-    let Some((eval, episodes)) = protocol::evaluate_until(&exp, policy.as_mut(), &stop) else {
+    let Some(Final {
+        eval,
+        episodes,
+        best: best_eval,
+    }) = final_evaluations(&exp, trainer, dir, best.is_some())?
+    else {
         return stopped_early(recorder);
-    };
-    let best_eval = match best {
-        Some(_) if dir.best_checkpoint().is_file() => {
-            let (inner, _, _) = crate::agents::load_policy(&dir.best_checkpoint(), &exp.scenario)?;
-            let mut p = crate::agents::Named {
-                inner,
-                name: format!(
-                    "{} best validation ({})",
-                    exp.kind().name(),
-                    dir.path().display()
-                ),
-            };
-            match protocol::evaluate_until(&exp, &mut p, &stop) {
-                Some((s, _)) => Some(s),
-                None => return stopped_early(recorder),
-            }
-        }
-        _ => None,
     };
     write_json(&dir.eval_summary(), &eval)?;
     if let Some(s) = &best_eval {
@@ -280,6 +246,83 @@ fn train_and_evaluate(
         status: Status::Completed,
         eval: Some(eval),
     })
+}
+
+/// One validation point: the current policy on the validation protocol, and with
+/// `test_curve` on the test protocol too (never used to choose a policy).
+fn validation_point(
+    exp: &Arc<Experiment>,
+    trainer: &dyn Trainer,
+    step: u64,
+    test_curve: bool,
+) -> EvalRow {
+    let v = protocol::evaluate_validation(exp, trainer.policy().as_mut(), exp.run.eval_episodes);
+    let test = test_curve.then(|| {
+        let t = std::time::Instant::now();
+        let s = protocol::evaluate(exp, trainer.policy().as_mut()).0;
+        (s, t.elapsed().as_secs_f64())
+    });
+    let test = test.as_ref().map(|(s, t)| (s, *t));
+    EvalRow::new(step, trainer.wall_time_s(), &v, test)
+}
+
+/// The progress bar's message (and the plain progress line's middle).
+fn status_line(row: &LogRow, validation: Option<&EvalRow>) -> String {
+    format!(
+        "return {:.2}  success {:.0} %{}",
+        row.core.episode_return_mean,
+        100.0 * row.core.success_rate,
+        validation
+            .map(|e| format!("  validation {} / {}", e.successes, e.episodes))
+            .unwrap_or_default()
+    )
+}
+
+/// What a completed run's final evaluations found.
+struct Final {
+    /// The final policy on the test protocol.
+    eval: Summary,
+    /// Its episodes (for the recording).
+    episodes: Vec<crate::protocol::Episode>,
+    /// The best-validation policy on the test protocol, when the run chose one.
+    best: Option<Summary>,
+}
+
+/// The final policy on the test protocol (with its episodes), and the best-validation
+/// policy (`best.ckpt`, when the run chose one); `None` when Ctrl-C stopped them.
+fn final_evaluations(
+    exp: &Arc<Experiment>,
+    trainer: &dyn Trainer,
+    dir: &RunDir,
+    chose_best: bool,
+) -> Result<Option<Final>> {
+    let stop = interrupted;
+    let Some((eval, episodes)) = protocol::evaluate_until(exp, trainer.policy().as_mut(), &stop)
+    else {
+        return Ok(None);
+    };
+    let best = if chose_best && dir.best_checkpoint().is_file() {
+        let (inner, _, _) = crate::agents::load_policy(&dir.best_checkpoint(), &exp.scenario)?;
+        let mut p = crate::agents::Named {
+            inner,
+            name: format!(
+                "{} best validation ({})",
+                exp.kind().name(),
+                dir.path().display()
+            ),
+        };
+        match protocol::evaluate_until(exp, &mut p, &stop) {
+            Some((s, _)) => Some(s),
+            None => return Ok(None),
+        }
+    } else {
+        None
+    };
+    Ok(Some(Final {
+        eval,
+        episodes,
+        best,
+    }))
 }
 
 /// `run_summary.json` of a run at this point: how it ended, its step count and time, its
