@@ -104,9 +104,21 @@ pub struct Section {
     pub about: &'static str,
     /// Its fields.
     pub fields: &'static [Field],
+    /// The TOML form of the table's `Default` (its fields' defaults: one owner, the
+    /// `Default` impls); `None` for a table a file must give.
+    pub defaults: Option<fn() -> toml::Value>,
 }
 
 impl Section {
+    /// The default of `field` (from [`Section::defaults`]); `None` when the file must give
+    /// it, or when it is optional with no value (e.g. `target_kl`).
+    pub fn default_of(&self, field: &Field) -> Option<toml::Value> {
+        let root = (self.defaults?)();
+        let mut found = Vec::new();
+        lookup(&root, field.path, String::new(), &mut found);
+        found.into_iter().next().map(|(_, v)| v.clone())
+    }
+
     /// The full dotted path of `field`.
     pub fn path_of(&self, field: &Field) -> String {
         if self.prefix.is_empty() {
@@ -365,6 +377,7 @@ mod tests {
         prefix: "t",
         about: "",
         fields: FIELDS,
+        defaults: None,
     }];
 
     fn root(text: &str) -> toml::Value {

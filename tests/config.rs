@@ -255,3 +255,39 @@ fn the_field_table_covers_every_field_of_every_experiment() {
         }
     }
 }
+
+#[test]
+fn the_field_table_gives_each_default_from_its_tables_default() {
+    let default = |path: &str| {
+        SECTIONS
+            .iter()
+            .flat_map(|s| s.fields.iter().map(move |f| (s, f)))
+            .find(|(s, f)| s.path_of(f) == path)
+            .and_then(|(s, f)| s.default_of(f))
+    };
+    assert_eq!(default("dynamics.dt_s"), Some(toml::Value::Float(1.0)));
+    assert_eq!(
+        default("uncertainty.kind"),
+        Some(toml::Value::String("none".into()))
+    );
+    assert_eq!(
+        default("algorithm.kind"),
+        Some(toml::Value::String("ppo".into()))
+    );
+    assert_eq!(
+        default("algorithm.ppo.gamma"),
+        Some(toml::Value::Float(0.99))
+    );
+    assert_eq!(
+        default("run.total_timesteps"),
+        Some(toml::Value::Integer(1_000_000))
+    );
+    assert_eq!(
+        default("baselines.velocity_obstacle.heading_samples"),
+        Some(toml::Value::Integer(25))
+    );
+    // Required fields and optional ones without a value have none.
+    assert_eq!(default("map.x_m"), None);
+    assert_eq!(default("algorithm.ppo.target_kl"), None);
+    assert_eq!(default("run.threads"), None);
+}

@@ -127,6 +127,7 @@ impl Scenario {
             prefix: "",
             about: "",
             fields: FIELDS,
+            defaults: None,
         }];
         crate::fields::check(&root, &sections)?;
         self.check_consistency()
