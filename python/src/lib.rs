@@ -20,7 +20,6 @@ use pyo3::types::{PyByteArray, PyDict};
 use rapier2d::math::Vector;
 
 use workbench::Error;
-use workbench::agents::ppo::PpoPolicy;
 use workbench::agents::{self, Policy};
 use workbench::app::export;
 use workbench::app::run_dir;

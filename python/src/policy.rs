@@ -2,15 +2,23 @@
 
 use crate::*;
 
-/// A trained PPO policy: the run's observation normaliser and actor, the same
-/// `agents::ppo::PpoPolicy` that `workbench eval` flies.
+/// A trained policy of any algorithm, loaded through the algorithm registry: the same policy
+/// that `workbench eval` flies (for PPO the run's observation normaliser and actor).
 #[pyclass(name = "Policy", module = "uas_workbench._native")]
 pub(crate) struct PyPolicy {
-    policy: PpoPolicy,
+    /// Behind a mutex: Python may share the object between threads.
+    policy: std::sync::Mutex<Box<dyn Policy + Send>>,
     experiment: String,
     source: String,
     obs_dim: usize,
     act_dim: usize,
+}
+
+impl PyPolicy {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Box<dyn Policy + Send>> {
+        // A panic cannot leave the policy half-updated: its state is per call.
+        self.policy.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 #[pymethods]
@@ -18,7 +26,7 @@ impl PyPolicy {
     /// The name summaries give it (`ppo (<run>)`, as `workbench eval --policy <run>`).
     #[getter]
     fn name(&self) -> String {
-        self.policy.name()
+        self.lock().name()
     }
     /// The experiment it was trained on.
     #[getter]
@@ -61,9 +69,16 @@ impl PyPolicy {
         let output = buffer::<f32>(out, n * a, "out")?;
         let x = input.to_vec(py)?;
         let mut y = vec![0.0f32; n * a];
+        let mut policy = self.lock();
         for (o, act) in x.chunks_exact(d).zip(y.chunks_exact_mut(a)) {
-            self.policy.mean_action(o, act);
+            if !policy.observe_act(o, act) {
+                return Err(PyValueError::new_err(format!(
+                    "{} does not act from observations alone",
+                    policy.name()
+                )));
+            }
         }
+        drop(policy);
         output.copy_from_slice(py, &y)
     }
 
@@ -80,10 +95,10 @@ impl PyPolicy {
 #[pyfunction]
 pub(crate) fn load_policy(run: &str) -> PyResult<PyPolicy> {
     let (file, exp) = export::checkpoint_of(Path::new(run)).map_err(to_py)?;
-    let mut policy = PpoPolicy::load(&file, &exp.scenario).map_err(to_py)?;
-    policy.set_name(format!("ppo ({run})"));
+    let (inner, header, _) = agents::load_policy(&file, &exp.scenario).map_err(to_py)?;
+    let name = format!("{} ({run})", header.algorithm);
     Ok(PyPolicy {
-        policy,
+        policy: std::sync::Mutex::new(Box::new(agents::Named { inner, name })),
         experiment: exp.scenario.name.clone(),
         source: file.display().to_string(),
         obs_dim: exp.scenario.observation_dim(),
@@ -169,11 +184,9 @@ pub(crate) fn evaluate(
             let warnings = py.import("warnings")?;
             warnings.call_method1("warn", (format!("{}: {note}", p.source),))?;
         }
-        let mut p = p.policy.clone();
-        if let Some(n) = &name {
-            p.set_name(n.clone());
-        }
-        Box::new(p)
+        let inner = p.lock().fork().expect("trained policies fork");
+        let name = name.clone().unwrap_or_else(|| inner.name());
+        Box::new(agents::Named { inner, name })
     } else {
         let spec: String = policy.extract()?;
         run_dir::resolve_policy(&spec, exp, name.clone())

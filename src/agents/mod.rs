@@ -55,6 +55,12 @@ pub trait Policy {
     /// classical controllers read the ground truth through `env` instead (pass
     /// [`crate::sim::Env::unwrapped`] of a wrapped environment).
     fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]);
+    /// The deterministic action for an observation alone (no ground truth, no episode
+    /// state): what an exported or onboard copy of a trained policy computes. `false` (the
+    /// default) for a controller that reads the environment, such as the baselines.
+    fn observe_act(&mut self, _obs: &[f32], _action: &mut [f32]) -> bool {
+        false
+    }
     /// An independent copy for another thread, acting exactly like this one after each
     /// `begin_episode` — what lets a protocol's episodes run on several cores
     /// (the protocol layer's episode runner). `None` (the default): this policy
@@ -77,6 +83,9 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     }
     fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]) {
         (**self).act(env, obs, action);
+    }
+    fn observe_act(&mut self, obs: &[f32], action: &mut [f32]) -> bool {
+        (**self).observe_act(obs, action)
     }
     fn fork(&self) -> Option<Box<dyn Policy + Send>> {
         (**self).fork()
@@ -103,6 +112,9 @@ impl Policy for Named {
     }
     fn act(&mut self, env: &UasEnv, obs: &[f32], action: &mut [f32]) {
         self.inner.act(env, obs, action);
+    }
+    fn observe_act(&mut self, obs: &[f32], action: &mut [f32]) -> bool {
+        self.inner.observe_act(obs, action)
     }
     fn fork(&self) -> Option<Box<dyn Policy + Send>> {
         let inner = self.inner.fork()?;

@@ -74,6 +74,11 @@ impl Policy for PpoPolicy {
         Some(Box::new(self.clone()))
     }
 
+    fn observe_act(&mut self, obs: &[f32], action: &mut [f32]) -> bool {
+        self.mean_action(obs, action);
+        true
+    }
+
     fn begin_episode(&mut self, seed: u64, mode: ActionMode) {
         self.mode = mode;
         // Sampled evaluation actions come from their own stream, seeded per episode.
