@@ -60,6 +60,37 @@ pub(crate) struct PyEnv {
     env: MadeEnv,
     obs: Vec<f32>,
     action: Vec<f32>,
+    /// The experiment (for drawing frames).
+    exp: Arc<Experiment>,
+    /// The episode so far, for `render`: the ownship's and each intruder's positions (m),
+    /// the last step's conflict flag and separation.
+    own_trail: Vec<(f64, f64)>,
+    intruder_trails: Vec<Vec<(f64, f64)>>,
+    conflict: bool,
+    separation_m: f64,
+}
+
+impl PyEnv {
+    /// Starts the episode's trails at the current state.
+    fn start_trails(&mut self, info: &StepInfo) {
+        self.own_trail.clear();
+        self.intruder_trails.clear();
+        self.push_trails(info);
+    }
+
+    /// Appends the current positions to the trails.
+    fn push_trails(&mut self, info: &StepInfo) {
+        let env = self.env.unwrapped();
+        let p = env.position();
+        self.own_trail.push((p.x as f64, p.y as f64));
+        let intruders = env.intruders();
+        self.intruder_trails.resize(intruders.len(), Vec::new());
+        for (trail, i) in self.intruder_trails.iter_mut().zip(intruders) {
+            trail.push((i.position.x as f64, i.position.y as f64));
+        }
+        self.conflict = info.conflict;
+        self.separation_m = info.separation_m as f64;
+    }
 }
 
 #[pymethods]
@@ -71,6 +102,11 @@ impl PyEnv {
             env: make_env(&exp.scenario, seed),
             obs: vec![0.0; exp.scenario.observation_dim()],
             action: vec![0.0; exp.scenario.action_dim()],
+            exp: exp.clone(),
+            own_trail: Vec::new(),
+            intruder_trails: Vec::new(),
+            conflict: false,
+            separation_m: f64::INFINITY,
         }
     }
 
@@ -89,6 +125,7 @@ impl PyEnv {
         self.env.unwrapped_mut().set_next_start(vector(start));
         let info = self.env.reset(seed, &mut self.obs);
         out.copy_from_slice(py, &self.obs)?;
+        self.start_trails(&info);
         info_dict(py, &info)
     }
 
@@ -104,7 +141,55 @@ impl PyEnv {
         let out = buffer::<f32>(obs, self.obs.len(), "obs")?;
         let t = self.env.step(&self.action, &mut self.obs);
         out.copy_from_slice(py, &self.obs)?;
+        self.push_trails(&t.info);
         Ok((t.reward, t.terminated, t.truncated, info_dict(py, &t.info)?))
+    }
+
+    /// The episode so far as an RGB frame — the airspace, every track, the aircraft and the
+    /// separation rings, drawn by the workbench's figure code — `plot_w` pixels wide:
+    /// `(height, width, bytes)` with `height × width × 3` bytes, row-major.
+    #[pyo3(signature = (plot_w = 380))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        plot_w: u32,
+    ) -> PyResult<(u32, u32, Bound<'py, pyo3::types::PyBytes>)> {
+        use workbench::app::figures::frame::{self, Frame, IntruderFrame};
+        let env = self.env.unwrapped();
+        let exp = &self.exp;
+        let p = env.position();
+        let frame = Frame {
+            caption: format!(
+                "{}  t = {} s",
+                exp.name(),
+                self.own_trail.len().saturating_sub(1) as f64 * exp.scenario.dynamics.dt_s
+            ),
+            own_trail: self.own_trail.clone(),
+            own: (p.x as f64, p.y as f64),
+            own_speed_mps: env.speed() as f64,
+            conflict: self.conflict,
+            intruders: env
+                .intruders()
+                .iter()
+                .zip(&self.intruder_trails)
+                .map(|(i, trail)| IntruderFrame {
+                    trail: trail.clone(),
+                    position: (i.position.x as f64, i.position.y as f64),
+                    speed_mps: i.velocity.length() as f64,
+                })
+                .collect(),
+            separation_m: self.separation_m,
+        };
+        let m = &exp.scenario.map;
+        let bounds = ((m.x_m[0], m.x_m[1]), (m.y_m[0], m.y_m[1]));
+        if !(64..=4096).contains(&plot_w) {
+            return Err(PyValueError::new_err(format!(
+                "plot_w must be within 64..=4096 pixels, got {plot_w}"
+            )));
+        }
+        let (w, h, rgb) = frame::render(exp, &frame, bounds, plot_w)
+            .map_err(|m| PyRuntimeError::new_err(format!("rendering a frame: {m}")))?;
+        Ok((h, w, pyo3::types::PyBytes::new(py, &rgb)))
     }
 
     /// The ground truth now: positions (m), heading (rad), speed (m/s), intruders
@@ -119,6 +204,11 @@ impl PyEnv {
             env: self.env.clone(),
             obs: self.obs.clone(),
             action: self.action.clone(),
+            exp: self.exp.clone(),
+            own_trail: self.own_trail.clone(),
+            intruder_trails: self.intruder_trails.clone(),
+            conflict: self.conflict,
+            separation_m: self.separation_m,
         }
     }
 }

@@ -182,7 +182,7 @@ class UasEnv(gym.Env):
     protocols do. ``info`` carries :data:`INFO_KEYS`.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -193,10 +193,13 @@ class UasEnv(gym.Env):
         render_mode: str | None = None,
         **overrides: Any,
     ):
-        if render_mode is not None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(
-                "uas_workbench environments have no render modes; `workbench eval` writes rerun recordings"
+                f"render_mode {render_mode!r} is not supported: use None or one of "
+                f"{self.metadata['render_modes']} (frames of the airspace); `workbench eval` "
+                "writes rerun recordings"
             )
+        self.render_mode = render_mode
         self.experiment = load_experiment(
             experiment, experiments_dir=experiments_dir, set=set, **overrides
         )
@@ -219,6 +222,16 @@ class UasEnv(gym.Env):
             kwargs=kwargs,
             disable_env_checker=False,
         )
+
+    def render(self):
+        """With ``render_mode="rgb_array"``: the episode so far as an RGB frame
+        ``(height, width, 3)`` uint8 — the airspace, every track, the aircraft and the
+        separation rings, drawn by the workbench's figure code (what
+        ``gymnasium.wrappers.RecordVideo`` records). ``None`` without a render mode."""
+        if self.render_mode != "rgb_array":
+            return None
+        h, w, data = self._env.render()
+        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3).copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -278,7 +291,10 @@ class UasVectorEnv(VectorEnv):
         **overrides: Any,
     ):
         if render_mode is not None:
-            raise ValueError("uas_workbench environments have no render modes")
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported by the vector environment: use "
+                "None (UasEnv renders rgb_array frames)"
+            )
         self.experiment = load_experiment(
             experiment, experiments_dir=experiments_dir, set=set, **overrides
         )

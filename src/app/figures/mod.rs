@@ -6,6 +6,7 @@
 
 pub(crate) mod canvas;
 pub(crate) mod curves;
+pub mod frame;
 pub(crate) mod gif;
 pub(crate) mod map;
 pub mod registry;
