@@ -31,11 +31,13 @@ pub struct Cli {
 pub(crate) enum Command {
     /// List the experiments with one-line summaries.
     List,
-    /// Train PPO on an experiment, then evaluate the policy with its protocol.
+    /// Train on an experiment with its algorithm (`[algorithm] kind`, PPO by default), then
+    /// evaluate the policy with its protocol.
     Run(RunArgs),
     /// Evaluate a policy with the experiment's test protocol.
     Eval(EvalArgs),
-    /// Compare reward-coefficient variants over seeds (each variant × seed an ordinary run).
+    /// Compare variants — any fields of the experiment — over seeds (each variant × seed an
+    /// ordinary run).
     Compare(CompareArgs),
     /// Regenerate the paper's figures (PNG) and animated episodes (GIF).
     Figures(FiguresArgs),
@@ -48,6 +50,21 @@ pub(crate) enum Command {
     /// Write a trained policy as `policy.safetensors` (weights, PyTorch layout) and
     /// `policy.json` (normaliser, layer layout, action scale) for other runtimes.
     Export(ExportArgs),
+    /// Write the generated reference pages (every experiment-file field, every command and
+    /// flag, the training-log metrics) from the code's own definitions.
+    Reference(ReferenceArgs),
+}
+
+/// `workbench reference`.
+#[derive(Debug, Args)]
+pub(crate) struct ReferenceArgs {
+    /// Folder of the pages.
+    #[arg(long, default_value = "docs/src/reference")]
+    pub(crate) out: PathBuf,
+    /// Write nothing: fail (exit 1) naming the pages that differ from what the code
+    /// generates.
+    #[arg(long)]
+    pub(crate) check: bool,
 }
 
 #[derive(Debug, Args)]
@@ -379,6 +396,7 @@ pub fn execute(cli: Cli) -> Result<i32> {
         Command::Results(args) => commands::outputs::cmd_results(&cli, args),
         Command::Bench(b) => commands::bench::cmd_bench(&cli, b),
         Command::Export(args) => commands::outputs::cmd_export(&cli, args),
+        Command::Reference(args) => commands::outputs::cmd_reference(&cli, args),
     }
 }
 

@@ -14,6 +14,7 @@ pub mod output;
 pub mod progress;
 pub mod ranges;
 pub mod recording;
+pub mod reference;
 pub mod results;
 pub mod run_dir;
 pub mod start;

@@ -115,3 +115,12 @@ pub(crate) fn cmd_export(cli: &Cli, args: &ExportArgs) -> Result<i32> {
     }
     Ok(exit::OK)
 }
+
+pub(crate) fn cmd_reference(cli: &Cli, args: &ReferenceArgs) -> Result<i32> {
+    let pages = crate::app::reference::run(&args.out, args.check)?;
+    if !cli.quiet {
+        let what = if args.check { "current" } else { "written" };
+        println!("{} in {}: {what}", pages.join(", "), args.out.display());
+    }
+    Ok(exit::OK)
+}
