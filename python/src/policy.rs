@@ -184,7 +184,9 @@ pub(crate) fn evaluate(
             let warnings = py.import("warnings")?;
             warnings.call_method1("warn", (format!("{}: {note}", p.source),))?;
         }
-        let inner = p.lock().fork().expect("trained policies fork");
+        let inner = p.lock().fork().ok_or_else(|| {
+            PyRuntimeError::new_err(format!("{}: the policy cannot be copied", p.source))
+        })?;
         let name = name.clone().unwrap_or_else(|| inner.name());
         Box::new(agents::Named { inner, name })
     } else {

@@ -76,6 +76,13 @@ macro_rules! metric_table {
             pub fn values(&self) -> Vec<f64> {
                 vec![$( self.$field, )*]
             }
+            /// The metric called `name`, if this table has it.
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    $( stringify!($field) => Some(self.$field), )*
+                    _ => None,
+                }
+            }
             /// Sets the metric called `name`; false when there is none.
             pub fn set(&mut self, name: &str, v: f64) -> bool {
                 match name {
@@ -138,9 +145,8 @@ impl LogRow {
 
     /// The value of the metric called `name` (core or the algorithm's); NaN when absent.
     pub fn get(&self, name: &str) -> f64 {
-        CORE.iter()
-            .position(|m| m.name == name)
-            .map(|i| self.core.values()[i])
+        self.core
+            .get(name)
             .or_else(|| {
                 self.algorithm
                     .iter()

@@ -154,11 +154,12 @@ fn metrics() -> String {
 /// Writes every page into `dir`, or with `check` lists the pages that differ from what is
 /// there (an error naming them, exit 1).
 pub fn run(dir: &Path, check: bool) -> Result<Vec<&'static str>> {
-    let mut stale = Vec::new();
+    let (mut stale, mut files) = (Vec::new(), Vec::new());
     if !check {
         crate::app::output::prepare_dir(dir)?;
     }
     for p in pages() {
+        files.push(p.file);
         let path = dir.join(p.file);
         if check {
             if std::fs::read_to_string(&path).ok().as_deref() != Some(p.text.as_str()) {
@@ -176,5 +177,5 @@ pub fn run(dir: &Path, check: bool) -> Result<Vec<&'static str>> {
             dir.display()
         )));
     }
-    Ok(pages().iter().map(|p| p.file).collect())
+    Ok(files)
 }

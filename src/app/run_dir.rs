@@ -424,10 +424,10 @@ impl RunDir {
 /// experiment's folder for PPO (the paper's algorithm and every file's default), its
 /// `<algorithm>/` subfolder for another (`experiments/trained/<experiment>/<algorithm>/seed<k>`).
 pub fn shipped_folder(root: &Path, experiment: &str, algorithm: AlgorithmKind) -> PathBuf {
-    match algorithm {
-        AlgorithmKind::Ppo => root.join(experiment),
-        #[allow(unreachable_patterns)]
-        other => root.join(experiment).join(other.name()),
+    if algorithm == AlgorithmKind::Ppo {
+        root.join(experiment)
+    } else {
+        root.join(experiment).join(algorithm.name())
     }
 }
 

@@ -43,10 +43,18 @@ pub enum RunStart {
 }
 
 impl Request<'_> {
-    /// The overrides with `--steps` as `run.total_timesteps`.
+    /// `--steps` as an override of `run.total_timesteps` (what a resumed run takes).
+    pub fn steps_override(&self) -> Vec<String> {
+        self.steps
+            .map(|n| format!("run.total_timesteps={n}"))
+            .into_iter()
+            .collect()
+    }
+
+    /// The `--set` overrides, then `--steps` (what a fresh run takes).
     pub fn overrides(&self) -> Vec<String> {
         let mut set = self.set.to_vec();
-        set.extend(self.steps.map(|n| format!("run.total_timesteps={n}")));
+        set.extend(self.steps_override());
         set
     }
 }

@@ -31,7 +31,9 @@ pub fn new_home(field: &str, value: toml::Value) -> (String, toml::Value) {
 pub fn translate_key(key: &str, value: toml::Value) -> (String, toml::Value) {
     match key.strip_prefix("ppo.") {
         Some(field) if !field.contains('.') => new_home(field, value),
-        _ => (key.to_string(), value),
+        // No old field was a table: a deeper key is PPO's, where serde names what is wrong.
+        Some(deeper) => (format!("algorithm.ppo.{deeper}"), value),
+        None => (key.to_string(), value),
     }
 }
 
@@ -98,6 +100,10 @@ mod tests {
         assert_eq!(
             translate_key("reward.c_g", toml::Value::Float(0.1)).0,
             "reward.c_g"
+        );
+        assert_eq!(
+            translate_key("ppo.gamma.x", toml::Value::Float(0.1)).0,
+            "algorithm.ppo.gamma.x"
         );
     }
 }

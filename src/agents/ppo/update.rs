@@ -395,14 +395,21 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
             .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"))
             .unwrap_or_else(|| vec![0.0; len])
     };
+    // The gradients in the fast path's flat layout (no copy of the weights themselves).
     let mlp = |net: &crate::agents::ppo::network::Mlp| {
-        let mut p = fused::MlpParams::from_module(net);
-        for (k, layer) in net.layers.iter().enumerate() {
-            p.w[k] = read2(layer.weight.id, p.w[k].len());
-            let bias = layer.bias.as_ref().expect("biased layers");
-            p.b[k] = read1(bias.id, p.b[k].len());
-        }
-        p
+        let dims: Vec<usize> = std::iter::once(net.layers[0].weight.val().dims()[0])
+            .chain(net.layers.iter().map(|l| l.weight.val().dims()[1]))
+            .collect();
+        let (w, b) = net
+            .layers
+            .iter()
+            .zip(dims.windows(2))
+            .map(|(layer, d)| {
+                let bias = layer.bias.as_ref().expect("biased layers");
+                (read2(layer.weight.id, d[0] * d[1]), read1(bias.id, d[1]))
+            })
+            .unzip();
+        fused::MlpParams { dims, w, b }
     };
     let actor = mlp(&model.actor);
     let critic = mlp(&model.critic);

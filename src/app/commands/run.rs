@@ -30,7 +30,6 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
         ));
     }
     let live = args.viewer.live()?;
-    let steps_override = args.steps.map(|n| format!("run.total_timesteps={n}"));
     let request = start::Request {
         experiment: &args.exp.experiment,
         experiments_dir: &cli.experiments_dir,
@@ -41,17 +40,15 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
         resume: args.resume.as_deref(),
         continue_run: args.continue_run,
     };
-    let start = match start::decide(&request)? {
+    let start = start::decide(&request)?;
+    let resumed_by_continue = args.continue_run;
+    let (exp, trainer, history, dir, _lock) = match start {
         RunStart::Complete(out) => {
             if !cli.quiet {
                 println!("{} is complete already: nothing to do", out.display());
             }
             return Ok(exit::OK);
         }
-        other => other,
-    };
-    let resumed_by_continue = args.continue_run;
-    let (exp, trainer, history, dir, _lock) = match start {
         RunStart::Resume(path) => {
             let path = &path;
             if !args.exp.set.is_empty() && !resumed_by_continue {
@@ -79,7 +76,7 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 origin: dir.config().display().to_string(),
                 text: stored.to_toml(),
             };
-            let exp = Arc::new(experiment::from_source(&src, steps_override.as_slice())?);
+            let exp = Arc::new(experiment::from_source(&src, &request.steps_override())?);
             let trainer = crate::agents::resume_trainer(&exp.train_setup(), &dir.checkpoint())?;
             if resumed_by_continue && trainer.seed() != args.seed {
                 return Err(Error::Usage(format!(
@@ -117,13 +114,11 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             train::write_config(&dir, &exp)?;
             (exp, trainer, history, dir, lock)
         }
-        RunStart::Fresh | RunStart::Complete(_) => {
-            let mut set = args.exp.set.clone();
-            set.extend(steps_override);
+        RunStart::Fresh => {
             let exp = Arc::new(experiment::load(
                 &args.exp.experiment,
                 &cli.experiments_dir,
-                &set,
+                &request.overrides(),
             )?);
             let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
