@@ -557,3 +557,52 @@ fn sigterm_stops_a_training_like_ctrl_c_and_piped_output_shows_progress_lines() 
     assert_eq!(rows.last().unwrap().step, summary.steps);
     assert!(run.has_checkpoint());
 }
+
+/// `WORKBENCH_MAX_STEPS` caps a run's budget, says so, and the run directory records the
+/// capped budget; a malformed value is refused before any work.
+#[test]
+fn the_budget_variable_caps_a_run_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut args = vec![
+        "-q",
+        "run",
+        "static_circle",
+        "--steps",
+        "100000",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "evaluation.protocol.spacing_m=1000",
+    ];
+    args.extend(short_set_args());
+    let o = Command::new(env!("CARGO_BIN_EXE_workbench"))
+        .args(&args)
+        .env("WORKBENCH_MAX_STEPS", "1024")
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("WORKBENCH_MAX_STEPS=1024 caps run.total_timesteps at 1024 (the experiment asks 100000)"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["steps"], 1024, "two iterations of 512");
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("total_timesteps = 1024"), "{config}");
+    for bad in ["0", "ten", "-5", "1.5"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_workbench"))
+            .args(["run", "static_circle", "--out"])
+            .arg(dir.path().join(format!("bad{bad}")))
+            .env("WORKBENCH_MAX_STEPS", bad)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("WORKBENCH_MAX_STEPS"), "{bad}: {err}");
+        assert!(!dir.path().join(format!("bad{bad}")).exists(), "{bad}: nothing written");
+    }
+}

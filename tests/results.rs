@@ -1,10 +1,12 @@
-//! `workbench results`: the time to the paper's level read from a test curve, and the README
-//! block the table replaces.
+//! `workbench results`: the time to the paper's level read from a test curve, and the blocks
+//! of the results page and the README that the tables replace.
 
 mod common;
 
 use workbench::app::eval_log::EvalRow;
-use workbench::app::results::{MARKERS, ToPaper, time_to_paper, update};
+use workbench::app::results::{
+    DEFAULT_FILES, MARKERS, SUMMARY_MARKERS, Tables, ToPaper, time_to_paper, update,
+};
 
 fn row(step: u64, wall: f64, test: Option<(usize, f64)>) -> EvalRow {
     EvalRow {
@@ -62,31 +64,46 @@ fn a_test_curve_without_its_times_reports_the_step_only() {
     );
 }
 
-#[test]
-fn the_table_replaces_only_the_text_between_the_markers() {
-    let readme = format!("intro\n{}\nold table\n{}\noutro\n", MARKERS[0], MARKERS[1]);
-    let new = update(&readme, "| a |\n").unwrap();
-    assert_eq!(
-        new,
-        format!("intro\n{}\n| a |\n{}\noutro\n", MARKERS[0], MARKERS[1])
-    );
-    assert_eq!(update(&new, "| a |\n").unwrap(), new, "idempotent");
-    assert!(update("no markers here", "| a |\n").is_none());
+fn tables() -> Tables {
+    Tables {
+        full: "| a |\n".into(),
+        summary: "| s |\n".into(),
+    }
 }
 
 #[test]
-fn slow_the_readme_results_table_is_what_workbench_results_prints_now() {
+fn the_tables_replace_only_the_text_between_their_markers() {
+    let (m, s) = (MARKERS, SUMMARY_MARKERS);
+    let page = format!("intro\n{}\nold table\n{}\noutro\n", m[0], m[1]);
+    let new = update(&page, &tables()).unwrap();
+    assert_eq!(new, format!("intro\n{}\n| a |\n{}\noutro\n", m[0], m[1]));
+    assert_eq!(update(&new, &tables()).unwrap(), new, "idempotent");
+    let readme = format!("a\n{}\nold\n{}\nb\n", s[0], s[1]);
+    let new = update(&readme, &tables()).unwrap();
+    assert_eq!(new, format!("a\n{}\n| s |\n{}\nb\n", s[0], s[1]));
+    let both = format!("{}\nx\n{}\n--\n{}\ny\n{}\n", m[0], m[1], s[0], s[1]);
+    assert_eq!(
+        update(&both, &tables()).unwrap(),
+        format!("{}\n| a |\n{}\n--\n{}\n| s |\n{}\n", m[0], m[1], s[0], s[1])
+    );
+    assert!(update("no markers here", &tables()).is_none());
+}
+
+#[test]
+fn slow_the_results_tables_are_what_workbench_results_prints_now() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let exps: Vec<_> = workbench::experiment::BUILTIN
         .iter()
         .map(|(name, _)| common::exp(name, &[]))
         .collect();
-    let table = workbench::app::results::markdown(&exps, &root.join("experiments/trained"))
+    let tables = workbench::app::results::markdown(&exps, &root.join("experiments/trained"))
         .expect("shipped runs read");
-    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
-    let now = update(&readme, &table).expect("README has the results markers");
-    assert!(
-        now == readme,
-        "the README's results table is stale: run `workbench results --update README.md`"
-    );
+    for file in DEFAULT_FILES {
+        let text = std::fs::read_to_string(root.join(file)).unwrap();
+        let now = update(&text, &tables).expect("the file has the results markers");
+        assert!(
+            now == text,
+            "{file}'s results table is stale: run `workbench results --update`"
+        );
+    }
 }

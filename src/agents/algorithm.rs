@@ -52,6 +52,8 @@ pub struct Algorithm {
     pub train: fn(&TrainSetup, u64) -> Box<dyn Trainer>,
     /// The run saved in a checkpoint of this algorithm, continued.
     pub resume: fn(&TrainSetup, &Path) -> Result<Box<dyn Trainer>>,
+    /// How its checkpoints are laid out.
+    pub checkpoint: crate::agents::checkpoint::Layout,
     /// The policy of a checkpoint of this algorithm, checked against a scenario.
     pub load_policy: fn(&Path, &Scenario) -> Result<Box<dyn Policy + Send>>,
 }
@@ -67,6 +69,7 @@ pub const ALGORITHMS: &[Algorithm] = &[Algorithm {
         critic: MlpSpec::uniform(2, 64, Activation::Tanh),
     },
     metrics: crate::agents::ppo::log::METRICS,
+    checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
     train: |setup, seed| Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed)),
     resume: |setup, path| {
         Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(

@@ -80,8 +80,19 @@ pub fn read<'a>(
     Ok((out, legacy))
 }
 
+/// How one algorithm lays out its checkpoints in the container (the reference's checkpoint
+/// page is generated from it).
+pub struct Layout {
+    /// The format version it writes.
+    pub format_version: u32,
+    /// Its sections in order: name and content.
+    pub sections: &'static [(&'static str, &'static str)],
+    /// The schema of its state section (the first; it begins with [`Header`]'s fields).
+    pub state: fn() -> schemars::Schema,
+}
+
 /// What every checkpoint's state says of itself.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub struct Header {
     /// Layout version of the algorithm's state.
     pub format_version: u32,

@@ -237,10 +237,11 @@ pub(crate) struct ResultsArgs {
     /// Folder of the runs, `<root>/<experiment>/seed<k>/`.
     #[arg(long, default_value = SHIPPED_ROOT)]
     pub(crate) root: PathBuf,
-    /// Replace the table between the results markers of this Markdown file (the README)
-    /// instead of printing it.
-    #[arg(long, value_name = "FILE")]
-    pub(crate) update: Option<PathBuf>,
+    /// Instead of printing the table, replace the tables between the results markers of these
+    /// Markdown files (without a file: the book's results page `docs/src/results.md`, with the
+    /// full table, and the README, with the summary).
+    #[arg(long, value_name = "FILE", num_args = 0..)]
+    pub(crate) update: Option<Vec<PathBuf>>,
 }
 
 /// Options shared by commands that load an experiment.

@@ -9,7 +9,7 @@ use crate::protocol::summary::{MIN_SEPARATION, PATH_RATIO};
 
 /// One evaluation point. Columns are the field names; the CSV is read by name, so logs
 /// without a newer column still read.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EvalRow {
     /// Environment steps trained when the policy was evaluated.
     pub step: u64,

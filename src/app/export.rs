@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::Device;
 use safetensors::{Dtype, View};
+use serde::Serialize;
 use serde_json::json;
 
 use crate::agents::network::Activation;
@@ -36,6 +37,127 @@ pub const FORMAT: &str = "uas_workbench.policy";
 pub const FORMAT_VERSION: u32 = 1;
 /// The normaliser's ε: `(x − mean) / √(var + ε)` (`agents::ppo::normalizer`).
 pub const NORMALIZER_EPSILON: f64 = 1e-8;
+
+/// `policy.json`: everything but the weights, spelled out so that any runtime can rebuild
+/// the policy from the two files.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct PolicyDescription {
+    /// Always `uas_workbench.policy`.
+    pub format: &'static str,
+    /// Bumped when the layout changes.
+    pub format_version: u32,
+    /// The experiment the policy was trained on.
+    pub experiment: String,
+    /// The checkpoint exported.
+    pub source: String,
+    /// Environment steps the checkpoint had trained.
+    pub global_step: u64,
+    /// Its training seed.
+    pub seed: u64,
+    /// The weights file (`policy.safetensors`), beside this one.
+    pub weights: &'static str,
+    /// How the tensors make the networks, in words.
+    pub weight_layout: &'static str,
+    /// The observation the policy reads.
+    pub observation: ObservationLayout,
+    /// The observation normaliser applied before the networks.
+    pub normalizer: NormalizerLayout,
+    /// The policy network.
+    pub actor: NetworkLayout,
+    /// The value network.
+    pub critic: NetworkLayout,
+    /// The Gaussian's log standard deviation.
+    pub log_std: LogStd,
+    /// The action the policy outputs.
+    pub action: ActionLayout,
+}
+
+/// `observation` in `policy.json`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct ObservationLayout {
+    /// Its width.
+    pub dim: usize,
+    /// Each component's name in order (`d_g`, `v_x`, …, `intruder2.vref_y`: paper eqs. 5–8).
+    pub components: Vec<String>,
+}
+
+/// `normalizer` in `policy.json`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct NormalizerLayout {
+    /// Whether observations are normalised at all.
+    pub enabled: bool,
+    /// Running mean per component.
+    pub mean: Vec<f64>,
+    /// Running variance per component.
+    pub var: Vec<f64>,
+    /// ε under the square root.
+    pub epsilon: f64,
+    /// Normalised values are clipped to ±clip.
+    pub clip: f64,
+    /// The formula, in words.
+    pub formula: &'static str,
+}
+
+/// One network (`actor`, `critic`) in `policy.json`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct NetworkLayout {
+    /// Its Linear layers in order.
+    pub layers: Vec<Layer>,
+    /// What its output means.
+    pub output: &'static str,
+}
+
+/// One Linear layer and the activation after it.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct Layer {
+    /// Name of its weight tensor, `[out, in]`.
+    pub weight: String,
+    /// Name of its bias tensor, `[out]`.
+    pub bias: String,
+    /// Inputs.
+    #[serde(rename = "in")]
+    pub d_in: usize,
+    /// Outputs.
+    #[serde(rename = "out")]
+    pub d_out: usize,
+    /// `tanh`, `relu`, or `none` after the last layer.
+    pub activation: &'static str,
+}
+
+/// `log_std` in `policy.json`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct LogStd {
+    /// The tensor's name, `[act_dim]`.
+    pub tensor: &'static str,
+    /// What it holds.
+    pub meaning: &'static str,
+}
+
+/// `action` in `policy.json`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct ActionLayout {
+    /// Its width.
+    pub dim: usize,
+    /// The environment clips each component to this range.
+    pub clip: [f64; 2],
+    /// Each component in order.
+    pub components: Vec<ActionComponent>,
+}
+
+/// One action component.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct ActionComponent {
+    /// `heading_change` or `speed`.
+    pub name: &'static str,
+    /// How the environment reads it.
+    pub meaning: &'static str,
+    /// The turn limit per step (heading).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_turn_deg: Option<f64>,
+    /// The speed range (speed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range_mps: Option<[f64; 2]>,
+}
 
 /// A trained policy named on the command line: a run directory (its `checkpoint.ckpt`) or a
 /// checkpoint file inside one (e.g. `best.ckpt`). Returns the checkpoint and the run's
@@ -109,11 +231,7 @@ impl View for &F32Tensor {
 /// The tensors of one MLP of any depth (`prefix.0`, `.2`, `.4`, …: the Linear layers of a
 /// PyTorch `nn.Sequential` with the activation between them), weights transposed to
 /// PyTorch's `[out, in]`; and its layer layout for `policy.json`.
-fn mlp_tensors(
-    prefix: &str,
-    mlp: &PlainMlp,
-    out: &mut Vec<(String, F32Tensor)>,
-) -> serde_json::Value {
+fn mlp_tensors(prefix: &str, mlp: &PlainMlp, out: &mut Vec<(String, F32Tensor)>) -> Vec<Layer> {
     let mut layers = Vec::new();
     for (k, layer) in mlp.layers.iter().enumerate() {
         let (d_in, d_out) = (layer.d_in, layer.d_out);
@@ -133,12 +251,12 @@ fn mlp_tensors(
             format!("{name}.bias"),
             F32Tensor::new(vec![d_out], &layer.b),
         ));
-        layers.push(json!({
-            "weight": format!("{name}.weight"),
-            "bias": format!("{name}.bias"),
-            "in": d_in,
-            "out": d_out,
-            "activation": if k + 1 < mlp.layers.len() {
+        layers.push(Layer {
+            weight: format!("{name}.weight"),
+            bias: format!("{name}.bias"),
+            d_in,
+            d_out,
+            activation: if k + 1 < mlp.layers.len() {
                 match mlp.activation {
                     Activation::Tanh => "tanh",
                     Activation::Relu => "relu",
@@ -146,9 +264,9 @@ fn mlp_tensors(
             } else {
                 "none"
             },
-        }));
+        });
     }
-    serde_json::Value::Array(layers)
+    layers
 }
 
 /// The observation's components in order (`sim::observation`, paper eqs. 5–8), each divided
@@ -203,61 +321,66 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
     let components = observation_components(&exp);
     debug_assert_eq!(components.len(), exp.scenario.observation_dim());
     let d = &exp.scenario.dynamics;
-    let mut action = vec![json!({
-        "name": "heading_change",
-        "meaning": "turn by a · max_turn_deg this step (a clipped to [-1, 1])",
-        "max_turn_deg": d.max_turn_deg,
-    })];
+    let mut action = vec![ActionComponent {
+        name: "heading_change",
+        meaning: "turn by a · max_turn_deg this step (a clipped to [-1, 1])",
+        max_turn_deg: Some(d.max_turn_deg),
+        range_mps: None,
+    }];
     if d.speed_control {
-        action.push(json!({
-            "name": "speed",
-            "meaning": "fly at lo + (hi − lo) · (a + 1) / 2 m/s this step (a clipped to [-1, 1])",
-            "range_mps": d.speed_range_mps,
-        }));
+        action.push(ActionComponent {
+            name: "speed",
+            meaning: "fly at lo + (hi − lo) · (a + 1) / 2 m/s this step (a clipped to [-1, 1])",
+            max_turn_deg: None,
+            range_mps: Some(d.speed_range_mps),
+        });
     }
-    let description = json!({
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "experiment": exp.scenario.name,
-        "source": file.display().to_string(),
-        "global_step": ck.state.global_step,
-        "seed": ck.state.seed,
-        "weights": WEIGHTS,
-        "weight_layout": "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
-                          float32; actor and critic are nn.Sequential(Linear, act, …, Linear, act, \
-                          Linear) with the activation each hidden layer names (tanh or relu), \
-                          the Linear layers at the even indices",
-        "observation": {
-            "dim": exp.scenario.observation_dim(),
-            "components": components,
+    let description = PolicyDescription {
+        format: FORMAT,
+        format_version: FORMAT_VERSION,
+        experiment: exp.scenario.name.clone(),
+        source: file.display().to_string(),
+        global_step: ck.state.global_step,
+        seed: ck.state.seed,
+        weights: WEIGHTS,
+        weight_layout: "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
+                        float32; actor and critic are nn.Sequential(Linear, act, …, Linear, act, \
+                        Linear) with the activation each hidden layer names (tanh or relu), \
+                        the Linear layers at the even indices",
+        observation: ObservationLayout {
+            dim: exp.scenario.observation_dim(),
+            components,
         },
-        "normalizer": {
-            "enabled": norm.enabled,
-            "mean": norm.stats.mean,
-            "var": norm.stats.var,
-            "epsilon": NORMALIZER_EPSILON,
-            "clip": norm.clip,
-            "formula": "float32(clip((float64(obs) − mean) / sqrt(var + epsilon), −clip, clip)); \
-                        the identity when enabled is false",
+        normalizer: NormalizerLayout {
+            enabled: norm.enabled,
+            mean: norm.stats.mean.clone(),
+            var: norm.stats.var.clone(),
+            epsilon: NORMALIZER_EPSILON,
+            clip: norm.clip,
+            formula: "float32(clip((float64(obs) − mean) / sqrt(var + epsilon), −clip, clip)); \
+                      the identity when enabled is false",
         },
-        "actor": {
-            "layers": actor,
-            "output": "the Gaussian policy's mean: the deterministic action",
+        actor: NetworkLayout {
+            layers: actor,
+            output: "the Gaussian policy's mean: the deterministic action",
         },
-        "critic": {
-            "layers": critic,
-            "output": "the state value (of the normalised observation, in scaled-reward units)",
+        critic: NetworkLayout {
+            layers: critic,
+            output: "the state value (of the normalised observation, in scaled-reward units)",
         },
-        "log_std": {
-            "tensor": "log_std",
-            "meaning": "the Gaussian's state-independent log standard deviation per action component",
+        log_std: LogStd {
+            tensor: "log_std",
+            meaning: "the Gaussian's state-independent log standard deviation per action component",
         },
-        "action": {
-            "dim": exp.scenario.action_dim(),
-            "clip": [-1.0, 1.0],
-            "components": action,
+        action: ActionLayout {
+            dim: exp.scenario.action_dim(),
+            clip: [-1.0, 1.0],
+            components: action,
         },
-    });
+    };
+    // Through a JSON value, whose objects keep their keys sorted: the file's text does not
+    // depend on the declaration order below.
+    let description = serde_json::to_value(&description).expect("the description serialises");
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let weights_path = out.join(WEIGHTS);
     let description_path = out.join(DESCRIPTION);

@@ -3,6 +3,7 @@
 //! touches the file system or the terminal lives here.
 
 pub mod bench;
+pub mod budget;
 pub mod cli;
 mod commands;
 pub mod eval_log;

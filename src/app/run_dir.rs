@@ -2,18 +2,8 @@
 //! and its evaluation; an evaluation folder (`workbench eval`) holds the evaluation files
 //! only. Everything that reads or writes these files asks [`RunDir`] for the paths.
 //!
-//! | file | written |
-//! | --- | --- |
-//! | `config.toml` | first: the resolved experiment (file + `--set` + `--steps`) |
-//! | `train_log.csv` | with every checkpoint and validation point (atomically), columns: `step`, the core metrics (`agents::log::CORE`), the algorithm's own |
-//! | `checkpoint.ckpt` | every `run.checkpoint_every` iterations and at the end |
-//! | `run.rrd` | rerun recording of a run: training metrics, then every test episode |
-//! | `eval_summary.json` | the protocol's summary of the final policy (or of `eval`'s policy) |
-//! | `eval.rrd` | rerun recording of an evaluation folder |
-//! | `eval_log.csv` | after every validation evaluation during training (`run.eval_every`) |
-//! | `best.ckpt` | the policy with the best validation score so far (successes, then p5 separation) |
-//! | `eval_best_summary.json` | after training: the test protocol's summary of `best.ckpt` |
-//! | `run_summary.json` | at the end of a run, also after an interruption or a failure |
+//! The files and when each is written: [`RunDir::LAYOUT`] (also the generated reference's
+//! run-directory page).
 //!
 //! Shipped reference runs are ordinary run directories (without their `.rrd`) under
 //! [`SHIPPED_ROOT`]`/<experiment>/seed<k>/`; the seed folder that holds a checkpoint is the
@@ -41,7 +31,7 @@ pub const OUTPUT_ROOT: &str = "recordings";
 pub const SHIPPED_ROOT: &str = "experiments/trained";
 
 /// How a run ended (`run_summary.json`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Trained to its step budget and evaluated.
@@ -53,7 +43,7 @@ pub enum Status {
 }
 
 /// `run_summary.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RunSummary {
     /// Experiment name.
     pub experiment: String,
@@ -67,7 +57,9 @@ pub struct RunSummary {
     pub iterations: usize,
     /// Seconds of training, all sessions together.
     pub wall_time_s: f64,
-    /// The last training-log row.
+    /// The last training-log row: `step` and every column of `train_log.csv` by name
+    /// (`null` for a value JSON cannot hold).
+    #[schemars(with = "Option<std::collections::BTreeMap<String, Option<f64>>>")]
     pub final_log: Option<LogRow>,
     /// What stopped a failed run.
     pub error: Option<String>,
@@ -84,6 +76,32 @@ pub struct RunSummary {
     /// Seconds spent in validation (and `--test-curve`) evaluations during training.
     #[serde(default)]
     pub eval_time_s: Option<f64>,
+}
+
+/// One file of the run-directory layout.
+pub struct FileSpec {
+    /// Its name.
+    pub name: &'static str,
+    /// When it is written, and what it holds.
+    pub written: &'static str,
+    /// Its format.
+    pub format: Format,
+}
+
+/// The format of a run-directory file, as the reference documents it.
+pub enum Format {
+    /// An experiment file (the field reference).
+    Experiment,
+    /// The training log (the metrics reference).
+    TrainLog,
+    /// A checkpoint container (the checkpoint reference).
+    Checkpoint,
+    /// CSV with one column per property of the schema.
+    Csv(fn() -> schemars::Schema),
+    /// JSON of this schema.
+    Json(fn() -> schemars::Schema),
+    /// A rerun recording.
+    Recording,
 }
 
 /// A run directory (or an evaluation folder) and the paths of its files.
@@ -280,18 +298,65 @@ impl RunDir {
             && self.eval_summary().is_file()
     }
 
-    /// Every file a run directory may hold (the layout above).
-    pub const FILES: &'static [&'static str] = &[
-        Self::CONFIG,
-        Self::LOG,
-        Self::CHECKPOINT,
-        Self::EVAL,
-        Self::SUMMARY,
-        Self::RUN_RECORDING,
-        Self::EVAL_RECORDING,
-        Self::EVAL_LOG,
-        Self::BEST_CHECKPOINT,
-        Self::EVAL_BEST,
+    /// Every file a run directory or an evaluation folder may hold, when it is written and
+    /// what format it has: the one list of the layout (the reference's run-directory page is
+    /// generated from it).
+    pub const LAYOUT: &'static [FileSpec] = &[
+        FileSpec {
+            name: Self::CONFIG,
+            written: "first: the resolved experiment (the file, `--set`, `--steps`); a resumed run reads it back",
+            format: Format::Experiment,
+        },
+        FileSpec {
+            name: Self::LOG,
+            written: "with every checkpoint and validation point (rewritten atomically): one row per iteration",
+            format: Format::TrainLog,
+        },
+        FileSpec {
+            name: Self::CHECKPOINT,
+            written: "every `run.checkpoint_every` iterations, every `run.checkpoint_every_s` seconds and at the end: the trainer's whole state (also the trained policy)",
+            format: Format::Checkpoint,
+        },
+        FileSpec {
+            name: Self::EVAL_LOG,
+            written: "after every validation evaluation during training (every `run.eval_every` steps)",
+            format: Format::Csv(|| schemars::schema_for!(crate::app::eval_log::EvalRow)),
+        },
+        FileSpec {
+            name: Self::BEST_CHECKPOINT,
+            written: "whenever a validation evaluation beats the best so far (successes, then 5th-percentile separation)",
+            format: Format::Checkpoint,
+        },
+        FileSpec {
+            name: Self::EVAL,
+            written: "after training (or by `workbench eval`): the test protocol's summary of the final policy",
+            format: Format::Json(|| schemars::schema_for!(crate::protocol::Summary)),
+        },
+        FileSpec {
+            name: Self::EVAL_BEST,
+            written: "after training: the test protocol's summary of `best.ckpt` (the same schema as `eval_summary.json`)",
+            format: Format::Json(|| schemars::schema_for!(crate::protocol::Summary)),
+        },
+        FileSpec {
+            name: Self::SUMMARY,
+            written: "at the end of a run, also after an interruption or a failure",
+            format: Format::Json(|| schemars::schema_for!(RunSummary)),
+        },
+        FileSpec {
+            name: Self::RUN_RECORDING,
+            written: "at the end of a run (under a temporary name until complete): training metrics, then every test episode",
+            format: Format::Recording,
+        },
+        FileSpec {
+            name: Self::EVAL_RECORDING,
+            written: "by `workbench eval` (under a temporary name until complete): every test episode",
+            format: Format::Recording,
+        },
+        FileSpec {
+            name: Self::EVAL_DRAWS,
+            written: "by `workbench eval --draws N`: the test protocol drawn N times",
+            format: Format::Json(|| schemars::schema_for!(crate::protocol::draws::Draws)),
+        },
     ];
 
     /// Removes what a run that never wrote a checkpoint left behind, so that it can start
@@ -314,7 +379,7 @@ impl RunDir {
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .collect();
         if let Some(other) = entries.iter().find(|n| {
-            !Self::FILES.contains(&n.as_str())
+            !Self::LAYOUT.iter().any(|f| f.name == n.as_str())
                 && n.as_str() != output::LOCK_FILE
                 && !output::is_temp_file(n)
         }) {
@@ -324,7 +389,7 @@ impl RunDir {
             )));
         }
         for n in entries {
-            if Self::FILES.contains(&n.as_str()) || output::is_temp_file(&n) {
+            if Self::LAYOUT.iter().any(|f| f.name == n) || output::is_temp_file(&n) {
                 let p = self.path.join(&n);
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }

@@ -73,7 +73,11 @@ pub fn decide(req: &Request) -> Result<RunStart> {
         dir.clear_unstarted()?;
         return Ok(RunStart::Fresh);
     }
-    let mut asked = experiment::load(req.experiment, req.experiments_dir, &req.overrides())?;
+    let (mut asked, _) = crate::app::budget::apply(experiment::load(
+        req.experiment,
+        req.experiments_dir,
+        &req.overrides(),
+    )?)?;
     let stored = dir.read_experiment()?;
     // The thread count never changes results: a study may continue a run with another
     // share of the cores.

@@ -47,7 +47,7 @@ pub fn redrawn(exp: &Experiment, k: usize) -> Experiment {
 }
 
 /// One draw's outcome.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct Draw {
     /// Its `evaluation.seed`.
     pub seed: u64,
@@ -58,7 +58,7 @@ pub struct Draw {
 }
 
 /// `eval_draws.json`: the protocol run `draws.len()` times.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct Draws {
     /// Experiment name.
     pub experiment: String,

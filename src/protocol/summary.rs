@@ -25,7 +25,7 @@ mod f32_non_finite_as_null {
 }
 
 /// Metrics of one evaluation episode.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct EpisodeMetrics {
     /// Position in the protocol.
     pub index: usize,
@@ -42,6 +42,7 @@ pub struct EpisodeMetrics {
     /// Smallest distance to any hazard over the episode (obstacle boundary / intruder);
     /// `null` in JSON when the experiment has no hazard.
     #[serde(with = "f32_non_finite_as_null")]
+    #[schemars(with = "Option<f32>")]
     pub min_separation_m: f32,
     /// Distance flown (m).
     pub path_length_m: f32,
@@ -61,7 +62,7 @@ pub struct EpisodeMetrics {
 }
 
 /// Order statistics of a sample.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct Spread {
     /// Smallest value.
     pub min: f32,
@@ -154,7 +155,7 @@ pub const SPREADS: &[SpreadMetric] = &[
 ];
 
 /// Everything the protocol measured for one policy.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct Summary {
     /// Experiment name.
     pub experiment: String,

@@ -31,11 +31,31 @@ use crate::sim::uas_env::EnvState;
 /// (`networks` in the state, the model record's layers as `layers.<k>`; up to version 4
 /// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`).
 pub const FORMAT_VERSION: u32 = 5;
+/// The container's sections, in order.
+pub const SECTIONS: &[(&str, &str)] = &[
+    ("state", "the trainer's state as JSON (below)"),
+    (
+        "model",
+        "the actor, the critic and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
+    ),
+    (
+        "optimizer",
+        "Adam's moments and step counts as burn's own optimizer record (burnpack)",
+    ),
+];
+
+/// The layout the registry documents.
+pub const LAYOUT: container::Layout = container::Layout {
+    format_version: FORMAT_VERSION,
+    sections: SECTIONS,
+    state: || schemars::schema_for!(TrainerState),
+};
+
 /// The oldest format version this build reads.
 const OLDEST_READABLE: u32 = 1;
 
 /// Everything of the trainer that is not a tensor.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TrainerState {
     /// Layout version of this file ([`FORMAT_VERSION`] when written).
     pub format_version: u32,
@@ -53,6 +73,7 @@ pub struct TrainerState {
     pub hidden_units: usize,
     /// The networks' shapes (format 5 on).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "Option<serde_json::Value>")]
     pub networks: Option<Networks>,
     /// Training seed.
     pub seed: u64,
@@ -67,14 +88,18 @@ pub struct TrainerState {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub conflict_steps: Option<u64>,
     /// Observation normaliser statistics.
+    #[schemars(with = "serde_json::Value")]
     pub obs_norm: ObsNormalizer,
     /// Reward scaler statistics.
+    #[schemars(with = "serde_json::Value")]
     pub reward_scaler: RewardScaler,
     /// The trainer's generator (action sampling, shuffling).
+    #[schemars(with = "serde_json::Value")]
     pub rng: Pcg64Mcg,
     /// The environments mid-episode (format 4 on), so that a resumed run continues bit for
     /// bit as an uninterrupted one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "Option<serde_json::Value>")]
     pub rollout: Option<RolloutState>,
 }
 
@@ -156,8 +181,12 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
         message: m,
     };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let (sections, legacy) =
-        container::read(&bytes, &["state", "model", "optimizer"], true).map_err(fail)?;
+    let (sections, legacy) = container::read(
+        &bytes,
+        &SECTIONS.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
+        true,
+    )
+    .map_err(fail)?;
     let [json, model_bytes, optim_bytes] = [sections[0], sections[1], sections[2]];
     let state: TrainerState =
         serde_json::from_slice(json).map_err(|e| fail(format!("corrupt state section: {e}")))?;

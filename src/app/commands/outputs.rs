@@ -74,31 +74,40 @@ pub(crate) fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
         .iter()
         .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
         .collect::<Result<Vec<_>>>()?;
-    let old = match &args.update {
-        Some(f) => {
-            let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
-            if results::update(&text, "").is_none() {
-                return Err(Error::Usage(format!(
-                    "{} lacks the results markers `{}` … `{}`",
-                    f.display(),
-                    results::MARKERS[0],
-                    results::MARKERS[1]
-                )));
-            }
-            Some((f, text))
-        }
-        None => None,
+    let files: Vec<std::path::PathBuf> = match &args.update {
+        Some(f) if f.is_empty() => results::DEFAULT_FILES.iter().map(Into::into).collect(),
+        Some(f) => f.clone(),
+        None => Vec::new(),
     };
-    let table = results::markdown(&exps, &args.root)?;
-    match old {
-        Some((f, text)) => {
-            let new = results::update(&text, &table).expect("markers checked");
-            crate::app::output::atomic_write(f, new.as_bytes())?;
-            if !cli.quiet {
-                println!("results table written into {}", f.display());
-            }
+    let empty = results::Tables {
+        full: String::new(),
+        summary: String::new(),
+    };
+    let mut texts = Vec::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+        if results::update(&text, &empty).is_none() {
+            return Err(Error::Usage(format!(
+                "{} lacks the results markers (`{}` … `{}`, or `{}` … `{}`)",
+                f.display(),
+                results::MARKERS[0],
+                results::MARKERS[1],
+                results::SUMMARY_MARKERS[0],
+                results::SUMMARY_MARKERS[1]
+            )));
         }
-        None => print!("{table}"),
+        texts.push(text);
+    }
+    let tables = results::markdown(&exps, &args.root)?;
+    if files.is_empty() {
+        print!("{}", tables.full);
+    }
+    for (f, text) in files.iter().zip(texts) {
+        let new = results::update(&text, &tables).expect("markers checked");
+        crate::app::output::atomic_write(f, new.as_bytes())?;
+        if !cli.quiet {
+            println!("results written into {}", f.display());
+        }
     }
     Ok(exit::OK)
 }

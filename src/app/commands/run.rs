@@ -115,11 +115,20 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
             (exp, trainer, history, dir, lock)
         }
         RunStart::Fresh => {
-            let exp = Arc::new(experiment::load(
+            let (exp, was) = crate::app::budget::apply(experiment::load(
                 &args.exp.experiment,
                 &cli.experiments_dir,
                 &request.overrides(),
-            )?);
+            )?)?;
+            if let Some(was) = was {
+                eprintln!(
+                    "{}={} caps run.total_timesteps at {} (the experiment asks {was})",
+                    crate::app::budget::VAR,
+                    exp.run.total_timesteps,
+                    exp.run.total_timesteps
+                );
+            }
+            let exp = Arc::new(exp);
             let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
             let trainer = crate::agents::new_trainer(&exp.train_setup(), args.seed);

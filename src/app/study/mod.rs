@@ -323,9 +323,14 @@ fn job(plan: &ComparePlan, v: &Variant, seed: u64, threads: usize) -> Result<Job
     if let Some(n) = plan.steps {
         set.push(format!("run.total_timesteps={n}"));
     }
-    let steps = experiment::load(&plan.experiment, &plan.experiments_dir, &set)?
-        .run
-        .total_timesteps;
+    let steps = crate::app::budget::apply(experiment::load(
+        &plan.experiment,
+        &plan.experiments_dir,
+        &set,
+    )?)?
+    .0
+    .run
+    .total_timesteps;
     prepare_dir(&variant_dir(plan, v))?;
     Ok(Job {
         label: if plan.flat {

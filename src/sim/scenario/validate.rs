@@ -6,7 +6,7 @@ use crate::sim::scenario::{FIELDS, Obstacle, Protocol, Scenario, Start};
 
 /// The bounds every scenario is checked against. They keep every quantity and every
 /// product of the f32 simulation finite and non-zero where it divides, and a run inside a
-/// laptop's memory (README, "Limits").
+/// laptop's memory (docs/src/guide/experiments.md, "Limits").
 pub mod limits {
     /// Largest coordinate, extent, radius or scale (m): 10,000 km.
     pub const MAX_LENGTH_M: f64 = 1.0e7;
