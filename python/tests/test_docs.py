@@ -82,15 +82,17 @@ def test_imports_are_read_from_any_position():
 
 
 def _cap_sb3_learn(monkeypatch):
+    """Every SB3 algorithm's `learn` goes through `BaseAlgorithm._setup_learn` with its
+    budget: the cap goes there."""
     from stable_baselines3.common.base_class import BaseAlgorithm
 
     cap = int(os.environ.get("WORKBENCH_MAX_STEPS", "20000"))
-    learn = BaseAlgorithm.learn
+    setup = BaseAlgorithm._setup_learn
 
     def capped(self, total_timesteps, *args, **kwargs):
-        return learn(self, min(int(total_timesteps), cap), *args, **kwargs)
+        return setup(self, min(int(total_timesteps), cap), *args, **kwargs)
 
-    monkeypatch.setattr(BaseAlgorithm, "learn", capped)
+    monkeypatch.setattr(BaseAlgorithm, "_setup_learn", capped)
 
 
 @pytest.mark.parametrize("page", sorted(PAGES))
