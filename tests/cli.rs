@@ -584,7 +584,9 @@ fn the_budget_variable_caps_a_run_and_says_so() {
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(
-        err.contains("WORKBENCH_MAX_STEPS=1024 caps run.total_timesteps at 1024 (the experiment asks 100000)"),
+        err.contains(
+            "WORKBENCH_MAX_STEPS=1024 caps run.total_timesteps at 1024 (the experiment asks 100000)"
+        ),
         "{err}"
     );
     let summary: serde_json::Value =
@@ -603,6 +605,9 @@ fn the_budget_variable_caps_a_run_and_says_so() {
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{bad}: {err}");
         assert!(err.contains("WORKBENCH_MAX_STEPS"), "{bad}: {err}");
-        assert!(!dir.path().join(format!("bad{bad}")).exists(), "{bad}: nothing written");
+        assert!(
+            !dir.path().join(format!("bad{bad}")).exists(),
+            "{bad}: nothing written"
+        );
     }
 }
