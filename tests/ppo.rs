@@ -5,11 +5,12 @@ mod common;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use workbench::agents::Trainer as _;
+use workbench::agents::nn::plain::fast_tanh;
+use workbench::agents::nn::team::with_team;
 use workbench::agents::ppo::fused::MinibatchData;
 use workbench::agents::ppo::gae::{GaeInput, gae};
 use workbench::agents::ppo::gaussian::{self, LN_SQRT_2PI};
-use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic, fast_tanh};
-use workbench::agents::ppo::team::with_team;
+use workbench::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use workbench::agents::ppo::update::{Minibatch, clip_global_norm, losses};
 use workbench::agents::ppo::{PpoConfig, PpoTrainer as Trainer};
 
@@ -97,7 +98,7 @@ fn orthogonal_init_has_orthonormal_vectors_times_the_gain() {
         (64, 1, 0.01),
         (64, 2, 1.0),
     ] {
-        let w = workbench::agents::ppo::network::orthogonal(d_in, d_out, gain, &mut rng);
+        let w = workbench::agents::nn::module::orthogonal(d_in, d_out, gain, &mut rng);
         // Gram matrix over the shorter dimension is gain² · I.
         let (short, long) = (d_in.min(d_out), d_in.max(d_out));
         let at = |s: usize, l: usize| if d_out >= d_in { w[s * d_out + l] } else { w[l * d_out + s] } as f64;
@@ -110,19 +111,19 @@ fn orthogonal_init_has_orthonormal_vectors_times_the_gain() {
         }
     }
     // Same seed, same weights; another seed, other weights.
-    let w1 = workbench::agents::ppo::network::orthogonal(
+    let w1 = workbench::agents::nn::module::orthogonal(
         8,
         8,
         1.0,
         &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
     );
-    let w2 = workbench::agents::ppo::network::orthogonal(
+    let w2 = workbench::agents::nn::module::orthogonal(
         8,
         8,
         1.0,
         &mut <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(5),
     );
-    let w3 = workbench::agents::ppo::network::orthogonal(
+    let w3 = workbench::agents::nn::module::orthogonal(
         8,
         8,
         1.0,
@@ -181,6 +182,7 @@ fn clipped_objective_on_crafted_ratios() {
         advantages: t1(advs.to_vec()),
         returns: t1(vec![0.0; 5]),
         old_values: t1(vec![0.0; 5]),
+        cost: None,
     };
     let cfg = PpoConfig {
         norm_adv: false,
@@ -206,7 +208,8 @@ fn clipped_objective_on_crafted_ratios() {
 
 #[test]
 fn global_norm_clipping_scales_all_gradients_together() {
-    use workbench::agents::ppo::fused::{LossGrads, MlpParams};
+    use workbench::agents::nn::flat::MlpParams;
+    use workbench::agents::ppo::fused::LossGrads;
     // Every gradient entry is 1: the global norm is √(#params).
     let ones = |dims: [usize; 4]| {
         let mut p = MlpParams::zeros(&dims);
@@ -231,6 +234,8 @@ fn global_norm_clipping_scales_all_gradients_together() {
             MlpParams::zeros(&[4, 64, 64, 1])
         },
         log_std,
+        cost_value_loss: 0.0,
+        cost_critic: None,
         forward: std::time::Duration::ZERO,
         backward: std::time::Duration::ZERO,
     };
@@ -294,6 +299,7 @@ fn minibatch<'a>(
         clip_vloss,
         ent_coef,
         vf_coef: 0.5,
+        cost: None,
     }
 }
 
@@ -356,25 +362,58 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
 
 #[test]
 fn hand_derived_gradient_matches_burn_autodiff() {
-    use workbench::agents::ppo::fused::{self, MlpParams};
+    use workbench::agents::nn::flat::MlpParams;
+    use workbench::agents::ppo::fused;
     use workbench::agents::ppo::update::normalize_advantages;
-    for (obs_dim, act_dim, clip_vloss, norm_adv, seed) in [
-        (26, 1, true, true, 1u64),
-        (26, 2, true, true, 2),
-        (11, 2, false, false, 3),
+    // The last case has PPO-Lagrangian's cost critic, trained by the same value loss.
+    for (obs_dim, act_dim, clip_vloss, norm_adv, seed, with_cost) in [
+        (26, 1, true, true, 1u64, false),
+        (26, 2, true, true, 2, false),
+        (11, 2, false, false, 3, false),
+        (26, 1, true, true, 4, true),
     ] {
         let device = Device::flex().autodiff();
-        let model = ActorCritic::new(
+        let model = ActorCritic::new_with(
             obs_dim,
             act_dim,
             &ActorCritic::two_tanh(64),
             -0.3,
             seed,
+            with_cost,
             &device,
         );
         let m = 200;
         let rows = random_minibatch(&model, m, seed + 10);
         let (obs, actions, old_lp, adv, ret, old_v) = rows.clone();
+        // Cost targets away from the clipped value loss's branch points: every old value 0.5
+        // from the value (the clamp saturates), each return off the two branches' tie.
+        let cost_params = model.cost_critic.as_ref().map(MlpParams::from_module);
+        let (cost_ret, cost_old_v): (Vec<f32>, Vec<f32>) = match &cost_params {
+            Some(cc) => {
+                let v = workbench::agents::nn::flat::forward_rows(
+                    cc,
+                    workbench::agents::network::Activation::Tanh,
+                    &obs,
+                    m,
+                );
+                v.iter()
+                    .enumerate()
+                    .map(|(i, &v)| {
+                        let dv: f32 = if i % 2 == 0 { 0.5 } else { -0.5 };
+                        let ov = v + dv;
+                        let clipped = ov + (v - ov).clamp(-0.2, 0.2);
+                        let mut r = (i % 5) as f32 * 0.3;
+                        while dv.abs() > 0.2
+                            && ((v - r).powi(2) - (clipped - r).powi(2)).abs() < 1e-2
+                        {
+                            r += 0.07;
+                        }
+                        (r, ov)
+                    })
+                    .unzip()
+            }
+            None => (Vec::new(), Vec::new()),
+        };
         let cfg = PpoConfig {
             clip_vloss,
             norm_adv,
@@ -393,11 +432,13 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             advantages: t1(&adv),
             returns: t1(&ret),
             old_values: t1(&old_v),
+            cost: with_cost.then(|| (t1(&cost_ret), t1(&cost_old_v))),
         };
         let l = losses(&model, &mb, &cfg);
         let burn_total = l.total.clone().into_scalar::<f32>() as f64;
         let burn_policy = l.policy.clone().into_scalar::<f32>() as f64;
         let burn_clip = l.clip_fraction.clone().into_scalar::<f32>() as f64;
+        let l_cost = l.cost_value.clone().map(|t| t.into_scalar::<f32>() as f64);
         let grads = GradientsParams::from_grads(l.total.backward(), &model);
         // The hand-derived pass on the same rows.
         let mut adv_n = adv.clone();
@@ -405,12 +446,32 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             normalize_advantages(&mut adv_n);
         }
         let log_std: Vec<f32> = model.log_std.val().into_data().try_into_vec().unwrap();
-        let data = minibatch(&rows, &adv_n, (obs_dim, act_dim), clip_vloss, 0.01);
+        let mut data = minibatch(&rows, &adv_n, (obs_dim, act_dim), clip_vloss, 0.01);
+        data.cost = with_cost.then_some(fused::CostTargets {
+            returns: &cost_ret,
+            old_values: &cost_old_v,
+        });
         let actor = MlpParams::from_module(&model.actor);
         let critic = MlpParams::from_module(&model.critic);
         let g = with_team(1, |team| {
-            fused::loss_and_grads(&actor, &critic, &log_std, &data, team)
+            fused::loss_and_grads_with_cost(
+                &actor,
+                &critic,
+                &log_std,
+                cost_params.as_ref(),
+                &data,
+                team,
+            )
         });
+        if with_cost {
+            let burn_cost = l_cost.expect("a cost value term");
+            assert!(g.cost_value_loss > 0.0);
+            assert!(
+                close(g.cost_value_loss, burn_cost, 1e-5),
+                "cost value loss {} vs {burn_cost}",
+                g.cost_value_loss
+            );
+        }
         assert!(
             close(g.total, burn_total, 1e-5),
             "total {} vs {burn_total}",
@@ -444,10 +505,15 @@ fn hand_derived_gradient_matches_burn_autodiff() {
                 (diff / norm).sqrt()
             );
         };
-        for (net, ours, name) in [
+        let mut nets = vec![
             (&model.actor, &g.actor, "actor"),
             (&model.critic, &g.critic, "critic"),
-        ] {
+        ];
+        if let (Some(cc), Some(gc)) = (&model.cost_critic, &g.cost_critic) {
+            nets.push((cc, gc, "cost critic"));
+        }
+        assert_eq!(with_cost, g.cost_critic.is_some());
+        for (net, ours, name) in nets {
             for (k, l) in net.layers.iter().enumerate() {
                 let w = grads
                     .get::<2>(l.weight.id)
@@ -477,7 +543,8 @@ fn hand_derived_gradient_matches_burn_autodiff() {
 
 #[test]
 fn the_gradient_does_not_depend_on_the_thread_count() {
-    use workbench::agents::ppo::fused::{self, MlpParams};
+    use workbench::agents::nn::flat::MlpParams;
+    use workbench::agents::ppo::fused;
     let device = Device::flex().autodiff();
     let model = ActorCritic::new(26, 1, &ActorCritic::two_tanh(64), 0.0, 9, &device);
     let m = 1000;
@@ -516,7 +583,8 @@ fn the_gradient_does_not_depend_on_the_thread_count() {
 
 #[test]
 fn the_autodiff_path_computes_the_fast_paths_loss_and_gradient_on_its_shape() {
-    use workbench::agents::ppo::fused::{self, MlpParams};
+    use workbench::agents::nn::flat::MlpParams;
+    use workbench::agents::ppo::fused;
     use workbench::agents::ppo::update::{autodiff_loss_and_grads, normalize_advantages};
     let device = Device::flex().autodiff();
     let (obs_dim, act_dim, m) = (26, 2, 200);

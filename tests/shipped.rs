@@ -103,7 +103,7 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
     for (name, kind, r) in all_runs() {
         let exp = current(name, kind);
         let seed = r.read_summary().unwrap().seed;
-        let mut t = workbench::agents::new_trainer(&exp.train_setup(), seed);
+        let mut t = workbench::agents::new_trainer(&exp.train_setup(), seed).unwrap();
         // The columns the shipped log was written with (a newer build may log more).
         let columns = csv_columns(&std::fs::read_to_string(r.log()).unwrap());
         let columns: Vec<&str> = columns.iter().map(String::as_str).collect();

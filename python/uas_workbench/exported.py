@@ -81,7 +81,10 @@ class ExportedPolicy:
         self.experiment = self.description["experiment"]
         self.obs_dim = int(self.description["observation"]["dim"])
         self.act_dim = int(self.description["action"]["dim"])
-        self.log_std = self.tensors["log_std"]
+        self.algorithm = self.description.get("algorithm", "ppo")
+        self.squash = self.description["action"].get("squash", "none")
+        # PPO's state-independent log-std; SAC's is an output of the actor.
+        self.log_std = self.tensors.get("log_std")
 
     def normalize(self, obs) -> np.ndarray:
         """The normalised observation(s), float32."""
@@ -118,22 +121,48 @@ class ExportedPolicy:
                 h = np.maximum(h, 0.0)
         return h
 
+    def _squash(self, out: np.ndarray) -> np.ndarray:
+        """The deterministic action from the actor's output (``action.squash``)."""
+        if self.squash == "tanh":
+            return np.tanh(out[:, : self.act_dim]).astype(np.float32)
+        return out
+
     def act(self, obs) -> np.ndarray:
         """Deterministic action(s) of raw observation(s) ``(obs_dim,)`` or ``(n, obs_dim)``:
-        the Rust policy's, bit for bit."""
-        a = self._forward("actor", obs)
+        the Rust policy's, bit for bit for PPO (SAC's final tanh is numpy's, within 1 ulp)."""
+        a = self._squash(self._forward("actor", obs))
         return a[0] if np.ndim(obs) == 1 else a
 
     __call__ = act
 
     def act_reference(self, obs) -> np.ndarray:
         """The same actions from float64 matrix products and ``np.tanh`` (float32 result)."""
-        return self._forward_reference("actor", obs).astype(np.float32)
+        out = self._forward_reference("actor", obs)
+        if self.squash == "tanh":
+            out = np.tanh(out[..., : self.act_dim])
+        return out.astype(np.float32)
 
     def value(self, obs) -> np.ndarray:
-        """The critic's value(s) of raw observation(s), as the Rust critic computes them."""
+        """The critic's value(s) of raw observation(s), as the Rust critic computes them
+        (PPO's state value; for SAC use ``q_value``)."""
+        if self.algorithm == "sac":
+            raise ValueError("a SAC export has Q networks: call q_value(obs, action)")
         v = self._forward("critic", obs)[:, 0]
         return v[0] if np.ndim(obs) == 1 else v
+
+    def q_value(self, obs, action, which: str = "critic") -> np.ndarray:
+        """A SAC export's Q value(s) of raw observation(s) and action(s) (``critic`` is Q1,
+        ``critic2`` Q2)."""
+        x = np.concatenate([np.atleast_2d(np.asarray(obs, np.float32)), np.atleast_2d(np.asarray(action, np.float32))], axis=1)
+        h = x.astype(np.float64)
+        for w, b, activation in self._layers(which):
+            h = h @ w.astype(np.float64).T + b.astype(np.float64)
+            if activation == "tanh":
+                h = np.tanh(h)
+            elif activation == "relu":
+                h = np.maximum(h, 0.0)
+        q = h[:, 0].astype(np.float32)
+        return q[0] if np.ndim(obs) == 1 else q
 
 
 # `agents::ppo::network::fast_tanh`: Eigen's rational approximation of tanh (degree 13/6 on

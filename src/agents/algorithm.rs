@@ -12,6 +12,8 @@ use crate::agents::checkpoint::{self, Header};
 use crate::agents::log::Metric;
 use crate::agents::network::{Activation, MlpSpec, Networks};
 use crate::agents::ppo::PpoConfig;
+use crate::agents::ppo::lagrangian::LagrangianConfig;
+use crate::agents::sac::SacConfig;
 use crate::agents::{Policy, Trainer};
 use crate::error::{Error, Result};
 use crate::fields::{Field, Limit};
@@ -24,6 +26,10 @@ pub enum AlgorithmKind {
     /// Proximal policy optimisation (the paper's).
     #[default]
     Ppo,
+    /// Soft actor-critic.
+    Sac,
+    /// PPO with a cost critic and a Lagrange multiplier on the conflict cost.
+    PpoLagrangian,
 }
 
 /// The `[algorithm]` table.
@@ -34,6 +40,48 @@ pub struct AlgorithmConfig {
     pub kind: AlgorithmKind,
     /// `[algorithm.ppo]`: PPO's hyper-parameters.
     pub ppo: PpoConfig,
+    /// `[algorithm.sac]`: SAC's hyper-parameters (present whenever `kind = "sac"`: a file
+    /// without the table gets the defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sac: Option<SacConfig>,
+    /// `[algorithm.ppo_lagrangian]`: PPO-Lagrangian's own fields and the `[algorithm.ppo]`
+    /// fields it overrides (present whenever `kind = "ppo_lagrangian"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppo_lagrangian: Option<LagrangianConfig>,
+}
+
+impl AlgorithmConfig {
+    /// SAC's schedule: the file's `[algorithm.sac]`, or the defaults.
+    pub fn sac(&self) -> SacConfig {
+        self.sac.clone().unwrap_or_default()
+    }
+
+    /// The table with the sub-table of the algorithm it trains with present (a resolved
+    /// experiment shows every value it trains with).
+    pub fn resolved(mut self) -> Self {
+        if self.kind == AlgorithmKind::Sac && self.sac.is_none() {
+            self.sac = Some(SacConfig::default());
+        }
+        if self.kind == AlgorithmKind::PpoLagrangian && self.ppo_lagrangian.is_none() {
+            self.ppo_lagrangian = Some(LagrangianConfig::default());
+        }
+        self
+    }
+
+    /// PPO's schedule and, for PPO-Lagrangian, its own fields: `[algorithm.ppo]` with the
+    /// PPO fields `[algorithm.ppo_lagrangian]` overrides (validated with the experiment).
+    pub fn ppo_schedule(&self) -> (PpoConfig, Option<LagrangianConfig>) {
+        match self.kind {
+            AlgorithmKind::PpoLagrangian => {
+                let lag = self.ppo_lagrangian.clone().unwrap_or_default();
+                let cfg = lag
+                    .schedule(&self.ppo)
+                    .expect("a validated experiment's PPO-Lagrangian schedule");
+                (cfg, Some(lag))
+            }
+            _ => (self.ppo.clone(), None),
+        }
+    }
 }
 
 /// One entry of the registry.
@@ -47,9 +95,9 @@ pub struct Algorithm {
     /// The networks a file without `[network]` gets.
     pub default_networks: fn() -> Networks,
     /// Its own log columns (after the core ones).
-    pub metrics: &'static [Metric],
-    /// A fresh run.
-    pub train: fn(&TrainSetup, u64) -> Box<dyn Trainer>,
+    pub metrics: fn() -> &'static [Metric],
+    /// A fresh run (refused before any work when the machine cannot hold it).
+    pub train: fn(&TrainSetup, u64) -> Result<Box<dyn Trainer>>,
     /// The run saved in a checkpoint of this algorithm, continued.
     pub resume: fn(&TrainSetup, &Path) -> Result<Box<dyn Trainer>>,
     /// How its checkpoints are laid out.
@@ -60,28 +108,74 @@ pub struct Algorithm {
 
 /// Every training algorithm. Adding one: a folder in `agents/` with its config and trainer,
 /// a variant of [`AlgorithmKind`], a field of [`AlgorithmConfig`], and one entry here.
-pub const ALGORITHMS: &[Algorithm] = &[Algorithm {
-    kind: AlgorithmKind::Ppo,
-    name: "ppo",
-    about: "proximal policy optimisation (Schulman et al. 2017), as the paper trains with Baselines",
-    default_networks: || Networks {
-        actor: MlpSpec::uniform(2, 64, Activation::Tanh),
-        critic: MlpSpec::uniform(2, 64, Activation::Tanh),
+pub const ALGORITHMS: &[Algorithm] = &[
+    Algorithm {
+        kind: AlgorithmKind::Ppo,
+        name: "ppo",
+        about: "proximal policy optimisation (Schulman et al. 2017), as the paper trains with Baselines",
+        default_networks: || Networks {
+            actor: MlpSpec::uniform(2, 64, Activation::Tanh),
+            critic: MlpSpec::uniform(2, 64, Activation::Tanh),
+        },
+        metrics: || crate::agents::ppo::log::METRICS,
+        checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
+        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
+        resume: |setup, path| {
+            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
+                setup, path,
+            )?))
+        },
+        load_policy: |path, scenario| {
+            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
+                path, scenario,
+            )?))
+        },
     },
-    metrics: crate::agents::ppo::log::METRICS,
-    checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
-    train: |setup, seed| Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed)),
-    resume: |setup, path| {
-        Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
-            setup, path,
-        )?))
+    Algorithm {
+        kind: AlgorithmKind::Sac,
+        name: "sac",
+        about: "soft actor-critic (Haarnoja et al. 2018), as Stable-Baselines3 and CleanRL implement it",
+        default_networks: || Networks {
+            actor: MlpSpec::uniform(2, 256, Activation::Relu),
+            critic: MlpSpec::uniform(2, 256, Activation::Relu),
+        },
+        metrics: || crate::agents::sac::log::METRICS,
+        checkpoint: crate::agents::sac::checkpoint::LAYOUT,
+        train: |setup, seed| Ok(Box::new(crate::agents::sac::SacTrainer::new(setup, seed)?)),
+        resume: |setup, path| {
+            Ok(Box::new(crate::agents::sac::SacTrainer::resume(
+                setup, path,
+            )?))
+        },
+        load_policy: |path, scenario| {
+            Ok(Box::new(crate::agents::sac::SacPolicy::load(
+                path, scenario,
+            )?))
+        },
     },
-    load_policy: |path, scenario| {
-        Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
-            path, scenario,
-        )?))
+    Algorithm {
+        kind: AlgorithmKind::PpoLagrangian,
+        name: "ppo_lagrangian",
+        about: "PPO-Lagrangian (Ray, Achiam & Amodei 2019; OmniSafe's PPOLag): PPO with a cost critic and a Lagrange multiplier on the conflict cost",
+        default_networks: || Networks {
+            actor: MlpSpec::uniform(2, 64, Activation::Tanh),
+            critic: MlpSpec::uniform(2, 64, Activation::Tanh),
+        },
+        metrics: crate::agents::ppo::lagrangian::metrics,
+        checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
+        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
+        resume: |setup, path| {
+            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
+                setup, path,
+            )?))
+        },
+        load_policy: |path, scenario| {
+            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
+                path, scenario,
+            )?))
+        },
     },
-}];
+];
 
 /// The registry entry called `name` (as checkpoints and paths name algorithms).
 pub fn by_name(name: &str) -> Option<&'static Algorithm> {
@@ -89,7 +183,7 @@ pub fn by_name(name: &str) -> Option<&'static Algorithm> {
 }
 
 /// A fresh run of `setup`'s algorithm.
-pub fn new_trainer(setup: &TrainSetup, seed: u64) -> Box<dyn Trainer> {
+pub fn new_trainer(setup: &TrainSetup, seed: u64) -> Result<Box<dyn Trainer>> {
     (setup.algorithm.kind.entry().train)(setup, seed)
 }
 
@@ -173,7 +267,7 @@ pub struct TrainSetup {
 pub const FIELDS: &[Field] = &[Field::new(
     "kind",
     "-",
-    Limit::Choice(&["ppo"]),
+    Limit::Choice(&["ppo", "sac", "ppo_lagrangian"]),
     "the algorithm a run trains with (every sub-table present is validated)",
 )];
 

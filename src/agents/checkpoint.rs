@@ -7,10 +7,15 @@
 
 use std::path::Path;
 
-use serde::Deserialize;
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
 
 use crate::atomic::atomic_write;
 use crate::error::{Error, Result};
+use crate::sim::uas_env::EnvState;
+use crate::sim::vec_env::{EpisodeStats, VecEnv};
+use crate::sim::{Env, MadeEnv};
 
 /// The magic of checksummed files (format 3 on).
 pub const MAGIC: &[u8; 8] = b"UASWBCK3";
@@ -150,4 +155,90 @@ pub fn check_layout(
             scenario.name
         )
     }))
+}
+
+/// The rollout between two iterations: every environment's episode, the observations the
+/// next step starts from and the episodes the log averages. Floats as their bits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutState {
+    /// Each environment's episode.
+    pub envs: Vec<EnvState>,
+    /// Steps of each environment's episode (the time limit's count).
+    pub elapsed: Vec<u32>,
+    /// Each episode's running return (f64 bits).
+    pub returns: Vec<u64>,
+    /// The raw current observations, `num_envs × obs_dim` (f32 bits).
+    pub obs: Vec<u32>,
+    /// The same, normalised: what the next step's policy pass reads (f32 bits).
+    pub next_obs: Vec<u32>,
+    /// The recent finished episodes: (return bits, length, success) — their conflict steps
+    /// are not kept (only the episodes of the rollout in progress are costed).
+    pub recent: Vec<(u64, u32, bool)>,
+}
+
+impl RolloutState {
+    /// The state of `envs` between two iterations: `next_obs` is what the next policy pass
+    /// reads (the normalised observations, or the raw ones for an algorithm without a
+    /// normaliser), `recent` the episodes the log averages.
+    pub fn capture(
+        envs: &VecEnv<MadeEnv>,
+        next_obs: &[f32],
+        recent: &VecDeque<EpisodeStats>,
+    ) -> Self {
+        let n = envs.len();
+        RolloutState {
+            envs: (0..n).map(|i| envs.env(i).unwrapped().state()).collect(),
+            elapsed: (0..n).map(|i| envs.env(i).elapsed()).collect(),
+            returns: envs.episode_returns().iter().map(|r| r.to_bits()).collect(),
+            obs: envs.obs.iter().map(|o| o.to_bits()).collect(),
+            next_obs: next_obs.iter().map(|o| o.to_bits()).collect(),
+            recent: recent
+                .iter()
+                .map(|e| (e.return_.to_bits(), e.length, e.success))
+                .collect(),
+        }
+    }
+
+    /// Puts `envs` back mid-episode as [`RolloutState::capture`] saw them; returns the next
+    /// observations and the recent episodes.
+    pub fn restore(
+        &self,
+        envs: &mut VecEnv<MadeEnv>,
+    ) -> std::result::Result<(Vec<f32>, VecDeque<EpisodeStats>), String> {
+        let n = envs.len();
+        let d = envs.observation_dim();
+        if self.envs.len() != n
+            || self.elapsed.len() != n
+            || self.returns.len() != n
+            || self.obs.len() != n * d
+            || self.next_obs.len() != n * d
+        {
+            return Err(format!(
+                "rollout state of {} environments × {} observations, the experiment has {n} × {d}",
+                self.envs.len(),
+                self.obs.len() / self.envs.len().max(1)
+            ));
+        }
+        for (i, (state, &elapsed)) in self.envs.iter().zip(&self.elapsed).enumerate() {
+            let env = envs.env_mut(i);
+            env.unwrapped_mut().restore(state)?;
+            env.set_elapsed(elapsed);
+        }
+        let returns: Vec<f64> = self.returns.iter().map(|&b| f64::from_bits(b)).collect();
+        envs.set_episode_returns(&returns);
+        envs.obs = self.obs.iter().map(|&b| f32::from_bits(b)).collect();
+        let next_obs = self.next_obs.iter().map(|&b| f32::from_bits(b)).collect();
+        let recent = self
+            .recent
+            .iter()
+            .map(|&(ret, length, success)| EpisodeStats {
+                return_: f64::from_bits(ret),
+                length,
+                success,
+                // Not kept: only the current rollout's episodes are costed.
+                conflict_steps: 0,
+            })
+            .collect();
+        Ok((next_obs, recent))
+    }
 }

@@ -9,6 +9,8 @@
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+use crate::sim::vec_env::EpisodeStats;
+
 /// How the run recording shows a metric.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Plot {
@@ -29,7 +31,7 @@ pub const fn series(view: &'static str, color: [u8; 3]) -> Plot {
 }
 
 /// One column of the training log.
-#[derive(Debug, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Metric {
     /// CSV column and recording entity `train/<name>`.
     pub name: &'static str,
@@ -110,6 +112,46 @@ metric_table! {
         Plot::None, wall_clock = true;
     conflict_steps: "conflict steps met during training so far, all environments together (the safe-exploration count)",
         series("Conflict steps (train)", [214, 39, 40]), wall_clock = false;
+}
+
+/// Finished training episodes the core metrics average over.
+pub const RECENT_EPISODES: usize = 100;
+
+/// Keeps `e` among the last [`RECENT_EPISODES`] finished episodes.
+pub fn remember(recent: &mut std::collections::VecDeque<EpisodeStats>, e: EpisodeStats) {
+    if recent.len() == RECENT_EPISODES {
+        recent.pop_front();
+    }
+    recent.push_back(e);
+}
+
+impl CoreMetrics {
+    /// An iteration's core metrics: the means over the `recent` finished episodes (absent
+    /// while there are none), the clock and the conflict count (`None`: a resumed run whose
+    /// checkpoint did not count them).
+    pub fn of(
+        recent: &std::collections::VecDeque<EpisodeStats>,
+        wall_time_s: f64,
+        steps_per_second: f64,
+        conflict_steps: Option<u64>,
+    ) -> Self {
+        let k = recent.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&EpisodeStats) -> f64| {
+            if recent.is_empty() {
+                f64::NAN
+            } else {
+                recent.iter().map(f).sum::<f64>() / k
+            }
+        };
+        CoreMetrics {
+            wall_time_s,
+            episode_return_mean: mean(&|e| e.return_),
+            episode_length_mean: mean(&|e| e.length as f64),
+            success_rate: mean(&|e| e.success as u8 as f64),
+            steps_per_second,
+            conflict_steps: conflict_steps.map_or(f64::NAN, |c| c as f64),
+        }
+    }
 }
 
 /// One row of the training log: the step, the core metrics and the algorithm's own.
@@ -211,7 +253,7 @@ impl LogRow {
 fn registry_index(m: &Metric) -> usize {
     crate::agents::ALGORITHMS
         .iter()
-        .flat_map(|a| a.metrics.iter())
+        .flat_map(|a| (a.metrics)().iter())
         .position(|x| x.name == m.name)
         .unwrap_or(usize::MAX)
 }
@@ -220,7 +262,7 @@ fn registry_index(m: &Metric) -> usize {
 pub fn algorithm_metric(name: &str) -> Option<&'static Metric> {
     crate::agents::ALGORITHMS
         .iter()
-        .flat_map(|a| a.metrics.iter())
+        .flat_map(|a| (a.metrics)().iter())
         .find(|m| m.name == name)
 }
 

@@ -33,6 +33,12 @@ pub trait Trainer: Send {
     fn wall_time_s(&self) -> f64;
     /// Writes a checkpoint atomically: everything a resume needs to continue bit for bit.
     fn save(&self, path: &Path) -> Result<()>;
+    /// Writes the policy-only form of a checkpoint (`best.ckpt`): what evaluation, export
+    /// and loading need, without what only a resume needs when that is large (SAC's replay
+    /// buffer). By default the whole checkpoint.
+    fn save_policy(&self, path: &Path) -> Result<()> {
+        self.save(path)
+    }
     /// The policy trained so far, for evaluation.
     fn policy(&self) -> Box<dyn Policy + Send>;
     /// Where the time went since the last [`Trainer::reset_profile`] (for `bench train`).
@@ -62,4 +68,10 @@ pub struct Profile {
     pub update_unit: &'static str,
     /// The update's phases, in order, with what each covers.
     pub phases: Vec<(&'static str, Duration)>,
+    /// Floating-point operations of the matrix products of one update unit, where the
+    /// trainer counts them (SAC's gradient step).
+    pub flops_per_unit: Option<f64>,
+    /// What the trainer holds in memory besides its networks, in words (SAC's replay
+    /// buffer).
+    pub memory: Option<String>,
 }

@@ -130,15 +130,67 @@ impl TrainBench {
             self.checkpoint_ms,
             100.0 * self.checkpoint_ms / 1e3 / self.iteration_s
         );
-        report + &ckpt
+        let mut extra = String::new();
+        if let Some(flops) = p.flops_per_unit {
+            let rate = flops * p.update_units as f64 / update_s.max(1e-12);
+            extra += &format!(
+                "\n{:<24}{:.3} GFLOP per {} (matrix products); {:.1} GFLOP/s in the update",
+                "update arithmetic",
+                flops / 1e9,
+                p.update_unit,
+                rate / 1e9
+            );
+            if let Some((peak, how)) = peak_flops() {
+                extra += &format!(
+                    "\n{:<24}{:.0} % of the machine's peak ({:.0} GFLOP/s: {how})",
+                    "peak fraction",
+                    100.0 * rate / peak,
+                    peak / 1e9
+                );
+            }
+        }
+        if let Some(m) = &p.memory {
+            extra += &format!("\n{:<24}{m}", "memory");
+        }
+        report + &ckpt + &extra
     }
+}
+
+/// The machine's peak f32 arithmetic rate and how it was reckoned: cores × the clock
+/// `/proc/cpuinfo` reports × FLOP per cycle per core (32 with AVX2 and FMA — two 256-bit
+/// FMA units, as on the Zen 3 cores of the development machine; 16 with AVX; 8 otherwise).
+/// `None` where there is no `/proc/cpuinfo`.
+pub fn peak_flops() -> Option<(f64, String)> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let mhz: f64 = info
+        .lines()
+        .find(|l| l.starts_with("cpu MHz"))?
+        .split(':')
+        .nth(1)?
+        .trim()
+        .parse()
+        .ok()?;
+    let flags = info.lines().find(|l| l.starts_with("flags"))?;
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let per_cycle = if has("avx2") && has("fma") {
+        32.0
+    } else if has("avx") {
+        16.0
+    } else {
+        8.0
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Some((
+        cores as f64 * mhz * 1e6 * per_cycle,
+        format!("{cores} cores × {mhz:.0} MHz × {per_cycle:.0} FLOP/cycle"),
+    ))
 }
 
 /// Trains `iterations` iterations (after one warm-up) with the experiment's algorithm and
 /// schedule.
 pub fn train(exp: &Arc<Experiment>, iterations: usize) -> crate::Result<TrainBench> {
     let setup = exp.train_setup();
-    let mut t = crate::agents::new_trainer(&setup, 0);
+    let mut t = crate::agents::new_trainer(&setup, 0)?;
     t.iterate()?;
     t.reset_profile();
     let step0 = t.global_step();

@@ -20,8 +20,8 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::agents::network::Activation;
+use crate::agents::nn::plain::PlainMlp;
 use crate::agents::ppo::checkpoint;
-use crate::agents::ppo::network::PlainMlp;
 use crate::app::output::atomic_write;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
@@ -46,6 +46,8 @@ pub struct PolicyDescription {
     pub format: &'static str,
     /// Bumped when the layout changes.
     pub format_version: u32,
+    /// The algorithm that trained it (`ppo`, `sac`, `ppo_lagrangian`).
+    pub algorithm: String,
     /// The experiment the policy was trained on.
     pub experiment: String,
     /// The checkpoint exported.
@@ -64,8 +66,14 @@ pub struct PolicyDescription {
     pub normalizer: NormalizerLayout,
     /// The policy network.
     pub actor: NetworkLayout,
-    /// The value network.
+    /// The value network (SAC: the first Q network).
     pub critic: NetworkLayout,
+    /// SAC's second Q network.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub critic2: Option<NetworkLayout>,
+    /// PPO-Lagrangian's cost critic.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cost_critic: Option<NetworkLayout>,
     /// The Gaussian's log standard deviation.
     pub log_std: LogStd,
     /// The action the policy outputs.
@@ -127,10 +135,10 @@ pub struct Layer {
 /// `log_std` in `policy.json`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
 pub struct LogStd {
-    /// The tensor's name, `[act_dim]`.
-    pub tensor: &'static str,
+    /// The tensor's name, `[act_dim]` (absent: state-dependent, an output of the actor).
+    pub tensor: Option<&'static str>,
     /// What it holds.
-    pub meaning: &'static str,
+    pub meaning: String,
 }
 
 /// `action` in `policy.json`.
@@ -138,6 +146,9 @@ pub struct LogStd {
 pub struct ActionLayout {
     /// Its width.
     pub dim: usize,
+    /// How the deterministic action follows from the actor's output: `none` (the first
+    /// `dim` outputs as they are) or `tanh` (tanh of the first `dim` outputs).
+    pub squash: &'static str,
     /// The environment clips each component to this range.
     pub clip: [f64; 2],
     /// Each component in order.
@@ -288,19 +299,120 @@ pub fn observation_components(exp: &Experiment) -> Vec<String> {
     names
 }
 
+/// What an export takes from a checkpoint of any algorithm.
+struct Parts {
+    algorithm: String,
+    global_step: u64,
+    seed: u64,
+    actor: PlainMlp,
+    actor_output: &'static str,
+    critics: Vec<(&'static str, PlainMlp, &'static str)>,
+    log_std: Option<Vec<f32>>,
+    log_std_meaning: String,
+    normalizer: NormalizerLayout,
+    squash: &'static str,
+}
+
+const NORMALIZER_FORMULA: &str = "float32(clip((float64(obs) − mean) / sqrt(var + epsilon), −clip, clip)); \
+                                  the identity when enabled is false";
+
+/// The networks of a PPO or PPO-Lagrangian checkpoint.
+fn ppo_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
+    use crate::agents::nn::flat::MlpParams;
+    let ck = checkpoint::load(file, &exp.scenario, &Device::flex())?;
+    let net = ck.plain();
+    let norm = &ck.state.obs_norm;
+    let mut critics = vec![(
+        "critic",
+        net.critic.clone(),
+        "the state value (of the normalised observation, in scaled-reward units)",
+    )];
+    if let Some(cc) = &ck.model.cost_critic {
+        critics.push((
+            "cost_critic",
+            PlainMlp::from_params(&MlpParams::from_module(cc), cc.activation),
+            "the expected discounted cost (conflict steps) of the normalised observation",
+        ));
+    }
+    Ok(Parts {
+        algorithm: ck.state.algorithm.clone(),
+        global_step: ck.state.global_step,
+        seed: ck.state.seed,
+        actor_output: "the Gaussian policy's mean: the deterministic action",
+        actor: net.actor.clone(),
+        critics,
+        log_std: Some(net.log_std.clone()),
+        log_std_meaning:
+            "the Gaussian's state-independent log standard deviation per action component".into(),
+        normalizer: NormalizerLayout {
+            enabled: norm.enabled,
+            mean: norm.stats.mean.clone(),
+            var: norm.stats.var.clone(),
+            epsilon: NORMALIZER_EPSILON,
+            clip: norm.clip,
+            formula: NORMALIZER_FORMULA,
+        },
+        squash: "none",
+    })
+}
+
+/// The networks of a SAC checkpoint.
+fn sac_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
+    let ck = crate::agents::sac::checkpoint::load(file, &exp.scenario)?;
+    let (a, c) = (
+        ck.state.networks.actor.activation,
+        ck.state.networks.critic.activation,
+    );
+    let d = ck.state.obs_dim;
+    let [lo, hi] = ck.state.log_std_clamp;
+    let q = "Q(obs, action): the soft action value of [observation, action] side by side";
+    Ok(Parts {
+        algorithm: "sac".into(),
+        global_step: ck.state.global_step,
+        seed: ck.state.seed,
+        actor: PlainMlp::from_params(&ck.params.actor, a),
+        actor_output: "2·dim values: the squashed Gaussian's mean μ (the deterministic action is \
+                       tanh μ), then its raw log standard deviation",
+        critics: vec![
+            ("critic", PlainMlp::from_params(&ck.params.q[0], c), q),
+            ("critic2", PlainMlp::from_params(&ck.params.q[1], c), q),
+        ],
+        log_std: None,
+        log_std_meaning: format!(
+            "state-dependent: the actor's last dim outputs, clamped to [{lo}, {hi}]; a sample is \
+             tanh(μ + exp(log σ)·ε)"
+        ),
+        normalizer: NormalizerLayout {
+            enabled: false,
+            mean: vec![0.0; d],
+            var: vec![1.0; d],
+            epsilon: NORMALIZER_EPSILON,
+            clip: 0.0,
+            formula: NORMALIZER_FORMULA,
+        },
+        squash: "tanh",
+    })
+}
+
 /// Exports the policy of `run` (see [`checkpoint_of`]) into `out` (created; the two files
 /// are replaced atomically if there).
 pub fn export(run: &Path, out: &Path) -> Result<Exported> {
     let (file, exp) = checkpoint_of(run)?;
-    let ck = checkpoint::load(&file, &exp.scenario, &Device::flex())?;
-    let net = ck.plain();
+    let header = crate::agents::checkpoint::peek(&file)?;
+    let parts = match header.algorithm.as_str() {
+        "sac" => sac_parts(&file, &exp)?,
+        _ => ppo_parts(&file, &exp)?,
+    };
     let mut tensors = Vec::new();
-    let actor = mlp_tensors("actor", &net.actor, &mut tensors);
-    let critic = mlp_tensors("critic", &net.critic, &mut tensors);
-    tensors.push((
-        "log_std".to_string(),
-        F32Tensor::new(vec![net.log_std.len()], &net.log_std),
-    ));
+    let actor = mlp_tensors("actor", &parts.actor, &mut tensors);
+    let mut critic_layouts: HashMap<&str, NetworkLayout> = HashMap::new();
+    for (name, net, output) in &parts.critics {
+        let layers = mlp_tensors(name, net, &mut tensors);
+        critic_layouts.insert(name, NetworkLayout { layers, output });
+    }
+    if let Some(ls) = &parts.log_std {
+        tensors.push(("log_std".to_string(), F32Tensor::new(vec![ls.len()], ls)));
+    }
     // One metadata entry, so that the header (a hash map in the writer) is the same bytes on
     // every export of the same checkpoint.
     let metadata = HashMap::from([(
@@ -317,7 +429,6 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
         safetensors::serialize(tensors.iter().map(|(n, t)| (n.as_str(), t)), Some(metadata))
             .map_err(|e| Error::Runtime(format!("serialising {WEIGHTS}: {e}")))?;
 
-    let norm = &ck.state.obs_norm;
     let components = observation_components(&exp);
     debug_assert_eq!(components.len(), exp.scenario.observation_dim());
     let d = &exp.scenario.dynamics;
@@ -338,42 +449,37 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
     let description = PolicyDescription {
         format: FORMAT,
         format_version: FORMAT_VERSION,
+        algorithm: parts.algorithm,
         experiment: exp.scenario.name.clone(),
         source: file.display().to_string(),
-        global_step: ck.state.global_step,
-        seed: ck.state.seed,
+        global_step: parts.global_step,
+        seed: parts.seed,
         weights: WEIGHTS,
         weight_layout: "PyTorch nn.Linear: weight [out, in], bias [out], y = x @ weight.T + bias; \
-                        float32; actor and critic are nn.Sequential(Linear, act, …, Linear, act, \
+                        float32; every network is nn.Sequential(Linear, act, …, Linear, act, \
                         Linear) with the activation each hidden layer names (tanh or relu), \
                         the Linear layers at the even indices",
         observation: ObservationLayout {
             dim: exp.scenario.observation_dim(),
             components,
         },
-        normalizer: NormalizerLayout {
-            enabled: norm.enabled,
-            mean: norm.stats.mean.clone(),
-            var: norm.stats.var.clone(),
-            epsilon: NORMALIZER_EPSILON,
-            clip: norm.clip,
-            formula: "float32(clip((float64(obs) − mean) / sqrt(var + epsilon), −clip, clip)); \
-                      the identity when enabled is false",
-        },
+        normalizer: parts.normalizer,
         actor: NetworkLayout {
             layers: actor,
-            output: "the Gaussian policy's mean: the deterministic action",
+            output: parts.actor_output,
         },
-        critic: NetworkLayout {
-            layers: critic,
-            output: "the state value (of the normalised observation, in scaled-reward units)",
-        },
+        critic: critic_layouts
+            .remove("critic")
+            .expect("every algorithm exports a critic"),
+        critic2: critic_layouts.remove("critic2"),
+        cost_critic: critic_layouts.remove("cost_critic"),
         log_std: LogStd {
-            tensor: "log_std",
-            meaning: "the Gaussian's state-independent log standard deviation per action component",
+            tensor: parts.log_std.is_some().then_some("log_std"),
+            meaning: parts.log_std_meaning,
         },
         action: ActionLayout {
             dim: exp.scenario.action_dim(),
+            squash: parts.squash,
             clip: [-1.0, 1.0],
             components: action,
         },

@@ -168,7 +168,7 @@ fn train_and_evaluate(
                 // The checkpoint first: it never lags the best policy, so a resume keeps the
                 // best row, and `reconcile_best` repairs a kill between the two writes.
                 trainer.save(&ckpt)?;
-                trainer.save(&dir.best_checkpoint())?;
+                trainer.save_policy(&dir.best_checkpoint())?;
             }
         }
         bar.set_position(trainer.global_step());

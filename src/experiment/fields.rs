@@ -52,6 +52,24 @@ pub const SECTIONS: &[Section] = &[
         defaults: Some(|| toml_of(agents::ppo::PpoConfig::default())),
     },
     Section {
+        prefix: "algorithm.sac",
+        about: "SAC's hyper-parameters (defaults: Stable-Baselines3's SAC)",
+        fields: agents::sac::config::FIELDS,
+        defaults: Some(|| toml_of(agents::sac::SacConfig::default())),
+    },
+    Section {
+        prefix: "algorithm.ppo_lagrangian",
+        about: "PPO-Lagrangian's own fields (defaults: OmniSafe's PPOLag; the cost limit the workbench's)",
+        fields: agents::ppo::lagrangian::FIELDS,
+        defaults: Some(|| toml_of(agents::ppo::lagrangian::LagrangianConfig::default())),
+    },
+    Section {
+        prefix: "algorithm.ppo_lagrangian",
+        about: "any field of [algorithm.ppo], overriding the file's PPO schedule for PPO-Lagrangian (absent: [algorithm.ppo]'s value)",
+        fields: agents::ppo::config::FIELDS,
+        defaults: None,
+    },
+    Section {
         prefix: "network",
         about: "the networks' shapes (absent: the algorithm's default)",
         fields: agents::network::FIELDS,

@@ -35,7 +35,7 @@ fn compose(scenario: Scenario, t: Training) -> Experiment {
     Experiment {
         scenario: Arc::new(scenario),
         network: t.network.resolve(&default),
-        algorithm: t.algorithm,
+        algorithm: t.algorithm.resolved(),
         run: t.run,
         baselines: t.baselines,
     }

@@ -106,6 +106,25 @@ impl Experiment {
             .ppo
             .check_consistency(self.scenario.observation_dim())
             .map_err(|v| within("algorithm.ppo", v))?;
+        if let Some(lag) = &self.algorithm.ppo_lagrangian {
+            let at = "algorithm.ppo_lagrangian";
+            let schedule = lag
+                .schedule(&self.algorithm.ppo)
+                .map_err(|v| within(at, v))?;
+            schedule
+                .check_consistency(self.scenario.observation_dim())
+                .map_err(|v| within(at, v))?;
+            let max_cost = if self.scenario.safety.conflict_terminates {
+                1.0
+            } else {
+                self.scenario.episode.max_steps as f64
+            };
+            lag.check(max_cost).map_err(|v| within(at, v))?;
+        }
+        if let Some(sac) = &self.algorithm.sac {
+            sac.check_consistency()
+                .map_err(|v| within("algorithm.sac", v))?;
+        }
         Ok(())
     }
 

@@ -13,6 +13,8 @@ pub struct EpisodeStats {
     pub length: u32,
     /// Goal reached without any conflict step.
     pub success: bool,
+    /// Conflict steps of the episode: its cost for constrained algorithms.
+    pub conflict_steps: u32,
 }
 
 /// `n` environments. Environment `i` is seeded with `seed + i` at [`VecEnv::reset`];
@@ -131,6 +133,7 @@ impl<E: Env> VecEnv<E> {
                     return_: self.returns[i],
                     length: t.info.steps,
                     success: t.info.goal_reached && t.info.conflict_steps == 0,
+                    conflict_steps: t.info.conflict_steps,
                 });
                 self.returns[i] = 0.0;
                 env.reset(None, obs);

@@ -17,13 +17,13 @@ use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::checkpoint as container;
+pub use crate::agents::checkpoint::RolloutState;
 use crate::agents::network::Networks;
-use crate::agents::ppo::adam::Adam;
+use crate::agents::nn::adam::Adam;
 use crate::agents::ppo::network::{ActorCritic, Mlp3, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
-use crate::sim::uas_env::EnvState;
 
 /// Bumped when the layout changes. Version 1 also embedded the training log (now ignored
 /// when read); version 2 does not; version 3 adds the checksum; version 4 the rollout state
@@ -36,7 +36,7 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("state", "the trainer's state as JSON (below)"),
     (
         "model",
-        "the actor, the critic and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
+        "the actor, the critic (and PPO-Lagrangian's cost critic) and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
     ),
     (
         "optimizer",
@@ -59,7 +59,8 @@ const OLDEST_READABLE: u32 = 1;
 pub struct TrainerState {
     /// Layout version of this file ([`FORMAT_VERSION`] when written).
     pub format_version: u32,
-    /// The algorithm that wrote it (`ppo`; files before it was named are PPO's).
+    /// The algorithm that wrote it (`ppo` or `ppo_lagrangian`; files before it was named
+    /// are PPO's).
     #[serde(default = "ppo_name")]
     pub algorithm: String,
     /// Name of the experiment (scenario) trained.
@@ -101,28 +102,14 @@ pub struct TrainerState {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(with = "Option<serde_json::Value>")]
     pub rollout: Option<RolloutState>,
+    /// PPO-Lagrangian's multiplier λ and its Adam state (`ppo_lagrangian` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "Option<serde_json::Value>")]
+    pub multiplier: Option<crate::agents::ppo::lagrangian::Multiplier>,
 }
 
 fn ppo_name() -> String {
     "ppo".into()
-}
-
-/// The rollout between two iterations: every environment's episode, the observations the
-/// next step starts from and the episodes the log averages. Floats as their bits.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RolloutState {
-    /// Each environment's episode.
-    pub envs: Vec<EnvState>,
-    /// Steps of each environment's episode (the time limit's count).
-    pub elapsed: Vec<u32>,
-    /// Each episode's running return (f64 bits).
-    pub returns: Vec<u64>,
-    /// The raw current observations, `num_envs × obs_dim` (f32 bits).
-    pub obs: Vec<u32>,
-    /// The same, normalised: what the next step's policy pass reads (f32 bits).
-    pub next_obs: Vec<u32>,
-    /// The recent finished episodes: (return bits, length, success).
-    pub recent: Vec<(u64, u32, bool)>,
 }
 
 /// The model record of formats 1–4: two tanh layers per network, `l1`, `l2`, `l3`.
@@ -141,6 +128,7 @@ impl LegacyActorCritic {
             actor: self.actor.into_mlp(),
             critic: self.critic.into_mlp(),
             log_std: self.log_std,
+            cost_critic: None,
         }
     }
 }
@@ -202,10 +190,16 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
             state.format_version
         )));
     }
-    if state.algorithm != "ppo" {
+    let lagrangian = match state.algorithm.as_str() {
+        "ppo" => false,
+        "ppo_lagrangian" => true,
+        other => return Err(fail(format!("written by `{other}`, not by PPO"))),
+    };
+    if lagrangian != state.multiplier.is_some() {
         return Err(fail(format!(
-            "written by `{}`, not by PPO",
-            state.algorithm
+            "a `{}` checkpoint {} a Lagrange multiplier",
+            state.algorithm,
+            if lagrangian { "without" } else { "with" }
         )));
     }
     // Any experiment of the same observation and action layout takes the policy (the
@@ -217,12 +211,13 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
         .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;
     let model = match &state.networks {
-        Some(shapes) => ActorCritic::new(
+        Some(shapes) => ActorCritic::new_with(
             state.obs_dim,
             state.act_dim,
             shapes,
             0.0,
             0, // the weights are replaced by the record
+            lagrangian,
             device,
         )
         .try_load_record(record)

@@ -5,17 +5,16 @@
 //! autodiff on the same loss (`update.rs`); rollouts and deployment run a plain-Rust forward
 //! pass of the same weights.
 
-pub mod adam;
 pub mod checkpoint;
 pub mod config;
 pub mod fused;
 pub mod gae;
 pub mod gaussian;
+pub mod lagrangian;
 pub mod log;
 pub mod network;
 pub mod normalizer;
 pub mod policy;
-pub mod team;
 pub mod trainer;
 pub mod update;
 

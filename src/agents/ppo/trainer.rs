@@ -14,13 +14,14 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::agents::Trainer as _;
 use crate::agents::algorithm::TrainSetup;
-use crate::agents::log::{CoreMetrics, LogRow, Metric};
-use crate::agents::ppo::adam::Adam;
+use crate::agents::log::{self, CoreMetrics, LogRow, Metric, RECENT_EPISODES};
+use crate::agents::nn::adam::Adam;
+use crate::agents::nn::flat::{self, MlpParams};
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
-use crate::agents::ppo::fused::{self, MlpParams};
 use crate::agents::ppo::gae::{GaeInput, gae};
 use crate::agents::ppo::gaussian;
+use crate::agents::ppo::lagrangian::{self, LagrangianConfig, Multiplier};
 use crate::agents::ppo::log::{METRICS, PpoMetrics};
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
@@ -29,7 +30,7 @@ use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
-use crate::sim::{Env, MadeEnv, make_env};
+use crate::sim::{MadeEnv, make_env};
 
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
@@ -52,6 +53,8 @@ pub struct Timings {
 pub struct PpoTrainer {
     exp: Arc<Scenario>,
     cfg: PpoConfig,
+    /// PPO-Lagrangian's own schedule (`None`: plain PPO).
+    lag: Option<LagrangianConfig>,
     /// Environment steps of the whole run.
     total_timesteps: u64,
     /// Threads of the update.
@@ -72,6 +75,14 @@ pub struct PpoTrainer {
     pub timings: Timings,
 }
 
+/// A rollout's costs (PPO-Lagrangian).
+struct CostRollout {
+    /// GAE cost advantages.
+    advantages: Vec<f32>,
+    /// Conflict steps of each episode that finished in the rollout.
+    episode_costs: Vec<u32>,
+}
+
 /// What a run has accumulated besides its networks: fresh for a new run, read from the
 /// checkpoint when resuming.
 struct Progress {
@@ -85,10 +96,9 @@ struct Progress {
     /// Conflict steps met in training so far (`None`: resumed from a checkpoint that did
     /// not count them).
     conflict_steps: Option<u64>,
+    /// PPO-Lagrangian's multiplier.
+    multiplier: Option<Multiplier>,
 }
-
-/// Episodes averaged in the log's return / length / success columns.
-const RECENT_EPISODES: usize = 100;
 
 fn new_optimizer(cfg: &PpoConfig) -> Adam {
     Adam::new(cfg.adam_eps as f32)
@@ -104,17 +114,18 @@ fn env_seed(seed: u64, iteration: usize) -> u64 {
 impl PpoTrainer {
     /// A fresh run of `setup` with `seed`.
     pub fn new(setup: &TrainSetup, seed: u64) -> Self {
-        let cfg = setup.algorithm.ppo.clone();
+        let (cfg, lag) = setup.algorithm.ppo_schedule();
         let device = Device::flex().autodiff();
         let exp = setup.scenario.clone();
         let (d, a) = (exp.observation_dim(), exp.action_dim());
         // The networks' init has its own stream, apart from action sampling and shuffling.
-        let model = ActorCritic::new(
+        let model = ActorCritic::new_with(
             d,
             a,
             &setup.networks,
             cfg.log_std_init,
             seed ^ 0x1A17_0000_0000_0001,
+            lag.is_some(),
             &device,
         );
         let optim = new_optimizer(&cfg);
@@ -134,6 +145,7 @@ impl PpoTrainer {
             global_step: 0,
             wall_before: 0.0,
             conflict_steps: Some(0),
+            multiplier: lag.map(|l| Multiplier::new(l.lambda_init)),
         };
         Self::assemble(setup, model, optim, progress, true)
     }
@@ -143,7 +155,8 @@ impl PpoTrainer {
     /// on bit for bit as an uninterrupted one. From formats 1–3 the environments start fresh
     /// episodes (their seed mixes the run seed and the iteration).
     pub fn resume(setup: &TrainSetup, path: &Path) -> Result<Self> {
-        let cfg = &setup.algorithm.ppo;
+        let (cfg, lag) = setup.algorithm.ppo_schedule();
+        let cfg = &cfg;
         let device = Device::flex().autodiff();
         let ck = checkpoint::load(path, &setup.scenario, &device)?;
         let trained = ck.model.shapes();
@@ -177,7 +190,14 @@ impl PpoTrainer {
             global_step: s.global_step,
             wall_before: s.wall_time_s,
             conflict_steps: s.conflict_steps,
+            multiplier: s.multiplier,
         };
+        if progress.multiplier.is_some() != lag.is_some() {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: "the checkpoint's Lagrange multiplier does not match the algorithm".into(),
+            });
+        }
         let mut t = Self::assemble(setup, ck.model, optim, progress, s.rollout.is_none());
         if let Some(r) = &s.rollout {
             t.restore_rollout(r).map_err(|message| Error::Checkpoint {
@@ -190,63 +210,15 @@ impl PpoTrainer {
 
     /// Puts the environments back mid-episode as a checkpoint saw them.
     fn restore_rollout(&mut self, r: &RolloutState) -> std::result::Result<(), String> {
-        let n = self.envs.len();
-        let d = self.envs.observation_dim();
-        if r.envs.len() != n
-            || r.elapsed.len() != n
-            || r.returns.len() != n
-            || r.obs.len() != n * d
-            || r.next_obs.len() != n * d
-        {
-            return Err(format!(
-                "rollout state of {} environments × {} observations, the experiment has {n} × {d}",
-                r.envs.len(),
-                r.obs.len() / r.envs.len().max(1)
-            ));
-        }
-        for (i, (state, &elapsed)) in r.envs.iter().zip(&r.elapsed).enumerate() {
-            let env = self.envs.env_mut(i);
-            env.unwrapped_mut().restore(state)?;
-            env.set_elapsed(elapsed);
-        }
-        let returns: Vec<f64> = r.returns.iter().map(|&b| f64::from_bits(b)).collect();
-        self.envs.set_episode_returns(&returns);
-        self.envs.obs = r.obs.iter().map(|&b| f32::from_bits(b)).collect();
-        self.next_obs = r.next_obs.iter().map(|&b| f32::from_bits(b)).collect();
-        self.recent = r
-            .recent
-            .iter()
-            .map(|&(ret, length, success)| EpisodeStats {
-                return_: f64::from_bits(ret),
-                length,
-                success,
-            })
-            .collect();
+        let (next_obs, recent) = r.restore(&mut self.envs)?;
+        self.next_obs = next_obs;
+        self.recent = recent;
         Ok(())
     }
 
     /// The rollout state a checkpoint carries ([`RolloutState`]).
     fn rollout_state(&self) -> RolloutState {
-        let n = self.envs.len();
-        RolloutState {
-            envs: (0..n)
-                .map(|i| self.envs.env(i).unwrapped().state())
-                .collect(),
-            elapsed: (0..n).map(|i| self.envs.env(i).elapsed()).collect(),
-            returns: self
-                .envs
-                .episode_returns()
-                .iter()
-                .map(|r| r.to_bits())
-                .collect(),
-            obs: self.envs.obs.iter().map(|o| o.to_bits()).collect(),
-            next_obs: self.next_obs.iter().map(|o| o.to_bits()).collect(),
-            recent: self
-                .recent
-                .iter()
-                .map(|e| (e.return_.to_bits(), e.length, e.success))
-                .collect(),
-        }
+        RolloutState::capture(&self.envs, &self.next_obs, &self.recent)
     }
 
     fn assemble(
@@ -257,7 +229,7 @@ impl PpoTrainer {
         fresh_episodes: bool,
     ) -> Self {
         let exp = setup.scenario.clone();
-        let cfg = setup.algorithm.ppo.clone();
+        let (cfg, lag) = setup.algorithm.ppo_schedule();
         let envs = VecEnv::new(
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
@@ -268,6 +240,7 @@ impl PpoTrainer {
             next_obs: envs.obs.clone(),
             exp,
             cfg,
+            lag,
             total_timesteps: setup.total_timesteps,
             threads: setup.threads,
             networks: setup.networks.clone(),
@@ -299,8 +272,10 @@ impl PpoTrainer {
     }
 
     /// `num_steps` steps of every environment with the current policy (sampled actions),
-    /// then GAE: the batch the update trains on, advantages and returns filled.
-    fn rollout(&mut self) -> Batch {
+    /// then GAE: the batch the update trains on, advantages and returns filled. With a cost
+    /// critic (PPO-Lagrangian) also the cost values, returns and advantages, and the costs
+    /// of the episodes that finished.
+    fn rollout(&mut self) -> (Batch, Option<CostRollout>) {
         let cfg = &self.cfg;
         let (n, t_len) = (cfg.num_envs, cfg.num_steps);
         let (d, a) = (self.envs.observation_dim(), self.envs.action_dim());
@@ -316,6 +291,8 @@ impl PpoTrainer {
             advantages: Vec::new(),
             returns: Vec::new(),
             values: Vec::with_capacity(total),
+            cost_returns: Vec::new(),
+            cost_values: Vec::new(),
         };
         let mut rewards = Vec::with_capacity(total);
         let mut terminated = Vec::with_capacity(total);
@@ -327,18 +304,26 @@ impl PpoTrainer {
             MlpParams::from_module(&self.model.actor),
             MlpParams::from_module(&self.model.critic),
         );
+        // PPO-Lagrangian: the per-step cost (the conflict flag) and its critic.
+        let cost_critic = self.model.cost_critic.as_ref().map(MlpParams::from_module);
+        let mut costs = Vec::new();
+        let mut final_cost_values = vec![0.0f32; if cost_critic.is_some() { total } else { 0 }];
+        let mut episode_costs = Vec::new();
+        let critic_act = self.networks.critic.activation;
         for step in 0..t_len {
             let t0 = Instant::now();
             batch.obs.extend_from_slice(&self.next_obs);
             // One batched policy and value pass over the environments.
             let means =
-                fused::forward_rows(&actor, self.networks.actor.activation, &self.next_obs, n);
-            batch.values.extend(fused::forward_rows(
-                &critic,
-                self.networks.critic.activation,
-                &self.next_obs,
-                n,
-            ));
+                flat::forward_rows(&actor, self.networks.actor.activation, &self.next_obs, n);
+            batch
+                .values
+                .extend(flat::forward_rows(&critic, critic_act, &self.next_obs, n));
+            if let Some(cc) = &cost_critic {
+                batch
+                    .cost_values
+                    .extend(flat::forward_rows(cc, critic_act, &self.next_obs, n));
+            }
             for i in 0..n {
                 let mean = &means[i * a..(i + 1) * a];
                 let act = &mut actions[i * a..(i + 1) * a];
@@ -365,12 +350,19 @@ impl PpoTrainer {
             rewards.extend_from_slice(&r);
             terminated.extend_from_slice(term);
             truncated.extend_from_slice(trunc);
+            if cost_critic.is_some() {
+                costs.extend(self.envs.conflicts.iter().map(|&c| f32::from(u8::from(c))));
+            }
             // A truncated episode bootstraps from the value of its final observation.
             for i in 0..n {
                 if self.envs.truncated[i] && !self.envs.terminated[i] {
                     let mut fo = self.envs.final_obs[i * d..(i + 1) * d].to_vec();
                     self.p.obs_norm.apply(&mut fo);
                     final_values[step * n + i] = self.plain.value(&fo);
+                    if let Some(cc) = &cost_critic {
+                        final_cost_values[step * n + i] =
+                            flat::forward_rows(cc, critic_act, &fo, 1)[0];
+                    }
                 }
             }
             self.next_obs.copy_from_slice(&self.envs.obs);
@@ -378,17 +370,14 @@ impl PpoTrainer {
             self.p.obs_norm.update_and_apply(&mut obs);
             self.next_obs = obs;
             for e in self.envs.drain_finished() {
-                if self.recent.len() == RECENT_EPISODES {
-                    self.recent.pop_front();
-                }
-                self.recent.push_back(e);
+                episode_costs.push(e.conflict_steps);
+                log::remember(&mut self.recent, e);
             }
             self.timings.inference += (t1 - t0) + t2.elapsed();
         }
         self.timings.decisions += total as u64;
         self.p.global_step += total as u64;
-        let last_values =
-            fused::forward_rows(&critic, self.networks.critic.activation, &self.next_obs, n);
+        let last_values = flat::forward_rows(&critic, critic_act, &self.next_obs, n);
 
         // --- Advantages ---------------------------------------------------------------------
         let (adv, ret) = gae(&GaeInput {
@@ -404,7 +393,29 @@ impl PpoTrainer {
         });
         batch.advantages = adv;
         batch.returns = ret;
-        batch
+        let cost = match (&cost_critic, &self.lag) {
+            (Some(cc), Some(lag)) => {
+                let last = flat::forward_rows(cc, critic_act, &self.next_obs, n);
+                let (advantages, returns) = gae(&GaeInput {
+                    num_envs: n,
+                    rewards: &costs,
+                    values: &batch.cost_values,
+                    terminated: &terminated,
+                    truncated: &truncated,
+                    final_values: &final_cost_values,
+                    last_values: &last,
+                    gamma: lag.cost_gamma as f32,
+                    lambda: lag.cost_gae_lambda as f32,
+                });
+                batch.cost_returns = returns;
+                Some(CostRollout {
+                    advantages,
+                    episode_costs,
+                })
+            }
+            _ => None,
+        };
+        (batch, cost)
     }
 
     /// This iteration's learning rate: annealed linearly from `learning_rate` to 0 over the
@@ -424,9 +435,19 @@ impl PpoTrainer {
     fn run_iteration(&mut self) -> Result<LogRow> {
         let it_start = Instant::now();
         let lr = self.learning_rate();
-        let batch = self.rollout();
+        let (mut batch, cost) = self.rollout();
         let total = batch.len();
         let explained_variance = explained_variance(&batch.values, &batch.returns);
+        // PPO-Lagrangian: λ from this rollout's episode costs, then the combined advantage.
+        let mut episode_cost = f64::NAN;
+        if let (Some(c), Some(lag), Some(mult)) = (&cost, &self.lag, &mut self.p.multiplier) {
+            if !c.episode_costs.is_empty() {
+                episode_cost = c.episode_costs.iter().map(|&x| x as f64).sum::<f64>()
+                    / c.episode_costs.len() as f64;
+                mult.update(episode_cost, lag.cost_limit, lag.lambda_lr, lag.lambda_max);
+            }
+            lagrangian::combine_advantages(&mut batch.advantages, &c.advantages, mult.lambda);
+        }
         let cfg = &self.cfg;
 
         // --- Update -------------------------------------------------------------------------
@@ -458,20 +479,12 @@ impl PpoTrainer {
         self.timings.samples_epochs += (total * stats.epochs) as u64;
         self.p.iteration += 1;
 
-        let k = self.recent.len().max(1) as f64;
-        let nan_if_empty = |v: f64| if self.recent.is_empty() { f64::NAN } else { v };
-        let core = CoreMetrics {
-            wall_time_s: self.wall_time_s(),
-            episode_return_mean: nan_if_empty(
-                self.recent.iter().map(|e| e.return_).sum::<f64>() / k,
-            ),
-            episode_length_mean: nan_if_empty(
-                self.recent.iter().map(|e| e.length as f64).sum::<f64>() / k,
-            ),
-            success_rate: nan_if_empty(self.recent.iter().filter(|e| e.success).count() as f64 / k),
-            steps_per_second: total as f64 / it_start.elapsed().as_secs_f64(),
-            conflict_steps: self.p.conflict_steps.map_or(f64::NAN, |c| c as f64),
-        };
+        let core = CoreMetrics::of(
+            &self.recent,
+            self.wall_time_s(),
+            total as f64 / it_start.elapsed().as_secs_f64(),
+            self.p.conflict_steps,
+        );
         let own = PpoMetrics {
             policy_loss: stats.policy_loss,
             value_loss: stats.value_loss,
@@ -491,14 +504,32 @@ impl PpoTrainer {
                     / a
             },
         };
-        let row = LogRow::new(self.p.global_step, core, METRICS, own.values());
+        let row = match &self.p.multiplier {
+            None => LogRow::new(self.p.global_step, core, METRICS, own.values()),
+            Some(mult) => {
+                let extra = lagrangian::LagrangianMetrics {
+                    episode_cost,
+                    lagrange_multiplier: mult.lambda as f64,
+                    cost_value_loss: stats.cost_value_loss,
+                };
+                let mut values = own.values();
+                values.extend(extra.values());
+                LogRow::new(self.p.global_step, core, lagrangian::metrics(), values)
+            }
+        };
         Ok(row)
     }
 
     fn write_checkpoint(&self, path: &Path) -> Result<()> {
         let state = TrainerState {
             format_version: FORMAT_VERSION,
-            algorithm: "ppo".into(),
+            algorithm: if self.lag.is_some() {
+                "ppo_lagrangian"
+            } else {
+                "ppo"
+            }
+            .into(),
+            multiplier: self.p.multiplier.clone(),
             conflict_steps: self.p.conflict_steps,
             experiment: self.exp.name.clone(),
             obs_dim: self.exp.observation_dim(),
@@ -523,7 +554,11 @@ impl crate::agents::Trainer for PpoTrainer {
         self.run_iteration()
     }
     fn metrics(&self) -> &'static [Metric] {
-        METRICS
+        if self.lag.is_some() {
+            lagrangian::metrics()
+        } else {
+            METRICS
+        }
     }
     fn seed(&self) -> u64 {
         self.p.seed
@@ -571,6 +606,8 @@ impl crate::agents::Trainer for PpoTrainer {
                 ("clip", p.clip),
                 ("optimizer", p.optimizer),
             ],
+            flops_per_unit: None,
+            memory: None,
         }
     }
     fn reset_profile(&mut self) {

@@ -13,12 +13,12 @@ use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
-use crate::agents::ppo::adam::Adam;
+use crate::agents::nn::adam::Adam;
+use crate::agents::nn::team::{self, Team};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, Params};
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
 use crate::agents::ppo::network::ActorCritic;
-use crate::agents::ppo::team::{self, Team};
 
 /// A rollout flattened for the update, all rows in the same order.
 #[derive(Debug, Clone, Default)]
@@ -39,6 +39,10 @@ pub struct Batch {
     pub returns: Vec<f32>,
     /// Values under the rollout critic.
     pub values: Vec<f32>,
+    /// GAE cost returns (PPO-Lagrangian; empty otherwise).
+    pub cost_returns: Vec<f32>,
+    /// Cost values under the rollout's cost critic (PPO-Lagrangian; empty otherwise).
+    pub cost_values: Vec<f32>,
 }
 
 impl Batch {
@@ -67,6 +71,8 @@ pub struct UpdateStats {
     pub clip_fraction: f64,
     /// Global gradient norm before clipping, mean over all minibatch steps.
     pub grad_norm: f64,
+    /// The cost critic's value loss (PPO-Lagrangian; 0 otherwise).
+    pub cost_value_loss: f64,
     /// Epochs run (fewer than scheduled when `target_kl` stopped them).
     pub epochs: usize,
 }
@@ -88,6 +94,8 @@ pub struct Losses {
     pub policy: Tensor<1>,
     /// Value term (before its coefficient).
     pub value: Tensor<1>,
+    /// The cost critic's value term (PPO-Lagrangian).
+    pub cost_value: Option<Tensor<1>>,
     /// Entropy (before its coefficient).
     pub entropy: Tensor<1>,
     /// k3 KL estimate (no gradient).
@@ -110,6 +118,8 @@ pub struct Minibatch {
     pub returns: Tensor<1>,
     /// Values under the rollout critic.
     pub old_values: Tensor<1>,
+    /// Cost returns and old cost values (PPO-Lagrangian).
+    pub cost: Option<(Tensor<1>, Tensor<1>)>,
 }
 
 /// The PPO objective on one minibatch:
@@ -149,18 +159,29 @@ pub fn losses(model: &ActorCritic, mb: &Minibatch, cfg: &PpoConfig) -> Losses {
     let pg2 = adv.neg() * ratio.clone().clamp(1.0 - eps, 1.0 + eps);
     let policy = pg1.max_pair(pg2).mean();
 
-    let value = model.critic.forward(mb.obs.clone()).reshape([m]);
-    let value_loss = if cfg.clip_vloss {
-        let unclipped = (value.clone() - mb.returns.clone()).square();
-        let clipped = mb.old_values.clone() + (value - mb.old_values.clone()).clamp(-eps, eps);
-        let clipped = (clipped - mb.returns.clone()).square();
-        unclipped.max_pair(clipped).mean().mul_scalar(0.5)
-    } else {
-        (value - mb.returns.clone()).square().mean().mul_scalar(0.5)
+    let value_term = |value: Tensor<1>, returns: &Tensor<1>, old: &Tensor<1>| {
+        if cfg.clip_vloss {
+            let unclipped = (value.clone() - returns.clone()).square();
+            let clipped = old.clone() + (value - old.clone()).clamp(-eps, eps);
+            let clipped = (clipped - returns.clone()).square();
+            unclipped.max_pair(clipped).mean().mul_scalar(0.5)
+        } else {
+            (value - returns.clone()).square().mean().mul_scalar(0.5)
+        }
     };
+    let value = model.critic.forward(mb.obs.clone()).reshape([m]);
+    let value_loss = value_term(value, &mb.returns, &mb.old_values);
 
-    let total = policy.clone() - entropy.clone().mul_scalar(cfg.ent_coef as f32)
+    let mut total = policy.clone() - entropy.clone().mul_scalar(cfg.ent_coef as f32)
         + value_loss.clone().mul_scalar(cfg.vf_coef as f32);
+    let cost_value = match (&model.cost_critic, &mb.cost) {
+        (Some(cc), Some((returns, old))) => {
+            let v = value_term(cc.forward(mb.obs.clone()).reshape([m]), returns, old);
+            total = total + v.clone().mul_scalar(cfg.vf_coef as f32);
+            Some(v)
+        }
+        _ => None,
+    };
     // Diagnostics (no gradient needed): k3 estimator of KL(old‖new), clipped share.
     let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean().detach();
     let clip_fraction = (ratio - 1.0)
@@ -173,6 +194,7 @@ pub fn losses(model: &ActorCritic, mb: &Minibatch, cfg: &PpoConfig) -> Losses {
         total,
         policy,
         value: value_loss,
+        cost_value,
         entropy,
         approx_kl,
         clip_fraction,
@@ -248,9 +270,11 @@ fn update_with(
         Vec::with_capacity(mb_size),
         Vec::with_capacity(mb_size),
     );
+    let lagrangian = !batch.cost_returns.is_empty();
+    let (mut cost_ret, mut cost_v) = (Vec::new(), Vec::new());
     for epoch in 0..cfg.update_epochs {
         order.shuffle(rng);
-        let mut sums = [0.0f64; 5];
+        let mut sums = [0.0f64; 6];
         let mut count = 0usize;
         for (k, idx) in order.chunks(mb_size).enumerate() {
             let t0 = Instant::now();
@@ -260,6 +284,8 @@ fn update_with(
             adv.clear();
             ret.clear();
             old_v.clear();
+            cost_ret.clear();
+            cost_v.clear();
             for &i in idx {
                 obs.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
                 actions.extend_from_slice(&batch.actions[i * a..(i + 1) * a]);
@@ -267,6 +293,10 @@ fn update_with(
                 adv.push(batch.advantages[i]);
                 ret.push(batch.returns[i]);
                 old_v.push(batch.values[i]);
+                if lagrangian {
+                    cost_ret.push(batch.cost_returns[i]);
+                    cost_v.push(batch.cost_values[i]);
+                }
             }
             if cfg.norm_adv {
                 normalize_advantages(&mut adv);
@@ -284,11 +314,22 @@ fn update_with(
                 clip_vloss: cfg.clip_vloss,
                 ent_coef: cfg.ent_coef as f32,
                 vf_coef: cfg.vf_coef as f32,
+                cost: lagrangian.then_some(fused::CostTargets {
+                    returns: &cost_ret,
+                    old_values: &cost_v,
+                }),
             };
             let tg = Instant::now();
             timings.gather += tg - t0;
             let mut g = if fast {
-                fused::loss_and_grads(&params.actor, &params.critic, &params.log_std, &mb, team)
+                fused::loss_and_grads_with_cost(
+                    &params.actor,
+                    &params.critic,
+                    &params.log_std,
+                    params.cost_critic.as_ref(),
+                    &mb,
+                    team,
+                )
             } else {
                 // Any other shape: the same loss in burn's tensor ops, differentiated by
                 // burn's autodiff, on the weights as Adam left them.
@@ -316,6 +357,7 @@ fn update_with(
             sums[2] += g.entropy;
             sums[3] += g.approx_kl;
             sums[4] += g.clip_fraction;
+            sums[5] += g.cost_value_loss;
             count += 1;
         }
         let c = count.max(1) as f64;
@@ -326,6 +368,7 @@ fn update_with(
             approx_kl: sums[3] / c,
             clip_fraction: sums[4] / c,
             grad_norm: 0.0,
+            cost_value_loss: sums[5] / c,
             epochs: epoch + 1,
         };
         if let Some(kl) = cfg.target_kl
@@ -361,6 +404,7 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
         advantages: t1(mb.advantages),
         returns: t1(mb.returns),
         old_values: t1(mb.old_values),
+        cost: mb.cost.map(|c| (t1(c.returns), t1(c.old_values))),
     };
     let cfg = PpoConfig {
         clip_coef: mb.clip_coef as f64,
@@ -372,6 +416,7 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
     };
     let l = losses(model, &batch, &cfg);
     let scalar = |t: &Tensor<1>| t.clone().into_scalar::<f32>() as f64;
+    let cost_value_loss = l.cost_value.as_ref().map_or(0.0, scalar);
     let (total, policy_loss, value_loss, entropy, approx_kl, clip_fraction) = (
         scalar(&l.total),
         scalar(&l.policy),
@@ -396,7 +441,7 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
             .unwrap_or_else(|| vec![0.0; len])
     };
     // The gradients in the fast path's flat layout (no copy of the weights themselves).
-    let mlp = |net: &crate::agents::ppo::network::Mlp| {
+    let mlp = |net: &crate::agents::nn::module::Mlp| {
         let dims: Vec<usize> = std::iter::once(net.layers[0].weight.val().dims()[0])
             .chain(net.layers.iter().map(|l| l.weight.val().dims()[1]))
             .collect();
@@ -409,10 +454,11 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
                 (read2(layer.weight.id, d[0] * d[1]), read1(bias.id, d[1]))
             })
             .unzip();
-        fused::MlpParams { dims, w, b }
+        crate::agents::nn::flat::MlpParams { dims, w, b }
     };
     let actor = mlp(&model.actor);
     let critic = mlp(&model.critic);
+    let cost_critic = model.cost_critic.as_ref().map(mlp);
     let log_std = read1(model.log_std.id, mb.act_dim);
     LossGrads {
         policy_loss,
@@ -424,6 +470,8 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
         actor,
         critic,
         log_std,
+        cost_value_loss,
+        cost_critic,
         forward,
         backward: t1.elapsed(),
     }

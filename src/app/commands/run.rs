@@ -129,9 +129,10 @@ pub(crate) fn cmd_run(cli: &Cli, args: &RunArgs) -> Result<i32> {
                 );
             }
             let exp = Arc::new(exp);
+            // The trainer first: one the machine cannot hold is refused before the folder.
+            let trainer = crate::agents::new_trainer(&exp.train_setup(), args.seed)?;
             let (dir, lock) = RunDir::create(&exp, args.seed, args.out.as_deref())?;
             train::write_config(&dir, &exp)?;
-            let trainer = crate::agents::new_trainer(&exp.train_setup(), args.seed);
             (exp, trainer, train::History::default(), dir, lock)
         }
     };

@@ -147,7 +147,8 @@ impl Recorder {
                 extent: None,
             }
         };
-        let metrics: Vec<&'static Metric> = CORE.iter().chain(exp.kind().entry().metrics).collect();
+        let metrics: Vec<&'static Metric> =
+            CORE.iter().chain((exp.kind().entry().metrics)()).collect();
         let training = with_training.then_some(metrics.as_slice());
         blueprint::send(&rec, APPLICATION, &layout::layout(training), &opening)
             .map_err(|e| rr_err(path, e))?;

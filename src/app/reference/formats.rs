@@ -119,6 +119,25 @@ pub fn checkpoint() -> String {
         out.push_str("\nThe state section's keys:\n\n");
         out.push_str(&schema_table(&(l.state)(), "key"));
     }
+    out.push_str(&format!(
+        "\n## SAC's replay file (format {})\n\nA resumable SAC checkpoint names its replay \
+         buffer (`replay.file`, beside it: `<checkpoint>.replay-<step>`, written before the \
+         checkpoint that names it; the older one is removed after). It is the same container \
+         with these sections, checked against the checkpoint's `replay.crc32` and its shape \
+         before it is read; `best.ckpt` and shipped runs have none (a policy-only checkpoint \
+         evaluates and exports, but does not resume).\n\n",
+        crate::agents::sac::replay::REPLAY_FORMAT
+    ));
+    let mut t = Markdown::new(&["section", "content"]);
+    for (name, what) in crate::agents::sac::replay::REPLAY_SECTIONS {
+        t.row(vec![format!("`{name}`"), cell(what)]);
+    }
+    out.push_str(&t.render());
+    out.push_str("\nThe header's keys:\n\n");
+    out.push_str(&schema_table(
+        &schemars::schema_for!(crate::agents::sac::replay::ReplayHeader),
+        "key",
+    ));
     out
 }
 
@@ -132,11 +151,15 @@ pub fn export() -> String {
          - `{weights}`: float32 tensors named as a PyTorch `nn.Sequential(Linear, act, …, Linear)` \
          state dict — `actor.<k>.weight` `[out, in]` and `actor.<k>.bias` `[out]` at the even \
          indices k = 0, 2, 4, … (for the paper's 2×64 tanh: `actor.{{0,2,4}}`), the same for \
-         `critic`, and `log_std` `[act_dim]`. Its metadata carries `uas_workbench`: the format, \
-         its version and the experiment.\n\
+         `critic` (and SAC's second Q network `critic2`, PPO-Lagrangian's `cost_critic`), and \
+         PPO's `log_std` `[act_dim]`. Its metadata carries `uas_workbench`: the format, its \
+         version and the experiment.\n\
          - `{desc}`: format `{format}` version {version}, described below.\n\n\
-         The deterministic action is `actor(normalise(obs))`, clipped to [-1, 1] by the \
-         environment. `uas_workbench.load_exported(DIR)` runs it with numpy alone.\n\n\
+         The deterministic action is PPO's and PPO-Lagrangian's `actor(normalise(obs))`, SAC's \
+         `tanh` of the first `action.dim` outputs of `actor(obs)` (the others are its log \
+         standard deviations; SAC normalises nothing), clipped to [-1, 1] by the environment \
+         (`action.squash` and `normalizer.enabled` say which). \
+         `uas_workbench.load_exported(DIR)` runs it with numpy alone.\n\n\
          ## `{desc}`\n\n",
         weights = export::WEIGHTS,
         desc = export::DESCRIPTION,

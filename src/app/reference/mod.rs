@@ -162,7 +162,7 @@ fn metrics() -> String {
     for a in ALGORITHMS {
         out.push_str(&format!("\n## `{}`: {}\n\n", a.name, a.about));
         let mut t = crate::app::table::Markdown::new(&header);
-        metric_rows(&mut t, a.metrics);
+        metric_rows(&mut t, (a.metrics)());
         out.push_str(&t.render());
     }
     out

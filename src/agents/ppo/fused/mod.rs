@@ -14,15 +14,13 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use crate::agents::network::Activation;
+use crate::agents::nn::flat::{self, MlpParams, Trace};
+use crate::agents::nn::team::Team;
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
 
-use crate::agents::ppo::team::Team;
-
-mod kernels;
 mod params;
 
-use kernels::{View, bias_rows, col_sums, matmul, tanh_backward, tanh_in_place};
-pub use params::{LossGrads, MinibatchData, MlpParams, Params};
+pub use params::{CostTargets, LossGrads, MinibatchData, Params};
 
 /// Row chunks of a minibatch (computed in parallel when there are threads for them).
 pub const CHUNKS: usize = 4;
@@ -38,6 +36,8 @@ pub fn covers(shapes: &crate::agents::network::Networks) -> bool {
 struct ChunkOut {
     policy_sum: f64,
     value_sum: f64,
+    cost_value_sum: f64,
+    cost_critic: Option<MlpParams>,
     kl_sum: f64,
     clipped: usize,
     actor: MlpParams,
@@ -47,116 +47,49 @@ struct ChunkOut {
     backward: Duration,
 }
 
-/// Activations of one MLP over a chunk, kept for the backward pass.
-struct Activations {
-    h1: Vec<f32>,
-    h2: Vec<f32>,
-    out: Vec<f32>,
-}
-
-fn forward(p: &MlpParams, x: &[f32], rows: usize) -> Activations {
-    let [d, h, h2d, o] = p.dims[..] else {
-        unreachable!("the fast path trains two hidden layers")
-    };
-    let mut h1 = bias_rows(&p.b[0], rows);
-    matmul(View::n(x, rows, d), View::n(&p.w[0], d, h), &mut h1, true);
-    tanh_in_place(&mut h1);
-    let mut h2 = bias_rows(&p.b[1], rows);
-    matmul(
-        View::n(&h1, rows, h),
-        View::n(&p.w[1], h, h2d),
-        &mut h2,
-        true,
-    );
-    tanh_in_place(&mut h2);
-    let mut out = bias_rows(&p.b[2], rows);
-    matmul(
-        View::n(&h2, rows, h2d),
-        View::n(&p.w[2], h2d, o),
-        &mut out,
-        true,
-    );
-    Activations { h1, h2, out }
-}
-
-/// The MLP's outputs for `rows` rows of `x` (`rows × d_out`), any depth: the rollout's
-/// batched policy and value passes. Layer by layer the same operations as the fast path's
-/// forward pass, so for its shape the same bits.
-pub fn forward_rows(p: &MlpParams, activation: Activation, x: &[f32], rows: usize) -> Vec<f32> {
-    let layers = p.w.len();
-    let mut h = x.to_vec();
-    for k in 0..layers {
-        let (d_in, d_out) = (p.dims[k], p.dims[k + 1]);
-        let mut next = bias_rows(&p.b[k], rows);
-        matmul(
-            View::n(&h, rows, d_in),
-            View::n(&p.w[k], d_in, d_out),
-            &mut next,
-            true,
-        );
-        if k + 1 < layers {
-            match activation {
-                Activation::Tanh => tanh_in_place(&mut next),
-                Activation::Relu => next.iter_mut().for_each(|v| *v = v.max(0.0)),
-            }
-        }
-        h = next;
-    }
-    h
-}
-
-/// Gradients of an MLP's parameters from the gradient `g_out` of its output.
-fn backward(p: &MlpParams, x: &[f32], rows: usize, act: &Activations, g_out: &[f32]) -> MlpParams {
-    let [d, h, h2d, o] = p.dims[..] else {
-        unreachable!("the fast path trains two hidden layers")
-    };
+/// The gradients of a tanh MLP's parameters from the gradient `g_out` of its output.
+fn param_grads(p: &MlpParams, x: &[f32], rows: usize, trace: &Trace, g_out: &[f32]) -> MlpParams {
     let mut g = MlpParams::zeros(&p.dims);
-    matmul(
-        View::t(&act.h2, rows, h2d),
-        View::n(g_out, rows, o),
-        &mut g.w[2],
-        false,
+    flat::backward(
+        p,
+        Activation::Tanh,
+        x,
+        rows,
+        trace,
+        g_out,
+        Some(&mut g),
+        None,
     );
-    col_sums(g_out, o, &mut g.b[2]);
-    let mut g_h2 = vec![0.0; rows * h2d];
-    matmul(
-        View::n(g_out, rows, o),
-        View::t(&p.w[2], h2d, o),
-        &mut g_h2,
-        false,
-    );
-    tanh_backward(&mut g_h2, &act.h2);
-    matmul(
-        View::t(&act.h1, rows, h),
-        View::n(&g_h2, rows, h2d),
-        &mut g.w[1],
-        false,
-    );
-    col_sums(&g_h2, h2d, &mut g.b[1]);
-    let mut g_h1 = vec![0.0; rows * h];
-    matmul(
-        View::n(&g_h2, rows, h2d),
-        View::t(&p.w[1], h, h2d),
-        &mut g_h1,
-        false,
-    );
-    tanh_backward(&mut g_h1, &act.h1);
-    matmul(
-        View::t(x, rows, d),
-        View::n(&g_h1, rows, h),
-        &mut g.w[0],
-        false,
-    );
-    col_sums(&g_h1, h, &mut g.b[0]);
     g
+}
+
+/// `½·max((v − R)², (v_old + clip(v − v_old, ±ε) − R)²)` (or the unclipped half square) and
+/// its gradient `c_v/m·(v − R)` (0 where the clipped branch wins: the clip is active there).
+fn value_term(v: f32, ret: f32, old: f32, mb: &MinibatchData<'_>, inv_m: f32) -> (f64, f32) {
+    let eps = mb.clip_coef;
+    let unclipped = (v - ret) * (v - ret);
+    if mb.clip_vloss {
+        let vc = old + (v - old).clamp(-eps, eps);
+        let clipped_sq = (vc - ret) * (vc - ret);
+        let g = if unclipped >= clipped_sq {
+            mb.vf_coef * inv_m * (v - ret)
+        } else {
+            0.0
+        };
+        (0.5 * unclipped.max(clipped_sq) as f64, g)
+    } else {
+        (0.5 * unclipped as f64, mb.vf_coef * inv_m * (v - ret))
+    }
 }
 
 /// One chunk `[r0, r1)` of the minibatch: forward, loss terms, backward. Gradients are of
 /// the minibatch means (scaled by `1 / m`), so chunk gradients add up.
+#[allow(clippy::too_many_arguments)]
 fn chunk(
     actor: &MlpParams,
     critic: &MlpParams,
     log_std: &[f32],
+    cost_critic: Option<&MlpParams>,
     mb: &MinibatchData<'_>,
     m: usize,
     r0: usize,
@@ -166,8 +99,8 @@ fn chunk(
     let (d, a) = (mb.obs_dim, mb.act_dim);
     let rows = r1 - r0;
     let x = &mb.obs[r0 * d..r1 * d];
-    let act_a = forward(actor, x, rows);
-    let act_c = forward(critic, x, rows);
+    let act_a = flat::forward_trace(actor, Activation::Tanh, x, rows);
+    let act_c = flat::forward_trace(critic, Activation::Tanh, x, rows);
     let inv_m = 1.0 / m as f32;
     let eps = mb.clip_coef;
     let sigma: Vec<f32> = log_std.iter().map(|l| l.exp()).collect();
@@ -200,30 +133,33 @@ fn chunk(
             g_mu[i * a + k] = g_logp * z / sigma[k];
             g_log_std[k] += g_logp * (z * z - 1.0);
         }
-        let (v, ret) = (act_c.out[i], mb.returns[gi]);
-        let unclipped = (v - ret) * (v - ret);
-        if mb.clip_vloss {
-            let old = mb.old_values[gi];
-            let vc = old + (v - old).clamp(-eps, eps);
-            let clipped_sq = (vc - ret) * (vc - ret);
-            value_sum += 0.5 * unclipped.max(clipped_sq) as f64;
-            // Where the clipped branch wins, the clip is active and the gradient is zero.
-            g_v[i] = if unclipped >= clipped_sq {
-                mb.vf_coef * inv_m * (v - ret)
-            } else {
-                0.0
-            };
-        } else {
-            value_sum += 0.5 * unclipped as f64;
-            g_v[i] = mb.vf_coef * inv_m * (v - ret);
+        let (value, g) = value_term(act_c.out[i], mb.returns[gi], mb.old_values[gi], mb, inv_m);
+        value_sum += value;
+        g_v[i] = g;
+    }
+    // The cost critic (PPO-Lagrangian): the same value loss on the cost returns.
+    let mut cost_value_sum = 0.0f64;
+    let cost_trace = cost_critic.map(|cc| flat::forward_trace(cc, Activation::Tanh, x, rows));
+    let mut g_c = vec![0.0f32; rows];
+    if let (Some(t), Some(tr)) = (&mb.cost, &cost_trace) {
+        for (i, gc) in g_c.iter_mut().enumerate() {
+            let gi = r0 + i;
+            let (value, g) = value_term(tr.out[i], t.returns[gi], t.old_values[gi], mb, inv_m);
+            cost_value_sum += value;
+            *gc = g;
         }
     }
     let t1 = Instant::now();
-    let actor_g = backward(actor, x, rows, &act_a, &g_mu);
-    let critic_g = backward(critic, x, rows, &act_c, &g_v);
+    let actor_g = param_grads(actor, x, rows, &act_a, &g_mu);
+    let critic_g = param_grads(critic, x, rows, &act_c, &g_v);
+    let cost_g = cost_critic
+        .zip(cost_trace.as_ref())
+        .map(|(cc, tr)| param_grads(cc, x, rows, tr, &g_c));
     ChunkOut {
         policy_sum,
         value_sum,
+        cost_value_sum,
+        cost_critic: cost_g,
         kl_sum,
         clipped,
         actor: actor_g,
@@ -244,6 +180,18 @@ pub fn loss_and_grads(
     mb: &MinibatchData<'_>,
     team: &Team,
 ) -> LossGrads {
+    loss_and_grads_with_cost(actor, critic, log_std, None, mb, team)
+}
+
+/// [`loss_and_grads`] with PPO-Lagrangian's cost critic, trained on `mb.cost`.
+pub fn loss_and_grads_with_cost(
+    actor: &MlpParams,
+    critic: &MlpParams,
+    log_std: &[f32],
+    cost_critic: Option<&MlpParams>,
+    mb: &MinibatchData<'_>,
+    team: &Team,
+) -> LossGrads {
     let m = mb.old_log_probs.len();
     let n_chunks = CHUNKS.min(m).max(1);
     let compute = |c: usize| {
@@ -251,6 +199,7 @@ pub fn loss_and_grads(
             actor,
             critic,
             log_std,
+            cost_critic,
             mb,
             m,
             c * m / n_chunks,
@@ -287,11 +236,17 @@ pub fn loss_and_grads(
         critic: MlpParams::zeros(&critic.dims),
         // The entropy bonus: d(−β·H)/d log σ_k = −β.
         log_std: vec![-mb.ent_coef; a],
+        cost_value_loss: 0.0,
+        cost_critic: cost_critic.map(|c| MlpParams::zeros(&c.dims)),
         forward: Duration::ZERO,
         backward: Duration::ZERO,
     };
-    let (mut ps, mut vs, mut kl, mut clipped) = (0.0, 0.0, 0.0, 0usize);
+    let (mut ps, mut vs, mut kl, mut clipped, mut cvs) = (0.0, 0.0, 0.0, 0usize, 0.0);
     for o in &outs {
+        cvs += o.cost_value_sum;
+        if let (Some(t), Some(g)) = (&mut total.cost_critic, &o.cost_critic) {
+            t.add(g);
+        }
         ps += o.policy_sum;
         vs += o.value_sum;
         kl += o.kl_sum;
@@ -311,7 +266,11 @@ pub fn loss_and_grads(
     total.value_loss = vs / mf;
     total.approx_kl = kl / mf;
     total.clip_fraction = clipped as f64 / mf;
+    total.cost_value_loss = cvs / mf;
     total.total = total.policy_loss - mb.ent_coef as f64 * total.entropy
         + mb.vf_coef as f64 * total.value_loss;
+    if total.cost_critic.is_some() {
+        total.total += mb.vf_coef as f64 * total.cost_value_loss;
+    }
     total
 }

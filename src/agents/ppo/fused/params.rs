@@ -2,98 +2,14 @@
 
 use std::time::Duration;
 
-use burn::prelude::*;
-
-use crate::agents::ppo::network::{ActorCritic, Mlp};
-
-/// The weights of one MLP as flat buffers, row-major `[d_in][d_out]` as burn's `Linear`
-/// keeps them, layer by layer from the input side.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MlpParams {
-    /// Widths: input, each hidden layer, output.
-    pub dims: Vec<usize>,
-    /// Layer weights.
-    pub w: Vec<Vec<f32>>,
-    /// Layer biases.
-    pub b: Vec<Vec<f32>>,
-}
-
-impl MlpParams {
-    /// The current weights of a burn [`Mlp`].
-    pub fn from_module(m: &Mlp) -> Self {
-        let read = |d: TensorData| d.try_into_vec::<f32>().expect("f32 parameters");
-        let dims = std::iter::once(m.layers[0].weight.val().dims()[0])
-            .chain(m.layers.iter().map(|l| l.weight.val().dims()[1]))
-            .collect();
-        MlpParams {
-            dims,
-            w: m.layers
-                .iter()
-                .map(|l| read(l.weight.val().into_data()))
-                .collect(),
-            b: m.layers
-                .iter()
-                .map(|l| read(l.bias.as_ref().expect("biased layers").val().into_data()))
-                .collect(),
-        }
-    }
-
-    /// Zeros of the given widths (gradient accumulators).
-    pub fn zeros(dims: &[usize]) -> Self {
-        MlpParams {
-            dims: dims.to_vec(),
-            w: dims.windows(2).map(|d| vec![0.0; d[0] * d[1]]).collect(),
-            b: dims[1..].iter().map(|&d| vec![0.0; d]).collect(),
-        }
-    }
-
-    pub(crate) fn add(&mut self, other: &MlpParams) {
-        for (a, b) in self
-            .w
-            .iter_mut()
-            .chain(self.b.iter_mut())
-            .zip(other.w.iter().chain(other.b.iter()))
-        {
-            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-        }
-    }
-
-    /// The tensors layer by layer: weight, bias.
-    pub fn tensors(&self) -> Vec<&[f32]> {
-        self.w
-            .iter()
-            .zip(&self.b)
-            .flat_map(|(w, b)| [w.as_slice(), b.as_slice()])
-            .collect()
-    }
-
-    /// The tensors layer by layer, mutable.
-    pub fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
-        self.w
-            .iter_mut()
-            .zip(self.b.iter_mut())
-            .flat_map(|(w, b)| [w.as_mut_slice(), b.as_mut_slice()])
-            .collect()
-    }
-
-    /// Every value, for norms and scaling.
-    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut f32> {
-        self.w
-            .iter_mut()
-            .chain(self.b.iter_mut())
-            .flat_map(|v| v.iter_mut())
-    }
-
-    /// Every value.
-    pub fn values(&self) -> impl Iterator<Item = &f32> {
-        self.w.iter().chain(self.b.iter()).flat_map(|v| v.iter())
-    }
-}
+use crate::agents::nn::flat::MlpParams;
+use crate::agents::ppo::network::ActorCritic;
 
 /// Every trained tensor of the actor-critic as flat buffers, in the fixed order of
-/// [`ActorCritic::slots`]: the actor's layers (weight, bias), the critic's, the log-std.
-/// The update steps these with [`crate::agents::ppo::adam::Adam`] and writes them back
-/// into the burn model once per update.
+/// [`ActorCritic::slots`]: the actor's layers (weight, bias), the critic's, the log-std, the
+/// cost critic's (PPO-Lagrangian). The update steps these with
+/// [`crate::agents::nn::adam::Adam`] and writes them back into the burn model once per
+/// update.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
     /// Actor (policy mean).
@@ -102,6 +18,8 @@ pub struct Params {
     pub critic: MlpParams,
     /// State-independent log-std.
     pub log_std: Vec<f32>,
+    /// Cost critic (PPO-Lagrangian only).
+    pub cost_critic: Option<MlpParams>,
 }
 
 impl Params {
@@ -111,12 +29,18 @@ impl Params {
             actor: MlpParams::from_module(&m.actor),
             critic: MlpParams::from_module(&m.critic),
             log_std: m.log_std_values(),
+            cost_critic: m.cost_critic.as_ref().map(MlpParams::from_module),
         }
     }
 
     /// The tensors in [`ActorCritic::slots`] order.
     pub fn tensors(&self) -> Vec<&[f32]> {
-        in_slot_order(&self.actor, &self.critic, &self.log_std)
+        in_slot_order(
+            &self.actor,
+            &self.critic,
+            &self.log_std,
+            self.cost_critic.as_ref(),
+        )
     }
 
     /// The tensors in [`ActorCritic::slots`] order, mutable.
@@ -124,21 +48,37 @@ impl Params {
         let mut out: Vec<&mut [f32]> = self.actor.tensors_mut().into_iter().collect();
         out.extend(self.critic.tensors_mut());
         out.push(&mut self.log_std);
+        if let Some(c) = &mut self.cost_critic {
+            out.extend(c.tensors_mut());
+        }
         out
     }
 }
 
-/// Actor, critic and log-std tensors in [`ActorCritic::slots`] order: the order of
-/// [`Params::tensors`] and [`LossGrads::tensors`].
+/// Actor, critic, log-std and cost-critic tensors in [`ActorCritic::slots`] order: the
+/// order of [`Params::tensors`] and [`LossGrads::tensors`].
 fn in_slot_order<'a>(
     actor: &'a MlpParams,
     critic: &'a MlpParams,
     log_std: &'a [f32],
+    cost_critic: Option<&'a MlpParams>,
 ) -> Vec<&'a [f32]> {
     let mut out: Vec<&[f32]> = actor.tensors().into_iter().collect();
     out.extend(critic.tensors());
     out.push(log_std);
+    if let Some(c) = cost_critic {
+        out.extend(c.tensors());
+    }
     out
+}
+
+/// The cost critic's targets in a minibatch (PPO-Lagrangian).
+#[derive(Clone, Copy)]
+pub struct CostTargets<'a> {
+    /// GAE cost returns.
+    pub returns: &'a [f32],
+    /// Cost values under the rollout's cost critic.
+    pub old_values: &'a [f32],
 }
 
 /// The minibatch and the loss's coefficients.
@@ -167,6 +107,8 @@ pub struct MinibatchData<'a> {
     pub ent_coef: f32,
     /// Value-loss coefficient.
     pub vf_coef: f32,
+    /// The cost critic's targets (PPO-Lagrangian; trained by the same value loss).
+    pub cost: Option<CostTargets<'a>>,
 }
 
 /// Loss terms and gradients of one minibatch.
@@ -190,6 +132,10 @@ pub struct LossGrads {
     pub critic: MlpParams,
     /// d total / d log-std.
     pub log_std: Vec<f32>,
+    /// The cost critic's value loss (0 without one).
+    pub cost_value_loss: f64,
+    /// d total / d cost-critic parameters.
+    pub cost_critic: Option<MlpParams>,
     /// Time spent in forward passes and loss terms.
     pub forward: Duration,
     /// Time spent in backward passes.
@@ -201,15 +147,25 @@ impl LossGrads {
     pub fn norm(&self) -> f64 {
         let sq =
             |it: &mut dyn Iterator<Item = &f32>| it.map(|&g| (g as f64) * (g as f64)).sum::<f64>();
+        let cost = self
+            .cost_critic
+            .as_ref()
+            .map_or(0.0, |c| sq(&mut c.values()));
         (sq(&mut self.actor.values())
             + sq(&mut self.critic.values())
-            + sq(&mut self.log_std.iter()))
-        .sqrt()
+            + sq(&mut self.log_std.iter())
+            + cost)
+            .sqrt()
     }
 
     /// The gradients in [`Params::tensors`] order.
     pub fn tensors(&self) -> Vec<&[f32]> {
-        in_slot_order(&self.actor, &self.critic, &self.log_std)
+        in_slot_order(
+            &self.actor,
+            &self.critic,
+            &self.log_std,
+            self.cost_critic.as_ref(),
+        )
     }
 
     /// Multiplies every gradient by `f`.
@@ -217,5 +173,8 @@ impl LossGrads {
         self.actor.values_mut().for_each(|g| *g *= f);
         self.critic.values_mut().for_each(|g| *g *= f);
         self.log_std.iter_mut().for_each(|g| *g *= f);
+        if let Some(c) = &mut self.cost_critic {
+            c.values_mut().for_each(|g| *g *= f);
+        }
     }
 }

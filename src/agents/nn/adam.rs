@@ -97,7 +97,39 @@ fn step_tensor(
     }
 }
 
+/// Adam's state as plain data (for the small optimizers whose state a checkpoint keeps in
+/// its JSON: the Lagrange multiplier's).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamState {
+    /// Steps taken.
+    pub time: usize,
+    /// First moments.
+    pub m: Vec<Vec<f32>>,
+    /// Second moments.
+    pub v: Vec<Vec<f32>>,
+}
+
 impl Adam {
+    /// The state as plain data.
+    pub fn state(&self) -> AdamState {
+        AdamState {
+            time: self.time,
+            m: self.m.clone(),
+            v: self.v.clone(),
+        }
+    }
+
+    /// An optimizer with ε = `epsilon`, burn's β defaults and the state `s`.
+    pub fn from_state(epsilon: f32, s: &AdamState) -> Self {
+        Adam {
+            epsilon,
+            time: s.time,
+            m: s.m.clone(),
+            v: s.v.clone(),
+            ..Adam::default()
+        }
+    }
+
     /// A fresh optimizer with ε = `epsilon` and burn's β defaults.
     pub fn new(epsilon: f32) -> Self {
         Adam {

@@ -5,7 +5,7 @@
 
 use multiversion::multiversion;
 
-use crate::agents::ppo::network::fast_tanh;
+use crate::agents::nn::plain::fast_tanh;
 
 #[cfg(target_arch = "x86_64")]
 mod x86;
@@ -306,6 +306,21 @@ pub(crate) fn tanh_in_place(x: &mut [f32]) {
 pub(crate) fn tanh_backward(g: &mut [f32], h: &[f32]) {
     for (g, h) in g.iter_mut().zip(h) {
         *g *= 1.0 - h * h;
+    }
+}
+
+/// `g ← g ⊙ [h > 0]`: through ReLU, given its output `h` (PyTorch's rule: no gradient where
+/// the output is 0).
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl",
+    "x86_64+avx2+fma",
+    "x86_64+sse4.1"
+))]
+pub(crate) fn relu_backward(g: &mut [f32], h: &[f32]) {
+    for (g, h) in g.iter_mut().zip(h) {
+        if *h <= 0.0 {
+            *g = 0.0;
+        }
     }
 }
 
