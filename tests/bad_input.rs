@@ -221,6 +221,56 @@ const OVERRIDES: &[(&str, &str, &[&str])] = &[
         "uncertainty.kind=\"fog\"",
         &["unknown variant `fog`"],
     ),
+    // Algorithms: an unknown kind, an unknown field of an algorithm's table, a value out of
+    // its limits, a cost limit above what an episode can cost, a buffer smaller than a batch.
+    (
+        "static_circle",
+        "algorithm.kind=\"td3\"",
+        &["algorithm.kind", "td3"],
+    ),
+    (
+        "static_circle",
+        "algorithm.sac.batchsize=64",
+        &["batchsize"],
+    ),
+    (
+        "static_circle",
+        "algorithm.ppo_lagrangian.cost_limt=0.1",
+        &["cost_limt"],
+    ),
+    (
+        "static_circle",
+        "algorithm.sac.tau=2",
+        &["algorithm.sac.tau"],
+    ),
+    (
+        "static_circle",
+        "algorithm.sac.buffer_size=100",
+        &["algorithm.sac.batch_size", "buffer_size"],
+    ),
+    (
+        "static_circle",
+        "algorithm.ppo_lagrangian.cost_limit=1.5",
+        &[
+            "algorithm.ppo_lagrangian.cost_limit",
+            "a conflict ends the episode",
+        ],
+    ),
+    (
+        "moving_stochastic",
+        "algorithm.ppo_lagrangian.cost_limit=451",
+        &["algorithm.ppo_lagrangian.cost_limit", "step cap"],
+    ),
+    (
+        "static_circle",
+        "algorithm.ppo_lagrangian.lambda_lr=0",
+        &["algorithm.ppo_lagrangian.lambda_lr"],
+    ),
+    (
+        "static_circle",
+        "algorithm.ppo_lagrangian.num_envs=0",
+        &["algorithm.ppo_lagrangian.num_envs"],
+    ),
     ("static_circle", "ppo.gamma=1.5", &["ppo.gamma", "[0, 1]"]),
     ("static_circle", "ppo.gamma=nan", &["ppo.gamma", "[0, 1]"]),
     ("static_circle", "ppo.clip_coef=0", &["ppo.clip_coef"]),

@@ -222,3 +222,60 @@ fn run_seeds_is_a_study_of_one_configuration() {
         "{stdout}"
     );
 }
+
+#[test]
+fn variants_that_switch_the_algorithm_share_one_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("algorithms");
+    let mut args = vec![
+        "-q",
+        "compare",
+        "moving_stochastic",
+        "--variant",
+        "ppo",
+        "--variant",
+        "lag:algorithm.kind=\"ppo_lagrangian\",reward.conflict=0",
+        "--variant",
+        "sac:algorithm.kind=\"sac\",network.hidden=[32,32],algorithm.sac.batch_size=32,algorithm.sac.iteration_steps=200",
+        "--seeds",
+        "1",
+        "--steps",
+        "1024",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "evaluation.protocol.episodes=10",
+    ];
+    args.extend(common::short_set_args());
+    let o = workbench(&args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let csv = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for (row, v, kind) in [
+        (rows[1], "ppo", "ppo"),
+        (rows[2], "lag", "ppo_lagrangian"),
+        (rows[3], "sac", "sac"),
+    ] {
+        assert!(row.starts_with(&format!("{v},")), "{row}");
+        let run = out.join(v).join("seed1");
+        common::assert_complete_run(&run);
+        let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(cfg.contains(&format!("kind = \"{kind}\"")), "{v}: {cfg}");
+        // Each run's log has the core columns, then its algorithm's own.
+        let log = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
+        let header = log.lines().next().unwrap();
+        assert!(header.contains("conflict_steps"), "{header}");
+        let own = match kind {
+            "sac" => "qf_loss",
+            "ppo_lagrangian" => "lagrange_multiplier",
+            _ => "approx_kl",
+        };
+        assert!(header.contains(own), "{v}: {header}");
+    }
+    for f in ["reward_curves.png", "comparison.rrd", "comparison.md"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+}

@@ -68,6 +68,7 @@ fn tables() -> Tables {
     Tables {
         full: "| a |\n".into(),
         summary: "| s |\n".into(),
+        algorithms: "| g |\n".into(),
     }
 }
 
@@ -85,6 +86,12 @@ fn the_tables_replace_only_the_text_between_their_markers() {
     assert_eq!(
         update(&both, &tables()).unwrap(),
         format!("{}\n| a |\n{}\n--\n{}\n| s |\n{}\n", m[0], m[1], s[0], s[1])
+    );
+    let g = workbench::app::results::ALGORITHM_MARKERS;
+    let study = format!("{}\nold\n{}\nrest\n", g[0], g[1]);
+    assert_eq!(
+        update(&study, &tables()).unwrap(),
+        format!("{}\n| g |\n{}\nrest\n", g[0], g[1])
     );
     assert!(update("no markers here", &tables()).is_none());
 }

@@ -1,7 +1,8 @@
 //! The shipped reference runs: `experiments/trained/<experiment>/seed<k>/` (PPO, three seeds
 //! per paper case) and `experiments/trained/<experiment>/<algorithm>/seed<k>/` for every
-//! other registered algorithm, each trained by `workbench run <experiment> --seed <k>` (with
-//! `--set algorithm.kind=…` for another algorithm) from the experiment file as it is now,
+//! other registered algorithm, each trained by `workbench run <experiment> --seed <k>
+//! --test-curve` from the experiment file as it is now (another algorithm's with the `--set`
+//! overrides its folder's `overrides.toml` lists, the algorithm's kind first),
 //! each with its final and its best-validation policy. The fast tests
 //! check that the files say so and that the first iterations retrain bit for bit; the slow
 //! one (`slow_` prefix) re-scores every policy with its protocol.
@@ -12,7 +13,9 @@ use std::path::{Path, PathBuf};
 
 use workbench::agents::log::{csv_columns, to_csv};
 use workbench::agents::{ALGORITHMS, AlgorithmKind};
-use workbench::app::run_dir::{RunDir, Status, shipped_policy, shipped_runs, shipped_runs_of};
+use workbench::app::run_dir::{
+    RunDir, Status, shipped_overrides, shipped_policy, shipped_runs, shipped_runs_of,
+};
 use workbench::experiment::BUILTIN;
 use workbench::protocol::{Summary, evaluate};
 
@@ -34,13 +37,18 @@ fn all_runs() -> Vec<(&'static str, AlgorithmKind, RunDir)> {
         .collect()
 }
 
-/// The experiment as its file defines it now, trained by `kind`.
+/// The experiment as its file defines it now with the overrides the shipped runs of `kind`
+/// were trained with (none for PPO; `overrides.toml` beside another algorithm's seeds).
 fn current(name: &str, kind: AlgorithmKind) -> std::sync::Arc<workbench::experiment::Experiment> {
-    common::exp(name, &[&format!("algorithm.kind=\"{}\"", kind.name())])
+    let set = shipped_overrides(&root(), name, kind).unwrap();
+    let set: Vec<&str> = set.iter().map(String::as_str).collect();
+    let exp = common::exp(name, &set);
+    assert_eq!(exp.kind(), kind, "{name}: the overrides name the algorithm");
+    exp
 }
 
 /// One shipped run: complete, at its file's budget, trained from the file as it is now (with
-/// `kind`), both policies present and scored as its summaries say.
+/// `kind`'s overrides), both policies present and scored as its summaries say.
 fn check_run(name: &str, kind: AlgorithmKind, r: &RunDir) {
     let now = current(name, kind);
     let at = r.path().display().to_string();
@@ -95,7 +103,7 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
 }
 
 /// Bit for bit on every CPU: the update's and the rollout's matrix products sum each
-/// element in one fixed order whatever the instruction set (`src/agents/ppo/fused.rs`), so
+/// element in one fixed order whatever the instruction set (`src/agents/nn/kernels/`), so
 /// a run trained on an AVX-512 machine retrains to the same bits on an AVX2-only one.
 #[test]
 fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {

@@ -20,7 +20,9 @@ use crate::fields::{Field, Limit};
 use crate::sim::Scenario;
 
 /// Which algorithm trains.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AlgorithmKind {
     /// Proximal policy optimisation (the paper's).

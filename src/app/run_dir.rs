@@ -448,7 +448,8 @@ impl RunDir {
     }
 
     /// Run directories under `roots`: a root may itself be a run directory, or hold them up
-    /// to two levels down. Sorted within each root.
+    /// to three levels down (`experiments/trained/<experiment>/<algorithm>/seed<k>`). Sorted
+    /// within each root.
     pub fn find(roots: &[PathBuf]) -> Result<Vec<RunDir>> {
         let mut runs = Vec::new();
         for root in roots {
@@ -460,7 +461,7 @@ impl RunDir {
                 continue;
             }
             let mut level = vec![root.clone()];
-            for _ in 0..2 {
+            for _ in 0..3 {
                 let mut next = Vec::new();
                 for d in &level {
                     let mut entries: Vec<PathBuf> = std::fs::read_dir(d)
@@ -494,6 +495,47 @@ pub fn shipped_folder(root: &Path, experiment: &str, algorithm: AlgorithmKind) -
     } else {
         root.join(experiment).join(algorithm.name())
     }
+}
+
+/// The file beside another algorithm's shipped seed folders that says how they were trained.
+pub const SHIPPED_OVERRIDES: &str = "overrides.toml";
+
+/// `overrides.toml` of a shipped folder: each seed run is `workbench run <experiment>
+/// --seed <k> --test-curve` with these `--set` overrides of the experiment file.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ShippedOverrides {
+    /// The `--set` overrides, `key=value` in the command's form.
+    pub set: Vec<String>,
+}
+
+/// The `--set` overrides the shipped runs of `experiment` by `algorithm` were trained with:
+/// none for PPO's paper rows (trained from the file as it is), the folder's
+/// [`SHIPPED_OVERRIDES`] for another algorithm (which names the algorithm first).
+pub fn shipped_overrides(
+    root: &Path,
+    experiment: &str,
+    algorithm: AlgorithmKind,
+) -> Result<Vec<String>> {
+    if algorithm == AlgorithmKind::Ppo {
+        return Ok(Vec::new());
+    }
+    let path = shipped_folder(root, experiment, algorithm).join(SHIPPED_OVERRIDES);
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let o: ShippedOverrides = toml::from_str(&text).map_err(|e| Error::Invalid {
+        origin: path.display().to_string(),
+        field: "set".into(),
+        message: e.message().to_string(),
+    })?;
+    let kind = format!("algorithm.kind=\"{}\"", algorithm.name());
+    if o.set.first() != Some(&kind) {
+        return Err(Error::Invalid {
+            origin: path.display().to_string(),
+            field: "set".into(),
+            message: format!("must start with {kind}"),
+        });
+    }
+    Ok(o.set)
 }
 
 /// The seed run directories shipped for `experiment` under `root` (PPO's), sorted.

@@ -168,6 +168,33 @@ pub fn forward_rows(p: &MlpParams, activation: Activation, x: &[f32], rows: usiz
     forward_trace(p, activation, x, rows).out
 }
 
+/// The transposes of an MLP's weights, `[d_out][d_in]` layer by layer, for the backward
+/// pass's `g·Wᵀ`: made once per set of weights and shared by every chunk of rows that goes
+/// back through them ([`backward_with`]), instead of once per call. The products read the
+/// same values in the same order either way, so the bits do not change.
+pub struct Transposed(Vec<Vec<f32>>);
+
+impl Transposed {
+    /// The transposes of `p`'s weights.
+    pub fn of(p: &MlpParams) -> Self {
+        Transposed(
+            p.w.iter()
+                .zip(p.dims.windows(2))
+                .map(|(w, d)| {
+                    let (rows, cols) = (d[0], d[1]);
+                    let mut t = vec![0.0f32; rows * cols];
+                    for r in 0..rows {
+                        for (q, &v) in w[r * cols..(r + 1) * cols].iter().enumerate() {
+                            t[q * rows + r] = v;
+                        }
+                    }
+                    t
+                })
+                .collect(),
+        )
+    }
+}
+
 /// Backward through the MLP from `g_out`, the loss gradient of its output (`rows × d_out`),
 /// given the forward pass's `trace` on input `x`: the parameters' gradients into `grads`
 /// when given (overwritten), the input's into `g_input` when given (`rows × d_in`,
@@ -181,9 +208,32 @@ pub fn backward(
     rows: usize,
     trace: &Trace,
     g_out: &[f32],
+    grads: Option<&mut MlpParams>,
+    g_input: Option<&mut [f32]>,
+) {
+    backward_with(p, None, activation, x, rows, trace, g_out, grads, g_input)
+}
+
+/// [`backward`] with the weights' transposes made beforehand (`wt`: [`Transposed::of`]
+/// `p`), when several chunks of rows go back through the same weights.
+#[allow(clippy::too_many_arguments)]
+pub fn backward_with(
+    p: &MlpParams,
+    wt: Option<&Transposed>,
+    activation: Activation,
+    x: &[f32],
+    rows: usize,
+    trace: &Trace,
+    g_out: &[f32],
     mut grads: Option<&mut MlpParams>,
     g_input: Option<&mut [f32]>,
 ) {
+    // `g·Wᵀ` of layer k: through the prepared transpose (`[d_out][d_in]` row-major) or the
+    // kernel's own copy of it.
+    let w_t = |k: usize, d_in: usize, d_out: usize| match wt {
+        Some(t) => View::n(&t.0[k], d_out, d_in),
+        None => View::t(&p.w[k], d_in, d_out),
+    };
     let layers = p.w.len();
     let mut g = g_out.to_vec();
     for k in (0..layers).rev() {
@@ -200,19 +250,14 @@ pub fn backward(
         }
         if k == 0 {
             if let Some(gx) = g_input {
-                matmul(
-                    View::n(&g, rows, d_out),
-                    View::t(&p.w[0], d_in, d_out),
-                    gx,
-                    false,
-                );
+                matmul(View::n(&g, rows, d_out), w_t(0, d_in, d_out), gx, false);
             }
             return;
         }
         let mut g_h = vec![0.0; rows * d_in];
         matmul(
             View::n(&g, rows, d_out),
-            View::t(&p.w[k], d_in, d_out),
+            w_t(k, d_in, d_out),
             &mut g_h,
             false,
         );

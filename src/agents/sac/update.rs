@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use crate::agents::network::Networks;
 use crate::agents::nn::adam::Adam;
-use crate::agents::nn::flat::{self, MlpParams, Trace};
+use crate::agents::nn::flat::{self, MlpParams, Trace, Transposed};
 use crate::agents::nn::team::Team;
 use crate::agents::ppo::gaussian::LN_SQRT_2PI;
 use crate::agents::sac::networks::SacParams;
@@ -224,6 +224,7 @@ fn critic_chunk(
     shapes: &Networks,
     b: &Batch,
     noise: &Noise,
+    qt: &[Transposed; 2],
     alpha: f32,
     s: &StepSettings,
     m: usize,
@@ -281,8 +282,9 @@ fn critic_chunk(
             q_sum = trace.out.iter().map(|&q| q as f64).sum();
         }
         let mut g = MlpParams::zeros(&p.q[i].dims);
-        flat::backward(
+        flat::backward_with(
             &p.q[i],
+            Some(&qt[i]),
             act_c,
             &sa,
             rows,
@@ -303,6 +305,13 @@ fn critic_chunk(
     }
 }
 
+/// The transposed weights the actor phase goes back through: the updated critics' and the
+/// actor's, made once per phase for every chunk.
+struct ActorWeights {
+    q: [Transposed; 2],
+    actor: Transposed,
+}
+
 /// The actor's loss and gradient from one chunk.
 pub struct ActorChunk {
     /// The actor's gradients of `L(π)` (over the whole batch's mean) from these rows.
@@ -320,6 +329,7 @@ fn actor_chunk(
     b: &Batch,
     noise: &Noise,
     c: &CriticChunk,
+    w: &ActorWeights,
     alpha: f32,
     m: usize,
     r0: usize,
@@ -343,8 +353,9 @@ fn actor_chunk(
     let mut g_action = vec![0.0f32; rows * a];
     for i in 0..2 {
         let mut g_sa = vec![0.0f32; rows * (d + a)];
-        flat::backward(
+        flat::backward_with(
             &p.q[i],
+            Some(&w.q[i]),
             act_c,
             &sa,
             rows,
@@ -381,8 +392,9 @@ fn actor_chunk(
         }
     }
     let mut grads = MlpParams::zeros(&p.actor.dims);
-    flat::backward(
+    flat::backward_with(
         &p.actor,
+        Some(&w.actor),
         shapes.actor.activation,
         obs,
         rows,
@@ -447,8 +459,9 @@ pub fn critic_phase(
     team: &Team,
 ) -> CriticPhase {
     let m = b.len();
+    let qt = [Transposed::of(&p.q[0]), Transposed::of(&p.q[1])];
     let chunks = over_chunks(team, m, &|_, r0, r1| {
-        critic_chunk(p, shapes, b, noise, alpha, s, m, r0, r1)
+        critic_chunk(p, shapes, b, noise, &qt, alpha, s, m, r0, r1)
     });
     let mut grads = [
         MlpParams::zeros(&p.q[0].dims),
@@ -483,8 +496,12 @@ pub fn actor_phase(
     team: &Team,
 ) -> (MlpParams, f64) {
     let m = b.len();
+    let w = ActorWeights {
+        q: [Transposed::of(&p.q[0]), Transposed::of(&p.q[1])],
+        actor: Transposed::of(&p.actor),
+    };
     let chunks = over_chunks(team, m, &|c, r0, r1| {
-        actor_chunk(p, shapes, b, noise, &critic.chunks[c], alpha, m, r0, r1)
+        actor_chunk(p, shapes, b, noise, &critic.chunks[c], &w, alpha, m, r0, r1)
     });
     let mut grads = MlpParams::zeros(&p.actor.dims);
     let mut loss = 0.0;

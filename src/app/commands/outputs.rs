@@ -82,18 +82,21 @@ pub(crate) fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
     let empty = results::Tables {
         full: String::new(),
         summary: String::new(),
+        algorithms: String::new(),
     };
     let mut texts = Vec::new();
     for f in &files {
         let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
         if results::update(&text, &empty).is_none() {
             return Err(Error::Usage(format!(
-                "{} lacks the results markers (`{}` … `{}`, or `{}` … `{}`)",
+                "{} lacks the results markers (`{}` … `{}`, `{}` … `{}`, or `{}` … `{}`)",
                 f.display(),
                 results::MARKERS[0],
                 results::MARKERS[1],
                 results::SUMMARY_MARKERS[0],
-                results::SUMMARY_MARKERS[1]
+                results::SUMMARY_MARKERS[1],
+                results::ALGORITHM_MARKERS[0],
+                results::ALGORITHM_MARKERS[1]
             )));
         }
         texts.push(text);

@@ -271,3 +271,188 @@ pub fn min_distance_scatter(
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(3)));
     legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
+
+/// Mean and min–max band over seeds of `series` (one `(x, y)` list per seed, on the same
+/// grid of points: aligned by index up to the shortest, `x` the seeds' mean there; points
+/// where no seed has a finite `y` are left out).
+pub fn band_of(series: &[Vec<(f64, f64)>]) -> Option<Band> {
+    let n = series.iter().map(Vec::len).min()?;
+    let mut b = Band {
+        steps: vec![],
+        mean: vec![],
+        lo: vec![],
+        hi: vec![],
+        seeds: series.len(),
+    };
+    for k in 0..n {
+        let ys: Vec<f64> = series
+            .iter()
+            .map(|s| s[k].1)
+            .filter(|v| v.is_finite())
+            .collect();
+        if ys.is_empty() {
+            continue;
+        }
+        b.steps
+            .push(series.iter().map(|s| s[k].0).sum::<f64>() / series.len() as f64);
+        b.mean.push(ys.iter().sum::<f64>() / ys.len() as f64);
+        b.lo.push(ys.iter().cloned().fold(f64::INFINITY, f64::min));
+        b.hi.push(ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    }
+    (!b.steps.is_empty()).then_some(b)
+}
+
+/// One panel of labelled mean lines with their min–max bands; `x_div` divides the x values
+/// for the axis (1e6: millions of steps).
+fn band_panel(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    caption: &str,
+    (x_desc, y_desc): (&str, &str),
+    x_div: f64,
+    bands: &[(String, Band)],
+    legend_at: SeriesLabelPosition,
+) -> Result<(), String> {
+    let x1 = bands
+        .iter()
+        .filter_map(|(_, b)| b.steps.last().copied())
+        .fold(1e-9, f64::max)
+        / x_div;
+    let lo = bands
+        .iter()
+        .flat_map(|(_, b)| b.lo.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    let hi = bands
+        .iter()
+        .flat_map(|(_, b)| b.hi.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = if lo.is_finite() {
+        range(lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 19))
+        .margin(14)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d(0.0..x1, y0..y1)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(BLACK.mix(0.03))
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(text(14))
+        .axis_desc_style(text(16))
+        .draw()
+        .map_err(draw_err)?;
+    for (k, (label, b)) in bands.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        if b.seeds > 1 {
+            let mut poly: Vec<(f64, f64)> = b
+                .steps
+                .iter()
+                .zip(&b.hi)
+                .map(|(s, v)| (s / x_div, *v))
+                .collect();
+            poly.extend(
+                b.steps
+                    .iter()
+                    .zip(&b.lo)
+                    .rev()
+                    .map(|(s, v)| (s / x_div, *v)),
+            );
+            chart
+                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+                .map_err(draw_err)?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                b.steps.iter().zip(&b.mean).map(|(s, v)| (s / x_div, *v)),
+                c.stroke_width(2),
+            ))
+            .map_err(draw_err)?
+            .label(format!("{label} (mean, min–max of {} seeds)", b.seeds))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    legend(&mut chart, legend_at)
+}
+
+/// The algorithm study of one experiment, three panels: the test protocol's success rate
+/// against environment steps and against the run's own training seconds (wall clock minus
+/// its test-curve runs), from `--test-curve` logs, and the conflict steps met in training
+/// against environment steps; one line per algorithm, mean and min–max over its seeds.
+pub fn algorithm_study(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    caption: &str,
+    study: &[(String, &[super::StudyRun])],
+) -> Result<(), String> {
+    let mut by_steps = Vec::new();
+    let mut by_time = Vec::new();
+    let mut conflicts = Vec::new();
+    for (label, runs) in study {
+        let mut steps = Vec::new();
+        let mut time = Vec::new();
+        let mut conf = Vec::new();
+        for r in *runs {
+            let mut test_s = 0.0;
+            let mut a = Vec::new();
+            let mut t = Vec::new();
+            for e in &r.evals {
+                test_s += e.test_time_s.unwrap_or(0.0);
+                let rate = match (e.test_successes, e.test_episodes) {
+                    (Some(s), Some(n)) if n > 0 => s as f64 / n as f64,
+                    _ => f64::NAN,
+                };
+                a.push((e.step as f64, rate));
+                t.push((e.wall_time_s - test_s, rate));
+            }
+            steps.push(a);
+            time.push(t);
+            conf.push(
+                r.log
+                    .iter()
+                    .map(|row| (row.step as f64, row.core.conflict_steps))
+                    .collect(),
+            );
+        }
+        if let Some(b) = band_of(&steps) {
+            by_steps.push((label.clone(), b));
+        }
+        if let Some(b) = band_of(&time) {
+            by_time.push((label.clone(), b));
+        }
+        if let Some(b) = band_of(&conf) {
+            conflicts.push((label.clone(), b));
+        }
+    }
+    root.fill(&WHITE).map_err(draw_err)?;
+    let (top, body) = root.split_vertically(40);
+    top.draw(&Text::new(caption.to_string(), (20, 10), text(22)))
+        .map_err(draw_err)?;
+    let panels = body.split_evenly((1, 3));
+    band_panel(
+        &panels[0],
+        "(a) test protocol success",
+        ("environment steps (millions)", "success rate"),
+        1e6,
+        &by_steps,
+        SeriesLabelPosition::LowerRight,
+    )?;
+    band_panel(
+        &panels[1],
+        "(b) against training time",
+        ("training seconds (test runs excluded)", "success rate"),
+        1.0,
+        &by_time,
+        SeriesLabelPosition::LowerRight,
+    )?;
+    band_panel(
+        &panels[2],
+        "(c) conflict steps met in training",
+        ("environment steps (millions)", "conflict steps so far"),
+        1e6,
+        &conflicts,
+        SeriesLabelPosition::UpperLeft,
+    )
+}

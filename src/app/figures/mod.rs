@@ -17,7 +17,9 @@ use std::sync::Arc;
 
 use plotters::prelude::*;
 
+use crate::agents::AlgorithmKind;
 use crate::agents::log::LogRow;
+use crate::app::eval_log::EvalRow;
 use crate::app::output::prepare_dir;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
@@ -29,34 +31,85 @@ use crate::sim::scenario::ActionMode;
 use canvas::save_png;
 use registry::{Figure, Kind};
 
-/// Training logs and (optionally) a trained policy of one experiment.
+/// Training logs and (optionally) a trained policy of one experiment: the runs of one
+/// algorithm — PPO's where there are any (the paper's figures are PPO's), else the first
+/// algorithm's found — and every algorithm's runs for the algorithm figure.
 pub struct Case {
-    /// The experiment, as stored in its first run directory.
+    /// The experiment, as stored in its first run directory of that algorithm.
     pub exp: Arc<Experiment>,
-    /// One log per seed run.
+    /// One log per seed run of that algorithm.
     pub logs: Vec<(PathBuf, Vec<LogRow>)>,
     /// Checkpoint of the policy used for evaluation figures.
     pub policy: Option<PathBuf>,
+    /// Every algorithm's runs of the experiment, in registry order.
+    pub by_algorithm: Vec<(AlgorithmKind, Vec<StudyRun>)>,
+}
+
+/// One run of an algorithm study: its training log and its validation (and test-curve) log.
+pub struct StudyRun {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// `train_log.csv`.
+    pub log: Vec<LogRow>,
+    /// `eval_log.csv`.
+    pub evals: Vec<EvalRow>,
 }
 
 /// Collects the run directories under `roots` (see [`RunDir::find`]) and groups them by
-/// experiment.
+/// experiment and algorithm.
 pub fn discover(roots: &[PathBuf]) -> Result<BTreeMap<String, Case>> {
-    let mut cases: BTreeMap<String, Case> = BTreeMap::new();
+    let mut groups: BTreeMap<String, BTreeMap<AlgorithmKind, Vec<(RunDir, Experiment)>>> =
+        BTreeMap::new();
     for d in RunDir::find(roots)? {
         let exp = d.read_experiment()?;
-        let log = d.read_log()?;
-        let case = cases
+        groups
             .entry(exp.scenario.name.clone())
-            .or_insert_with(|| Case {
+            .or_default()
+            .entry(exp.kind())
+            .or_default()
+            .push((d, exp));
+    }
+    let mut cases = BTreeMap::new();
+    for (name, mut by_kind) in groups {
+        let mut by_algorithm = Vec::new();
+        for a in crate::agents::ALGORITHMS {
+            if let Some(runs) = by_kind.get(&a.kind) {
+                let study = runs
+                    .iter()
+                    .map(|(d, _)| {
+                        Ok(StudyRun {
+                            dir: d.path().to_path_buf(),
+                            log: d.read_log()?,
+                            evals: d.read_eval_log()?,
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                by_algorithm.push((a.kind, study));
+            }
+        }
+        let main = if by_kind.contains_key(&AlgorithmKind::Ppo) {
+            AlgorithmKind::Ppo
+        } else {
+            by_algorithm[0].0
+        };
+        let runs = by_kind.remove(&main).expect("the chosen algorithm's runs");
+        let mut case: Option<Case> = None;
+        for (d, exp) in runs {
+            let log = d.read_log()?;
+            let c = case.get_or_insert_with(|| Case {
                 exp: Arc::new(exp),
                 logs: Vec::new(),
                 policy: None,
+                by_algorithm: Vec::new(),
             });
-        case.logs.push((d.path().to_path_buf(), log));
-        if case.policy.is_none() && d.has_checkpoint() {
-            case.policy = Some(d.checkpoint());
+            c.logs.push((d.path().to_path_buf(), log));
+            if c.policy.is_none() && d.has_checkpoint() {
+                c.policy = Some(d.checkpoint());
+            }
         }
+        let mut case = case.expect("a group has runs");
+        case.by_algorithm = by_algorithm;
+        cases.insert(name, case);
     }
     Ok(cases)
 }
@@ -132,7 +185,8 @@ pub fn generate(
             Some(ckpt) => Some(evaluate_policy(exp, ckpt)?),
             None => None,
         };
-        for fig in registry::figures_of(exp) {
+        let studied = case.map_or(0, |c| c.by_algorithm.len());
+        for fig in registry::figures_of(exp, studied) {
             let path = out.join(format!("{}.{}", fig.stem, fig.kind.extension()));
             let ctx = Context {
                 exp,
@@ -188,6 +242,28 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
                 (label(&other), other.scenario.reward.clone()),
             ];
             save_png(path, 1000, 620, |root| curves::reward_term(root, &curves))?;
+        }
+        Kind::Algorithms => {
+            let Some(case) = ctx.case.filter(|c| c.by_algorithm.len() > 1) else {
+                return Ok(Err(format!(
+                    "no runs of a second algorithm of `{}` given",
+                    exp.scenario.name
+                )));
+            };
+            let study: Vec<(String, &[StudyRun])> = case
+                .by_algorithm
+                .iter()
+                .map(|(k, runs)| (k.name().to_string(), runs.as_slice()))
+                .collect();
+            let names: Vec<&str> = study.iter().map(|(n, _)| n.as_str()).collect();
+            let caption = format!(
+                "{}: the algorithms side by side ({})",
+                exp.scenario.name,
+                names.join(", ")
+            );
+            save_png(path, 1500, 520, |root| {
+                curves::algorithm_study(root, &caption, &study)
+            })?;
         }
         Kind::RewardCurves => {
             let Some(case) = ctx.case else {

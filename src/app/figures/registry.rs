@@ -38,6 +38,10 @@ pub enum Kind {
     /// Every failed test episode of every seed run's final policy, flown again from the
     /// indices its `eval_summary.json` records: where and how the runs fall short.
     Failures,
+    /// The algorithm study: the test protocol's success against environment steps and
+    /// against training seconds (`--test-curve` logs), and the conflict steps met in
+    /// training, mean and min–max over seeds per algorithm.
+    Algorithms,
 }
 
 impl Kind {
@@ -200,8 +204,10 @@ pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
 }
 
 /// Every figure of `exp`: the paper's if it has any, else the generic set; plus the
-/// animation `anim_<experiment>` and the failed test episodes `failures_<experiment>`.
-pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
+/// animation `anim_<experiment>`, the failed test episodes `failures_<experiment>` and,
+/// where runs of more than one algorithm are given (`algorithms`: how many), the algorithm
+/// study `algorithms_<experiment>`.
+pub fn figures_of(exp: &Experiment, algorithms: usize) -> Vec<Figure> {
     let paper: Vec<(String, Kind)> = PAPER
         .iter()
         .filter(|(_, e, _)| *e == exp.scenario.name)
@@ -214,6 +220,12 @@ pub fn figures_of(exp: &Experiment) -> Vec<Figure> {
     };
     list.push((format!("anim_{}", exp.scenario.name), Kind::Animation));
     list.push((format!("failures_{}", exp.scenario.name), Kind::Failures));
+    if algorithms > 1 {
+        list.push((
+            format!("algorithms_{}", exp.scenario.name),
+            Kind::Algorithms,
+        ));
+    }
     list.into_iter()
         .map(|(stem, kind)| Figure {
             stem,
