@@ -112,3 +112,46 @@ def test_other_network_shapes_train_evaluate_export_and_load(shape, activations,
     assert np.allclose(exported.act_reference(obs), policy.act(obs), rtol=1e-5, atol=1e-5)
     # Its evaluation from Python is the CLI's.
     assert uas_workbench.evaluate("static_circle", policy)["successes"] == summary["successes"]
+
+
+@pytest.mark.parametrize(
+    "algorithm, sets, squash",
+    [
+        (
+            "sac",
+            ['algorithm.kind="sac"', "network.hidden=[32, 32]", "algorithm.sac.batch_size=64",
+             "algorithm.sac.iteration_steps=200"],
+            "tanh",
+        ),
+        (
+            "ppo_lagrangian",
+            ['algorithm.kind="ppo_lagrangian"', "reward.conflict=0", "ppo.num_envs=4", "ppo.num_steps=128",
+             "ppo.num_minibatches=2", "ppo.update_epochs=1"],
+            "none",
+        ),
+    ],
+)
+def test_other_algorithms_train_export_and_load(algorithm, sets, squash, workbench, tmp_path):
+    # SAC and PPO-Lagrangian through the CLI: a short run, its export, the Rust policy and
+    # the numpy reader of the export in agreement, and the same evaluation from Python.
+    run = tmp_path / "run"
+    args = [a for s in [*sets, "run.eval_every=0"] for a in ("--set", s)]
+    workbench("run", "static_circle", "--steps", "1200", "--out", str(run), *args)
+    summary = json.loads((run / "eval_summary.json").read_text())
+    workbench("export", str(run), "--out", str(tmp_path / "x"))
+    desc = json.loads((tmp_path / "x" / "policy.json").read_text())
+    assert desc["algorithm"] == algorithm
+    assert desc["action"]["squash"] == squash
+    assert (desc.get("critic2") is not None) == (algorithm == "sac")
+    assert (desc.get("cost_critic") is not None) == (algorithm == "ppo_lagrangian")
+    exported = uas_workbench.load_exported(tmp_path / "x")
+    policy = uas_workbench.load_policy(str(run))
+    obs = _observations("static_circle", policy, 200)
+    if squash == "tanh":
+        # numpy's float32 tanh and the Rust policy's (libm's) may differ in the last bit.
+        assert np.allclose(exported.act(obs), policy.act(obs), rtol=1e-6, atol=1e-7)
+    else:
+        assert np.array_equal(exported.act(obs), policy.act(obs))
+    assert np.allclose(exported.act_reference(obs), policy.act(obs), rtol=1e-5, atol=1e-5)
+    assert np.all(np.abs(policy.act(obs)) <= 1.0)
+    assert uas_workbench.evaluate("static_circle", policy)["successes"] == summary["successes"]
