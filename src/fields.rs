@@ -64,6 +64,15 @@ pub enum Limit {
     AnyText,
 }
 
+impl Limit {
+    /// A real number above 0.
+    pub const POSITIVE: Limit = Limit::Real(Real::Positive);
+    /// A real number of at least 0.
+    pub const ZERO_OR_POSITIVE: Limit = Limit::Real(Real::ZeroOrPositive);
+    /// A real number within [0, 1].
+    pub const UNIT: Limit = Limit::Real(Real::Within(0.0, 1.0));
+}
+
 /// One field of the experiment file.
 #[derive(Debug, Clone, Copy)]
 pub struct Field {

@@ -9,16 +9,24 @@ use std::path::Path;
 use std::process::Output;
 
 fn compare(out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "-q",
-        "compare",
-        "moving_stochastic",
-        "--variant",
-        "paper",
-        "--variant",
-        "no_arctan:reward.c_1=0.0,ppo.ent_coef=0.01",
-        "--seeds",
+    compare_variants(
+        &["paper", "no_arctan:reward.c_1=0.0,ppo.ent_coef=0.01"],
         "2",
+        out,
+        extra,
+    )
+}
+
+/// A tiny `compare` of `moving_stochastic`'s `variants` over `seeds` seeds: 1,024 steps per
+/// run on the short schedule, 10 test episodes.
+fn compare_variants(variants: &[&str], seeds: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["-q", "compare", "moving_stochastic"];
+    for v in variants {
+        args.extend(["--variant", v]);
+    }
+    args.extend([
+        "--seeds",
+        seeds,
         "--steps",
         "1024",
         "--jobs",
@@ -27,7 +35,7 @@ fn compare(out: &Path, extra: &[&str]) -> Output {
         out.to_str().unwrap(),
         "--set",
         "evaluation.protocol.episodes=10",
-    ];
+    ]);
     args.extend(common::short_set_args());
     args.extend_from_slice(extra);
     workbench(&args)
@@ -227,29 +235,16 @@ fn run_seeds_is_a_study_of_one_configuration() {
 fn variants_that_switch_the_algorithm_share_one_table() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("algorithms");
-    let mut args = vec![
-        "-q",
-        "compare",
-        "moving_stochastic",
-        "--variant",
-        "ppo",
-        "--variant",
-        "lag:algorithm.kind=\"ppo_lagrangian\",reward.conflict=0",
-        "--variant",
-        "sac:algorithm.kind=\"sac\",network.hidden=[32,32],algorithm.sac.batch_size=32,algorithm.sac.iteration_steps=200",
-        "--seeds",
+    let o = compare_variants(
+        &[
+            "ppo",
+            "lag:algorithm.kind=\"ppo_lagrangian\",reward.conflict=0",
+            "sac:algorithm.kind=\"sac\",network.hidden=[32,32],algorithm.sac.batch_size=32,algorithm.sac.iteration_steps=200",
+        ],
         "1",
-        "--steps",
-        "1024",
-        "--jobs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "evaluation.protocol.episodes=10",
-    ];
-    args.extend(common::short_set_args());
-    let o = workbench(&args);
+        &out,
+        &[],
+    );
     assert!(o.status.success(), "{}", common::stderr(&o));
     let csv = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().collect();

@@ -101,7 +101,7 @@ fn ppo_lagrangian_logs_cost_and_multiplier_and_resumes_bit_for_bit() {
     let rows: Vec<_> = (0..4).map(|_| t.iterate().unwrap()).collect();
     for r in &rows {
         for col in ["episode_cost", "lagrange_multiplier", "cost_value_loss"] {
-            let _ = r.get(col);
+            assert!(r.columns().any(|(m, _)| m.name == col), "{col} logged");
         }
         assert!(r.get("cost_value_loss").is_finite() && r.get("cost_value_loss") >= 0.0);
         assert!(r.get("lagrange_multiplier") >= 0.0);
@@ -110,6 +110,7 @@ fn ppo_lagrangian_logs_cost_and_multiplier_and_resumes_bit_for_bit() {
     let costs: Vec<f64> = rows.iter().map(|r| r.get("episode_cost")).collect();
     let lambdas: Vec<f64> = rows.iter().map(|r| r.get("lagrange_multiplier")).collect();
     eprintln!("episode cost {costs:?}, λ {lambdas:?}");
+    let mut above = 0;
     for (w, c) in lambdas.windows(2).zip(&costs[1..]) {
         if c.is_finite() && *c > 0.5 {
             assert!(
@@ -118,8 +119,10 @@ fn ppo_lagrangian_logs_cost_and_multiplier_and_resumes_bit_for_bit() {
                 w[0],
                 w[1]
             );
+            above += 1;
         }
     }
+    assert!(above > 0, "an iteration above the limit: {costs:?}");
     // Resume continues bit for bit, multiplier included.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("checkpoint.ckpt");

@@ -36,38 +36,32 @@ fn linear_nets() -> Networks {
     }
 }
 
+/// A critic without hidden layers: `Q = v_s·s + v_a·a + c`.
+fn linear_critic([v_s, v_a]: [f32; 2], c: f32) -> MlpParams {
+    MlpParams {
+        dims: vec![2, 1],
+        w: vec![vec![v_s, v_a]],
+        b: vec![vec![c]],
+    }
+}
+
 /// A tiny SAC: one observation, one action; the actor `[μ, log σ] = s·[w_μ, w_σ] + [b_μ, b_σ]`,
 /// each critic `Q = v_s·s + v_a·a + c` (no hidden layers: every value below has a closed form).
 fn tiny_params() -> SacParams {
-    let actor = MlpParams {
-        dims: vec![1, 2],
-        w: vec![vec![0.4, -0.3]],
-        b: vec![vec![0.1, -0.5]],
-    };
-    let q1 = MlpParams {
-        dims: vec![2, 1],
-        w: vec![vec![0.5, -0.7]],
-        b: vec![vec![0.2]],
-    };
-    let q2 = MlpParams {
-        dims: vec![2, 1],
-        w: vec![vec![0.3, 0.9]],
-        b: vec![vec![-0.1]],
-    };
-    let t1 = MlpParams {
-        dims: vec![2, 1],
-        w: vec![vec![0.45, -0.6]],
-        b: vec![vec![0.25]],
-    };
-    let t2 = MlpParams {
-        dims: vec![2, 1],
-        w: vec![vec![0.35, 0.8]],
-        b: vec![vec![-0.05]],
-    };
     SacParams {
-        actor,
-        q: [q1, q2],
-        q_target: [t1, t2],
+        actor: MlpParams {
+            dims: vec![1, 2],
+            w: vec![vec![0.4, -0.3]],
+            b: vec![vec![0.1, -0.5]],
+        },
+        q: [
+            linear_critic([0.5, -0.7], 0.2),
+            linear_critic([0.3, 0.9], -0.1),
+        ],
+        q_target: [
+            linear_critic([0.45, -0.6], 0.25),
+            linear_critic([0.35, 0.8], -0.05),
+        ],
         log_alpha: (0.2f32).ln(),
     }
 }

@@ -115,10 +115,8 @@ pub const ALGORITHMS: &[Algorithm] = &[
         kind: AlgorithmKind::Ppo,
         name: "ppo",
         about: "proximal policy optimisation (Schulman et al. 2017), as the paper trains with Baselines",
-        default_networks: || Networks {
-            actor: MlpSpec::uniform(2, 64, Activation::Tanh),
-            critic: MlpSpec::uniform(2, 64, Activation::Tanh),
-        },
+        // The paper's: two tanh layers of 64 in each network.
+        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
         metrics: || crate::agents::ppo::log::METRICS,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
         train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
@@ -159,10 +157,8 @@ pub const ALGORITHMS: &[Algorithm] = &[
         kind: AlgorithmKind::PpoLagrangian,
         name: "ppo_lagrangian",
         about: "PPO-Lagrangian (Ray, Achiam & Amodei 2019; OmniSafe's PPOLag): PPO with a cost critic and a Lagrange multiplier on the conflict cost",
-        default_networks: || Networks {
-            actor: MlpSpec::uniform(2, 64, Activation::Tanh),
-            critic: MlpSpec::uniform(2, 64, Activation::Tanh),
-        },
+        // The paper's: two tanh layers of 64 in each network.
+        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
         metrics: crate::agents::ppo::lagrangian::metrics,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
         train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),

@@ -8,7 +8,7 @@ use burn::prelude::*;
 
 use crate::agents::network::Activation;
 use crate::agents::nn::kernels::{
-    View, bias_rows, col_sums, matmul, relu_backward, tanh_backward, tanh_in_place,
+    View, bias_rows, col_sums, matmul, relu_backward, tanh_backward, tanh_in_place, transpose,
 };
 use crate::agents::nn::module::Mlp;
 
@@ -42,6 +42,34 @@ impl MlpParams {
                 .map(|l| read(l.bias.as_ref().expect("biased layers").val().into_data()))
                 .collect(),
         }
+    }
+
+    /// The gradients burn's autodiff left for `m`'s parameters in `grads`, in this layout
+    /// (zeros for a parameter without one), without copying the weights themselves.
+    pub fn gradients_of(grads: &burn::optim::GradientsParams, m: &Mlp) -> Self {
+        let read = |t: Option<Tensor<1>>, len: usize| {
+            t.map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"))
+                .unwrap_or_else(|| vec![0.0; len])
+        };
+        let dims: Vec<usize> = std::iter::once(m.layers[0].weight.val().dims()[0])
+            .chain(m.layers.iter().map(|l| l.weight.val().dims()[1]))
+            .collect();
+        let (w, b) = m
+            .layers
+            .iter()
+            .zip(dims.windows(2))
+            .map(|(l, d)| {
+                let bias = l.bias.as_ref().expect("biased layers");
+                let weight = grads
+                    .get::<2>(l.weight.id)
+                    .map(|t| t.reshape([d[0] * d[1]]));
+                (
+                    read(weight, d[0] * d[1]),
+                    read(grads.get::<1>(bias.id), d[1]),
+                )
+            })
+            .unzip();
+        MlpParams { dims, w, b }
     }
 
     /// PyTorch's default `nn.Linear` initialisation (SB3's and CleanRL's SAC networks): every
@@ -180,16 +208,7 @@ impl Transposed {
         Transposed(
             p.w.iter()
                 .zip(p.dims.windows(2))
-                .map(|(w, d)| {
-                    let (rows, cols) = (d[0], d[1]);
-                    let mut t = vec![0.0f32; rows * cols];
-                    for r in 0..rows {
-                        for (q, &v) in w[r * cols..(r + 1) * cols].iter().enumerate() {
-                            t[q * rows + r] = v;
-                        }
-                    }
-                    t
-                })
+                .map(|(w, d)| transpose(w, d[0], d[1]))
                 .collect(),
         )
     }

@@ -149,9 +149,6 @@ pub const MAX_BATCH_FLOATS: u64 = 1 << 26;
 const fn f(path: &'static str, unit: &'static str, limit: Limit, doc: &'static str) -> Field {
     Field::new(path, unit, limit, doc)
 }
-const POSITIVE: Limit = Limit::Real(Real::Positive);
-const ZERO_OR_POSITIVE: Limit = Limit::Real(Real::ZeroOrPositive);
-const UNIT: Limit = Limit::Real(Real::Within(0.0, 1.0));
 
 /// `[algorithm.ppo]`'s fields.
 pub const FIELDS: &[Field] = &[
@@ -182,7 +179,7 @@ pub const FIELDS: &[Field] = &[
     f(
         "learning_rate",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "Adam learning rate (annealed linearly to 0 when anneal_lr)",
     ),
     f(
@@ -191,9 +188,9 @@ pub const FIELDS: &[Field] = &[
         Limit::Flag,
         "anneal the learning rate linearly to 0 over the run",
     ),
-    f("adam_eps", "-", POSITIVE, "Adam ε"),
-    f("gamma", "-", UNIT, "discount γ"),
-    f("gae_lambda", "-", UNIT, "GAE λ"),
+    f("adam_eps", "-", Limit::POSITIVE, "Adam ε"),
+    f("gamma", "-", Limit::UNIT, "discount γ"),
+    f("gae_lambda", "-", Limit::UNIT, "GAE λ"),
     f(
         "norm_adv",
         "-",
@@ -203,7 +200,7 @@ pub const FIELDS: &[Field] = &[
     f(
         "clip_coef",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "surrogate clipping ε (paper: 0.2)",
     ),
     f(
@@ -215,20 +212,25 @@ pub const FIELDS: &[Field] = &[
     f(
         "ent_coef",
         "-",
-        ZERO_OR_POSITIVE,
+        Limit::ZERO_OR_POSITIVE,
         "entropy bonus β (paper eq. 16)",
     ),
-    f("vf_coef", "-", ZERO_OR_POSITIVE, "value-loss coefficient"),
+    f(
+        "vf_coef",
+        "-",
+        Limit::ZERO_OR_POSITIVE,
+        "value-loss coefficient",
+    ),
     f(
         "max_grad_norm",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "global gradient-norm clip (over all parameters together)",
     ),
     f(
         "target_kl",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "stop an update's epochs early above this approximate KL (absent: off)",
     ),
     f(
@@ -252,8 +254,13 @@ pub const FIELDS: &[Field] = &[
     f(
         "obs_clip",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "clip normalised observations to ±this",
     ),
-    f("reward_clip", "-", POSITIVE, "clip scaled rewards to ±this"),
+    f(
+        "reward_clip",
+        "-",
+        Limit::POSITIVE,
+        "clip scaled rewards to ±this",
+    ),
 ];

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::agents::log::series;
 use crate::agents::nn::adam::{Adam, AdamState};
 use crate::agents::ppo::config::PpoConfig;
-use crate::fields::{Field, Limit, Real, Violation};
+use crate::fields::{Field, Limit, Violation};
 
 /// PPO-Lagrangian's own hyper-parameters, and the PPO fields it overrides.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -200,37 +200,32 @@ pub const FIELDS: &[Field] = &[
     f(
         "cost_limit",
         "conflict steps",
-        Limit::Real(Real::ZeroOrPositive),
+        Limit::ZERO_OR_POSITIVE,
         "the mean episode cost λ aims at; at most what an episode can cost (1 where a conflict ends it, else the step cap)",
     ),
     f(
         "lambda_init",
         "-",
-        Limit::Real(Real::ZeroOrPositive),
+        Limit::ZERO_OR_POSITIVE,
         "the Lagrange multiplier λ at the start of training",
     ),
-    f(
-        "lambda_lr",
-        "-",
-        Limit::Real(Real::Positive),
-        "Adam learning rate of λ",
-    ),
+    f("lambda_lr", "-", Limit::POSITIVE, "Adam learning rate of λ"),
     f(
         "lambda_max",
         "-",
-        Limit::Real(Real::ZeroOrPositive),
+        Limit::ZERO_OR_POSITIVE,
         "upper clamp of λ (absent: none)",
     ),
     f(
         "cost_gamma",
         "-",
-        Limit::Real(Real::Within(0.0, 1.0)),
+        Limit::UNIT,
         "discount of the cost returns",
     ),
     f(
         "cost_gae_lambda",
         "-",
-        Limit::Real(Real::Within(0.0, 1.0)),
+        Limit::UNIT,
         "GAE λ of the cost advantages",
     ),
 ];

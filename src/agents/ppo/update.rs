@@ -14,6 +14,7 @@ use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
 use crate::agents::nn::adam::Adam;
+use crate::agents::nn::flat::MlpParams;
 use crate::agents::nn::team::{self, Team};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::fused::{self, LossGrads, MinibatchData, Params};
@@ -428,12 +429,6 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
     let forward = t0.elapsed();
     let t1 = Instant::now();
     let grads = GradientsParams::from_grads(l.total.backward(), model);
-    let read2 = |id, len: usize| -> Vec<f32> {
-        grads
-            .get::<2>(id)
-            .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"))
-            .unwrap_or_else(|| vec![0.0; len])
-    };
     let read1 = |id, len: usize| -> Vec<f32> {
         grads
             .get::<1>(id)
@@ -441,21 +436,7 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
             .unwrap_or_else(|| vec![0.0; len])
     };
     // The gradients in the fast path's flat layout (no copy of the weights themselves).
-    let mlp = |net: &crate::agents::nn::module::Mlp| {
-        let dims: Vec<usize> = std::iter::once(net.layers[0].weight.val().dims()[0])
-            .chain(net.layers.iter().map(|l| l.weight.val().dims()[1]))
-            .collect();
-        let (w, b) = net
-            .layers
-            .iter()
-            .zip(dims.windows(2))
-            .map(|(layer, d)| {
-                let bias = layer.bias.as_ref().expect("biased layers");
-                (read2(layer.weight.id, d[0] * d[1]), read1(bias.id, d[1]))
-            })
-            .unzip();
-        crate::agents::nn::flat::MlpParams { dims, w, b }
-    };
+    let mlp = |net| MlpParams::gradients_of(&grads, net);
     let actor = mlp(&model.actor);
     let critic = mlp(&model.critic);
     let cost_critic = model.cost_critic.as_ref().map(mlp);

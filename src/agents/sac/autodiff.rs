@@ -47,23 +47,6 @@ fn sample(actor: &Mlp, obs: Tensor<2>, eps: Tensor<2>, s: &StepSettings) -> (Ten
     (t, log_prob)
 }
 
-/// The gradient of `module`'s parameters in `grads`, in the flat layout.
-fn read(grads: &GradientsParams, module: &Mlp) -> MlpParams {
-    let mut out = MlpParams::from_module(module);
-    for (k, l) in module.layers.iter().enumerate() {
-        let bias = l.bias.as_ref().expect("biased layers");
-        let vec2 = grads
-            .get::<2>(l.weight.id)
-            .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"));
-        let vec1 = grads
-            .get::<1>(bias.id)
-            .map(|t| t.into_data().try_into_vec::<f32>().expect("f32 gradients"));
-        out.w[k] = vec2.unwrap_or_else(|| vec![0.0; out.w[k].len()]);
-        out.b[k] = vec1.unwrap_or_else(|| vec![0.0; out.b[k].len()]);
-    }
-    out
-}
-
 fn scalar(t: Tensor<1>) -> f64 {
     t.into_scalar::<f32>() as f64
 }
@@ -106,7 +89,10 @@ impl Gradients for Autodiff {
         let qf_loss = scalar(loss.clone());
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         (
-            [read(&grads, &model.q1), read(&grads, &model.q2)],
+            [
+                MlpParams::gradients_of(&grads, &model.q1),
+                MlpParams::gradients_of(&grads, &model.q2),
+            ],
             qf_loss,
             q_mean,
             logp_mean,
@@ -130,6 +116,6 @@ impl Gradients for Autodiff {
         let loss = (logp.mul_scalar(alpha) - min_q).mean();
         let actor_loss = scalar(loss.clone());
         let grads = GradientsParams::from_grads(loss.backward(), &model);
-        (read(&grads, &model.actor), actor_loss)
+        (MlpParams::gradients_of(&grads, &model.actor), actor_loss)
     }
 }

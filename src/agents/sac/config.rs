@@ -156,8 +156,6 @@ impl SacConfig {
 const fn f(path: &'static str, unit: &'static str, limit: Limit, doc: &'static str) -> Field {
     Field::new(path, unit, limit, doc)
 }
-const POSITIVE: Limit = Limit::Real(Real::Positive);
-const UNIT: Limit = Limit::Real(Real::Within(0.0, 1.0));
 
 /// `[algorithm.sac]`'s fields.
 pub const FIELDS: &[Field] = &[
@@ -188,15 +186,15 @@ pub const FIELDS: &[Field] = &[
     f(
         "learning_rate",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "Adam learning rate of the actor, the critics and the entropy coefficient",
     ),
-    f("adam_eps", "-", POSITIVE, "Adam ε"),
-    f("gamma", "-", UNIT, "discount γ"),
+    f("adam_eps", "-", Limit::POSITIVE, "Adam ε"),
+    f("gamma", "-", Limit::UNIT, "discount γ"),
     f(
         "tau",
         "-",
-        UNIT,
+        Limit::UNIT,
         "Polyak coefficient of the target critics: θ' ← (1 − τ)·θ' + τ·θ",
     ),
     f(
@@ -226,7 +224,7 @@ pub const FIELDS: &[Field] = &[
     f(
         "ent_coef",
         "-",
-        POSITIVE,
+        Limit::POSITIVE,
         "the entropy coefficient α: its initial value when autotune, else fixed",
     ),
     f(

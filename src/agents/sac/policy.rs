@@ -102,9 +102,15 @@ impl Policy for SacPolicy {
         self.actor.forward(obs, &mut self.scratch, &mut self.out);
         let a = action.len();
         for (k, act) in action.iter_mut().enumerate() {
-            let ls = self.out[a + k].clamp(self.log_std_min, self.log_std_max);
             let eps: f32 = StandardNormal.sample(&mut self.rng);
-            *act = (self.out[k] + ls.exp() * eps).tanh();
+            let (u, _) = crate::agents::sac::update::pre_squash(
+                self.out[k],
+                self.out[a + k],
+                eps,
+                self.log_std_min,
+                self.log_std_max,
+            );
+            *act = u.tanh();
         }
     }
 }

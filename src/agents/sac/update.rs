@@ -160,6 +160,14 @@ pub struct Sample {
     pub log_prob: Vec<f32>,
 }
 
+/// One component of the squashed Gaussian before the squash: `u = μ + exp(log σ)·ε` with
+/// log σ = `raw` clamped to `[lo, hi]` (the action is `tanh u`); returns `(u, log σ)`.
+#[inline]
+pub fn pre_squash(mu: f32, raw: f32, eps: f32, lo: f32, hi: f32) -> (f32, f32) {
+    let ls = raw.clamp(lo, hi);
+    (mu + ls.exp() * eps, ls)
+}
+
 /// [`Sample`] of `rows` actor outputs.
 pub fn squashed_sample(out: &[f32], eps: &[f32], a: usize, lo: f32, hi: f32) -> Sample {
     let rows = eps.len() / a.max(1);
@@ -174,9 +182,8 @@ pub fn squashed_sample(out: &[f32], eps: &[f32], a: usize, lo: f32, hi: f32) -> 
         let mut logp = 0.0f32;
         for k in 0..a {
             let (mu, raw) = (out[i * 2 * a + k], out[i * 2 * a + a + k]);
-            let ls = raw.clamp(lo, hi);
             let e = eps[i * a + k];
-            let u = mu + ls.exp() * e;
+            let (u, ls) = pre_squash(mu, raw, e, lo, hi);
             let t = u.tanh();
             let j = i * a + k;
             s.u[j] = u;
@@ -445,6 +452,8 @@ pub struct CriticPhase {
     pub q_mean: f64,
     /// mean log π(ã|s).
     pub logp_mean: f64,
+    /// Each chunk's actor pass and sampled actions, which the actor phase reuses (none when
+    /// the gradients came from the reference).
     chunks: Vec<CriticChunk>,
 }
 
@@ -592,20 +601,20 @@ pub fn gradient_step(
     let alpha = p.log_alpha.exp();
     let t0 = Instant::now();
     let mut reference = reference;
-    let (critic_grads, qf_loss, q_mean, logp_mean, phase) = match reference.as_deref_mut() {
+    let critic = match reference.as_deref_mut() {
         Some(r) => {
-            let (g, qf, q, lp) = r.critic(p, b, noise, alpha, s);
-            (g, qf, q, lp, None)
+            let (grads, qf_loss, q_mean, logp_mean) = r.critic(p, b, noise, alpha, s);
+            CriticPhase {
+                grads,
+                qf_loss,
+                q_mean,
+                logp_mean,
+                chunks: Vec::new(),
+            }
         }
-        None => {
-            let mut c = critic_phase(p, shapes, b, noise, alpha, s, team);
-            let g = std::mem::replace(
-                &mut c.grads,
-                [MlpParams::zeros(&[1, 1]), MlpParams::zeros(&[1, 1])],
-            );
-            (g, c.qf_loss, c.q_mean, c.logp_mean, Some(c))
-        }
+        None => critic_phase(p, shapes, b, noise, alpha, s, team),
     };
+    let logp_mean = critic.logp_mean;
     let t1 = Instant::now();
     timings.critic += t1 - t0;
     // The entropy coefficient (step 2): d L / d log α = −(mean log π + H̄).
@@ -616,18 +625,17 @@ pub fn gradient_step(
             .alpha
             .step(s.lr, &mut [std::slice::from_mut(&mut p.log_alpha)], &[&g]);
     }
-    let cg: Vec<&[f32]> = critic_grads[0]
+    let cg: Vec<&[f32]> = critic.grads[0]
         .tensors()
         .into_iter()
-        .chain(critic_grads[1].tensors())
+        .chain(critic.grads[1].tensors())
         .collect();
     optim.critic.step(s.lr, &mut p.critic_tensors_mut(), &cg);
     let t2 = Instant::now();
     timings.optimizer += t2 - t1;
-    let (actor_grads, actor_loss) = match (reference, &phase) {
-        (Some(r), _) => r.actor(p, b, noise, alpha, s),
-        (None, Some(c)) => actor_phase(p, shapes, b, noise, c, alpha, team),
-        (None, None) => unreachable!("the fast path's critic phase ran"),
+    let (actor_grads, actor_loss) = match reference {
+        Some(r) => r.actor(p, b, noise, alpha, s),
+        None => actor_phase(p, shapes, b, noise, &critic, alpha, team),
     };
     let t3 = Instant::now();
     timings.actor += t3 - t2;
@@ -641,11 +649,11 @@ pub fn gradient_step(
     }
     timings.optimizer += t3.elapsed();
     StepStats {
-        qf_loss,
+        qf_loss: critic.qf_loss,
         actor_loss,
         alpha: alpha as f64,
         alpha_loss,
         entropy: -logp_mean,
-        q_mean,
+        q_mean: critic.q_mean,
     }
 }

@@ -17,34 +17,50 @@ pub struct Band {
     pub seeds: usize,
 }
 
+impl Band {
+    /// The band's outline as a polygon: along the maxima, back along the minima, x divided
+    /// by `x_div`.
+    fn outline(&self, x_div: f64) -> Vec<(f64, f64)> {
+        let upper = self.steps.iter().zip(&self.hi);
+        let lower = self.steps.iter().zip(&self.lo).rev();
+        upper.chain(lower).map(|(s, v)| (s / x_div, *v)).collect()
+    }
+}
+
 /// Aligns the seeds' logs on the shortest log's steps (same schedule ⇒ same steps).
 pub fn band(logs: &[Vec<LogRow>]) -> Option<Band> {
-    let n = logs.iter().map(Vec::len).min()?;
-    if n == 0 {
-        return None;
-    }
-    let mut b = Band {
-        steps: vec![],
-        mean: vec![],
-        lo: vec![],
-        hi: vec![],
-        seeds: logs.len(),
+    let series: Vec<Vec<(f64, f64)>> = logs
+        .iter()
+        .map(|l| {
+            l.iter()
+                .map(|r| (r.step as f64, r.core.episode_return_mean))
+                .collect()
+        })
+        .collect();
+    band_of(&series)
+}
+
+/// The largest x of `bands` (at least `x_floor`) and a padded y range of their bands
+/// ([0, 1] when they have no finite value).
+fn extent(bands: &[(String, Band)], x_floor: f64) -> (f64, f64, f64) {
+    let x1 = bands
+        .iter()
+        .filter_map(|(_, b)| b.steps.last().copied())
+        .fold(x_floor, f64::max);
+    let lo = bands
+        .iter()
+        .flat_map(|(_, b)| b.lo.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    let hi = bands
+        .iter()
+        .flat_map(|(_, b)| b.hi.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = if lo.is_finite() {
+        range(lo, hi)
+    } else {
+        (0.0, 1.0)
     };
-    for k in 0..n {
-        let vals: Vec<f64> = logs
-            .iter()
-            .map(|l| l[k].core.episode_return_mean)
-            .filter(|v| v.is_finite())
-            .collect();
-        if vals.is_empty() {
-            continue;
-        }
-        b.steps.push(logs[0][k].step as f64);
-        b.mean.push(vals.iter().sum::<f64>() / vals.len() as f64);
-        b.lo.push(vals.iter().cloned().fold(f64::INFINITY, f64::min));
-        b.hi.push(vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
-    }
-    (!b.steps.is_empty()).then_some(b)
+    (x1, y0, y1)
 }
 
 fn range(lo: f64, hi: f64) -> (f64, f64) {
@@ -86,23 +102,7 @@ pub fn reward_curves(
     caption: &str,
     bands: &[(String, Band)],
 ) -> Result<(), String> {
-    let x1 = bands
-        .iter()
-        .filter_map(|(_, b)| b.steps.last().copied())
-        .fold(1.0, f64::max);
-    let lo = bands
-        .iter()
-        .flat_map(|(_, b)| b.lo.iter().copied())
-        .fold(f64::INFINITY, f64::min);
-    let hi = bands
-        .iter()
-        .flat_map(|(_, b)| b.hi.iter().copied())
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (y0, y1) = if lo.is_finite() {
-        range(lo, hi)
-    } else {
-        (0.0, 1.0)
-    };
+    let (x1, y0, y1) = extent(bands, 1.0);
     let mut chart = ChartBuilder::on(root)
         .caption(caption, (FONT, 22))
         .margin(20)
@@ -124,15 +124,11 @@ pub fn reward_curves(
     for (k, (label, b)) in bands.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         if b.seeds > 1 {
-            let mut poly: Vec<(f64, f64)> = b
-                .steps
-                .iter()
-                .zip(&b.hi)
-                .map(|(s, v)| (s / 1e6, *v))
-                .collect();
-            poly.extend(b.steps.iter().zip(&b.lo).rev().map(|(s, v)| (s / 1e6, *v)));
             let band = chart
-                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.22).filled())))
+                .draw_series(std::iter::once(Polygon::new(
+                    b.outline(1e6),
+                    c.mix(0.22).filled(),
+                )))
                 .map_err(draw_err)?;
             if single {
                 band.label(format!("min–max over {} seeds", b.seeds))
@@ -312,24 +308,8 @@ fn band_panel(
     bands: &[(String, Band)],
     legend_at: SeriesLabelPosition,
 ) -> Result<(), String> {
-    let x1 = bands
-        .iter()
-        .filter_map(|(_, b)| b.steps.last().copied())
-        .fold(1e-9, f64::max)
-        / x_div;
-    let lo = bands
-        .iter()
-        .flat_map(|(_, b)| b.lo.iter().copied())
-        .fold(f64::INFINITY, f64::min);
-    let hi = bands
-        .iter()
-        .flat_map(|(_, b)| b.hi.iter().copied())
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (y0, y1) = if lo.is_finite() {
-        range(lo, hi)
-    } else {
-        (0.0, 1.0)
-    };
+    let (x1, y0, y1) = extent(bands, 1e-9);
+    let x1 = x1 / x_div;
     let mut chart = ChartBuilder::on(area)
         .caption(caption, (FONT, 19))
         .margin(14)
@@ -349,21 +329,11 @@ fn band_panel(
     for (k, (label, b)) in bands.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         if b.seeds > 1 {
-            let mut poly: Vec<(f64, f64)> = b
-                .steps
-                .iter()
-                .zip(&b.hi)
-                .map(|(s, v)| (s / x_div, *v))
-                .collect();
-            poly.extend(
-                b.steps
-                    .iter()
-                    .zip(&b.lo)
-                    .rev()
-                    .map(|(s, v)| (s / x_div, *v)),
-            );
             chart
-                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+                .draw_series(std::iter::once(Polygon::new(
+                    b.outline(x_div),
+                    c.mix(0.2).filled(),
+                )))
                 .map_err(draw_err)?;
         }
         chart

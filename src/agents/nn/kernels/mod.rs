@@ -48,6 +48,17 @@ impl<'a> View<'a> {
     }
 }
 
+/// The transpose (`cols × rows`, row-major) of the row-major `rows × cols` matrix `data`.
+pub(crate) fn transpose(data: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0.0f32; rows * cols];
+    for r in 0..rows {
+        for (q, &v) in data[r * cols..(r + 1) * cols].iter().enumerate() {
+            t[q * rows + r] = v;
+        }
+    }
+    t
+}
+
 /// `c = a · b`, or `c += a · b` when `acc`; `c` is row-major `m × n`.
 ///
 /// Every element is computed in one fixed order — its start value, then one fused
@@ -74,14 +85,7 @@ pub(crate) fn matmul(a: View<'_>, b: View<'_>, c: &mut [f32], acc: bool) {
     // `b` row-major `k × n`: a transposed view is copied (it is a layer's weights, small).
     let copy;
     let b_rows: &[f32] = if b.transposed {
-        let (rows, cols) = (b.rows, b.cols);
-        let mut t = vec![0.0f32; rows * cols];
-        for r in 0..rows {
-            for (q, &v) in b.data[r * cols..(r + 1) * cols].iter().enumerate() {
-                t[q * rows + r] = v;
-            }
-        }
-        copy = t;
+        copy = transpose(b.data, b.rows, b.cols);
         &copy
     } else {
         &b.data[..k * n]
