@@ -357,6 +357,52 @@ fn a_stress_test_finds_failures_and_plays_them_back() {
     assert!(md.contains("failures.rrd"));
 }
 
+/// A screened stress test over the reset draws through the binary: the screening's
+/// episodes are counted, subset simulation runs beside the other searches, the failures
+/// found (their starts and headings chosen by the search) fly again from their draws.
+#[test]
+fn a_screened_stress_test_over_resets_runs_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let o = common::workbench(&[
+        "-q",
+        "assess",
+        "moving_stochastic",
+        "--policy",
+        "velocity_obstacle",
+        "--encounters",
+        "500",
+        "--stress",
+        "2",
+        "--stress-screen",
+        "3",
+        "--stress-resets",
+        "--stress-episodes",
+        "100",
+        "--monte-carlo",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let st = &read_json(&out.join("assessment.json"))["stress"];
+    assert_eq!(st["screen"], 3);
+    let encounters = st["encounters"].as_array().unwrap();
+    assert_eq!(encounters.len(), 2);
+    let screened = st["screening_episodes"].as_u64().unwrap();
+    assert!(screened >= 6, "{screened}");
+    let mut found = 0;
+    for e in encounters {
+        assert!(e["subset_episodes"].as_u64().unwrap() >= 100, "{e}");
+        assert!(!e["subset_levels"].as_array().unwrap().is_empty());
+        found += usize::from(e["subset_most_likely"].is_object() || e["most_likely"].is_object());
+    }
+    assert!(found >= 1, "{st}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("2 plain Monte Carlo episodes"), "{md}");
+    assert!(md.contains("subset simulation"));
+}
+
 /// Every shipped suite names its case, and every shifted case of it validates (the suites'
 /// shifts stay within the fields' limits); most shifts lie outside the paper policies'
 /// training distributions.
@@ -364,8 +410,23 @@ fn a_stress_test_finds_failures_and_plays_them_back() {
 fn every_shipped_suite_validates_against_its_case() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     for (name, _) in workbench::experiment::BUILTIN {
-        let path = root.join("experiments/suites").join(format!("{name}.toml"));
+        assert!(
+            root.join("experiments/suites")
+                .join(format!("{name}.toml"))
+                .is_file(),
+            "{name}: a suite is shipped"
+        );
+    }
+    let mut files: Vec<_> = std::fs::read_dir(root.join("experiments/suites"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 8, "{files:?}");
+    for path in files {
         let suite = workbench::assess::suite::read(&path).unwrap();
+        let name = suite.experiment.as_str();
         let exp = common::exp(name, &[]);
         let cases = workbench::assess::suite::cases(&suite, name, &exp, &|set: &[String]| {
             workbench::experiment::load(name, &root.join("experiments"), set)
@@ -524,7 +585,7 @@ fn the_importance_sampling_estimate_agrees_with_plain_monte_carlo_on_an_encounte
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
         (0..n)
             .filter(|_| {
-                let s = sim.start();
+                let s = sim.start(&[]);
                 rollout(sim, s, &mut rng, usize::MAX).2 <= 0.0
             })
             .count()
@@ -564,5 +625,111 @@ fn the_importance_sampling_estimate_agrees_with_plain_monte_carlo_on_an_encounte
         e.effective_failures > 3.0,
         "effective failures {}",
         e.effective_failures
+    );
+    // Subset simulation on the same encounter: within a factor of three, intervals overlap.
+    let sub = workbench::assess::stress::subset::estimate(
+        &mut sim,
+        &workbench::assess::stress::subset::SubsetSettings {
+            per_level: 500,
+            seed: 4,
+            ..Default::default()
+        },
+    );
+    let shown = format!("{} [{}, {:?}]", sub.probability, sub.lower, sub.upper);
+    assert!(
+        sub.probability > p_mc / 3.0 && sub.probability < p_mc * 3.0,
+        "subset {shown}, Monte Carlo {k} / {n}"
+    );
+    assert!(
+        sub.lower <= hi && sub.upper.unwrap() >= lo,
+        "{shown} vs [{lo}, {hi}]"
+    );
+}
+
+/// With the reset draws searched too, an encounter of `moving_stochastic` keeps only its
+/// intruders' origins: plain Monte Carlo over the start box and the headings, the
+/// cross-entropy and subset estimates over them agree, and a reset chosen by the search
+/// flies exactly as the environment flies that start and those headings.
+#[test]
+fn stress_searches_over_reset_draws_agree_with_monte_carlo() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    use workbench::assess::stress::cem::{CemSettings, estimate};
+    use workbench::assess::stress::uas::{ResetDraws, UasSim};
+    use workbench::assess::stress::{Simulator, rollout};
+    let exp = common::exp("moving_stochastic", &[]);
+    let model = EncounterModel::of(&exp.scenario).unwrap();
+    let mut vo = agents::baseline("velocity_obstacle", &model.scenario, &exp.baselines).unwrap();
+    let spec = model.spec(0);
+    let r = ResetDraws::of(&model.scenario, &spec).unwrap();
+    assert_eq!(r.len(), 2 + 3, "the start's x and y, three headings");
+    // A reset from draws: z = 0 is the middle of every range.
+    let mut env = workbench::sim::make_env(&model.scenario, spec.seed);
+    let start = r.apply(&[0.0; 5], &mut env).unwrap();
+    assert_eq!(start, [1050.0, 125.0]);
+    let mut obs = vec![0.0; workbench::sim::Env::observation_dim(&env)];
+    workbench::sim::Env::reset(&mut env, Some(spec.seed), &mut obs);
+    let headings: Vec<f64> = env
+        .unwrapped()
+        .intruders()
+        .iter()
+        .map(|i| {
+            (i.velocity.y as f64)
+                .atan2(i.velocity.x as f64)
+                .to_degrees()
+        })
+        .collect();
+    for (h, want) in headings.iter().zip([-45.0, 45.0, -135.0]) {
+        assert!((h - want).abs() < 1e-3, "{headings:?}");
+    }
+    let mut sim = UasSim::new(model.scenario.clone(), vo.as_mut(), spec).searching_resets(true);
+    assert_eq!(sim.reset_draws(), 5);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let n = 3000;
+    let k = (0..n)
+        .filter(|_| {
+            let z: Vec<f64> = (0..5).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let s = sim.start(&z);
+            rollout(&mut sim, s, &mut rng, usize::MAX).2 <= 0.0
+        })
+        .count();
+    let [lo, hi] = workbench::protocol::wilson_interval(k, n);
+    let p_mc = k as f64 / n as f64;
+    assert!(
+        k > 20,
+        "the planner fails somewhere over the resets: {k} / {n}"
+    );
+    let e = estimate(
+        &mut sim,
+        &CemSettings {
+            per_iteration: 300,
+            final_samples: 1500,
+            seed: 3,
+            ..CemSettings::default()
+        },
+    );
+    assert!(
+        e.probability > p_mc / 2.0 && e.probability < p_mc * 2.0 && e.lower <= hi,
+        "cross-entropy {} [{}, {:?}], Monte Carlo {k} / {n}",
+        e.probability,
+        e.lower,
+        e.upper
+    );
+    let f = e.most_likely.expect("a failure");
+    assert_eq!(f.reset.len(), 5);
+    let sub = workbench::assess::stress::subset::estimate(
+        &mut sim,
+        &workbench::assess::stress::subset::SubsetSettings {
+            per_level: 500,
+            seed: 4,
+            ..Default::default()
+        },
+    );
+    assert!(
+        sub.probability > p_mc / 3.0 && sub.probability < p_mc * 3.0 && sub.lower <= hi,
+        "subset {} [{}, {:?}], Monte Carlo {k} / {n} [{lo}, {hi}]",
+        sub.probability,
+        sub.lower,
+        sub.upper
     );
 }

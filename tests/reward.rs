@@ -10,6 +10,8 @@ fn input(dg: f64, ds: &[f64], conflict: bool, goal: bool) -> RewardInput<'_> {
         intruder_distances_m: ds,
         conflict,
         goal,
+        turn_deg: 0.0,
+        speed_change_mps: 0.0,
     }
 }
 
@@ -60,4 +62,46 @@ fn c1_zero_switches_the_arctan_term_off() {
         .reward;
     let v = r.step(input(1500.0, &[120.0, 130.0, 140.0], false, false));
     assert!((v - (-1.2 / 100.0)).abs() < 1e-12, "{v}");
+}
+
+/// The smoothness penalty: −scale·(c_turn·|Δψ| + c_speed·|Δv|) on every step, the goal
+/// state's included; off (bit for bit the paper's reward) at its default 0.
+#[test]
+fn the_smoothness_penalty_matches_hand_computed_values() {
+    let plain = common::exp("moving_stochastic", &[])
+        .scenario
+        .reward
+        .clone();
+    let r = &common::exp(
+        "moving_stochastic",
+        &["reward.c_turn=0.05", "reward.c_speed=0.2"],
+    )
+    .scenario
+    .reward;
+    let ds = [1000.0, 220.0, 400.0];
+    let step = |turn_deg: f64, speed_change_mps: f64, goal: bool| RewardInput {
+        turn_deg,
+        speed_change_mps,
+        ..input(1500.0, &ds, false, goal)
+    };
+    // 12° and 3 m/s: (−0.22306742451946815·100 − 0.05·12 − 0.2·3) / 100.
+    let v = r.step(step(12.0, 3.0, false));
+    assert!((v - (-0.22306742451946815 - 0.012)).abs() < 1e-12, "{v}");
+    // On the goal state: 1000 / 100 − (0.05·30) / 100.
+    let v = r.step(step(30.0, 0.0, true));
+    assert!((v - (10.0 - 0.015)).abs() < 1e-12, "{v}");
+    // Without coefficients the change costs nothing, to the bit.
+    assert_eq!(
+        plain.step(step(30.0, 5.0, false)),
+        plain.step(input(1500.0, &ds, false, false))
+    );
+    // A negative coefficient is refused, naming the field.
+    let e = workbench::experiment::load(
+        "moving_stochastic",
+        std::path::Path::new("no-such-dir"),
+        &["reward.c_turn=-1".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("reward.c_turn"), "{e}");
 }

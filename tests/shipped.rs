@@ -74,6 +74,10 @@ fn check_run(name: &str, kind: AlgorithmKind, r: &RunDir) {
         "{at}: trained with --test-curve"
     );
     assert_eq!(r.read_eval().unwrap().successes, s.eval_successes.unwrap());
+    assert!(
+        r.read_eval().unwrap().smoothness.is_some(),
+        "{at}: the summary reports the smoothness (re-shipped by `reship_every_shipped_summary`)"
+    );
     let best = r.read_eval_best().unwrap().expect("eval_best_summary.json");
     assert_eq!(Some(best.successes), s.best_eval_successes, "{at}");
 }
@@ -158,6 +162,16 @@ fn same_scores(now: &Summary, recorded: &Summary, what: &str) {
         );
         assert_eq!(ja, jb, "{what}: episode {}", a.index);
     }
+    // The per-step smoothness, where the recorded summary has it.
+    if recorded.smoothness.is_some() {
+        let json = |s: &Summary| serde_json::to_string(&s.smoothness).unwrap();
+        let again: Summary = serde_json::from_str(&serde_json::to_string(now).unwrap()).unwrap();
+        assert_eq!(
+            json(&again),
+            json(recorded),
+            "{what}: smoothness as recorded"
+        );
+    }
 }
 
 #[test]
@@ -177,5 +191,43 @@ fn slow_every_shipped_policy_scores_as_recorded() {
             &recorded,
             &format!("{at} best"),
         );
+    }
+}
+
+/// Re-ships every shipped run's two evaluation summaries in the current format, run on
+/// purpose when the summary gains a measurement (`cargo test --release --test shipped --
+/// --ignored reship`): each policy is flown again on its protocol, its scores and every
+/// recorded field are checked unchanged, and the summary is written again with the new
+/// fields (today: `smoothness`).
+#[test]
+#[ignore = "rewrites experiments/trained/*/eval*_summary.json; run on purpose"]
+fn reship_every_shipped_summary() {
+    for (name, kind, r) in all_runs() {
+        let exp = current(name, kind);
+        let at = r.path().display().to_string();
+        let targets = [
+            (r.checkpoint(), r.eval_summary(), r.read_eval().unwrap()),
+            (
+                r.best_checkpoint(),
+                r.eval_best(),
+                r.read_eval_best().unwrap().unwrap(),
+            ),
+        ];
+        for (checkpoint, path, recorded) in targets {
+            let (mut policy, _, _) =
+                workbench::agents::load_policy(&checkpoint, &exp.scenario).unwrap();
+            let mut now = evaluate(&exp, &mut policy).0;
+            same_scores(&now, &recorded, &at);
+            now.policy = recorded.policy.clone();
+            // Every field recorded before is as recorded (through one JSON round trip).
+            let fresh: serde_json::Value =
+                serde_json::from_str(&serde_json::to_string(&now).unwrap()).unwrap();
+            let old: serde_json::Value =
+                serde_json::from_str(&serde_json::to_string(&recorded).unwrap()).unwrap();
+            for (k, v) in old.as_object().unwrap() {
+                assert_eq!(&fresh[k], v, "{at}: {k}");
+            }
+            workbench::atomic::write_json(&path, &now).unwrap();
+        }
     }
 }

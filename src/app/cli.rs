@@ -350,6 +350,16 @@ pub(crate) struct AssessArgs {
     /// The tree search's episodes per stressed encounter.
     #[arg(long, value_name = "E", default_value_t = 1000, allow_hyphen_values = true, value_parser = whole_usize)]
     pub(crate) stress_episodes: usize,
+    /// Episodes a stressed encounter must fly clean first (its flight in the assessment,
+    /// then plain Monte Carlo): 1 takes every encounter the policy flies clean; 1000 only
+    /// those where it fails less often than about one in a thousand.
+    #[arg(long, value_name = "E", default_value_t = 1, allow_hyphen_values = true, value_parser = whole_usize)]
+    pub(crate) stress_screen: usize,
+    /// With --stress: search the encounters' reset draws too (the start where the case draws
+    /// it from a box, the intruders' headings), not only the per-step disturbances; each
+    /// encounter then keeps only its intruders' origins.
+    #[arg(long)]
+    pub(crate) stress_resets: bool,
     /// Plain Monte Carlo episodes per stressed encounter.
     #[arg(long, value_name = "M", default_value_t = 10_000, allow_hyphen_values = true, value_parser = whole_usize)]
     pub(crate) monte_carlo: usize,

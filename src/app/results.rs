@@ -108,6 +108,21 @@ fn mean_of(s: &Summary, key: &str, digits: usize) -> String {
         .unwrap_or_else(|| "n/a".into())
 }
 
+/// Heading change per step, mean and p95 — and the speed change where the case commands it.
+fn smoothness(s: &Summary, speed_control: bool) -> String {
+    s.smoothness.map_or("n/a".into(), |m| {
+        let turn = format!("{:.2}°, {:.2}°", m.turn_deg.mean, m.turn_deg.p95);
+        if speed_control {
+            format!(
+                "{turn}; Δv {:.2}, {:.2} m/s",
+                m.speed_change_mps.mean, m.speed_change_mps.p95
+            )
+        } else {
+            turn
+        }
+    })
+}
+
 fn millions(steps: u64) -> String {
     format!("{:.1} M", steps as f64 / 1e6)
 }
@@ -344,12 +359,14 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<Tables> {
         "min separation min / p5 (m)",
         "path / straight",
         "time to goal (s)",
+        "turn / step: mean, p95",
         "paper's level first met: steps / training s",
         "steps",
         "training s",
     ]);
     for exp in exps {
         let n = exp.scenario.protocol_episodes();
+        let speed_control = exp.scenario.dynamics.speed_control;
         let paper = exp
             .scenario
             .evaluation
@@ -410,6 +427,7 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<Tables> {
                 min_sep(l),
                 mean_of(l, PATH_RATIO, 3),
                 mean_of(l, TIME_TO_GOAL, 1),
+                smoothness(l, speed_control),
                 to_paper,
                 millions(s.run.steps),
                 format!("{:.0}", s.run.wall_time_s - s.test_time_s),
@@ -442,6 +460,7 @@ pub fn markdown(exps: &[Arc<Experiment>], root: &Path) -> Result<Tables> {
                 min_sep(&s),
                 mean_of(&s, PATH_RATIO, 3),
                 mean_of(&s, TIME_TO_GOAL, 1),
+                smoothness(&s, speed_control),
             ]);
         }
         summary.row(summary_row);

@@ -188,8 +188,15 @@ pub struct StressReport {
     pub policy: String,
     /// The policy it was set against differentially, if any.
     pub against: Option<String>,
-    /// Encounters scanned for ones the policy flies clean under the model's own draws.
+    /// Encounters scanned for ones the policy flies clean in the screening.
     pub scanned: u64,
+    /// Episodes a searched encounter flew clean first: its flight in the assessment, then
+    /// plain Monte Carlo (`--stress-screen`).
+    pub screen: u64,
+    /// Episodes the screening flew (counted in `episodes`).
+    pub screening_episodes: u64,
+    /// Whether the reset draws were searched too (`--stress-resets`).
+    pub resets: bool,
     /// Each stressed encounter.
     pub encounters: Vec<crate::assess::stress::study::StressedEncounter>,
     /// Each encounter's speedup where a failure was found

@@ -44,6 +44,19 @@ fn compose(scenario: Scenario, t: Training) -> Experiment {
 /// Parses an experiment file's text. Errors name the line and the key.
 pub fn parse(text: &str) -> Result<Experiment, String> {
     use toml::de::{DeTable, Deserializer};
+    // A randomised scenario: its distributions stand where values do, so they are taken
+    // out first and the typed parse reads the nominal values (errors name the field).
+    if let Ok(table) = toml::from_str::<toml::Table>(text) {
+        let mut probe = table.clone();
+        match crate::sim::scenario::random::extract(&mut probe) {
+            Ok(found) if found.is_empty() => {}
+            Ok(_) | Err(_) => {
+                let mut table = table;
+                legacy::upgrade(&mut table)?;
+                return from_table(&table);
+            }
+        }
+    }
     let fmt = |mut e: toml::de::Error| {
         e.set_input(Some(text));
         e.to_string().trim().to_string()
@@ -74,11 +87,14 @@ pub fn parse(text: &str) -> Result<Experiment, String> {
 /// Reads an experiment from its TOML table (the path of `--set` overrides; the old `[ppo]`
 /// form must have been upgraded).
 pub fn from_table(table: &toml::Table) -> Result<Experiment, String> {
-    let (mut scenario, mut training) = (table.clone(), table.clone());
+    let mut table = table.clone();
+    let randomize = crate::sim::scenario::random::extract(&mut table).map_err(|v| v.to_string())?;
+    let (mut scenario, mut training) = (table.clone(), table);
     scenario.retain(|k, _| !TRAINING_KEYS.contains(&k));
     training.retain(|k, _| TRAINING_KEYS.contains(&k));
     let msg = |e: toml::de::Error| e.to_string().trim().to_string();
-    let s = Scenario::deserialize(toml::Value::Table(scenario)).map_err(msg)?;
+    let mut s = Scenario::deserialize(toml::Value::Table(scenario)).map_err(msg)?;
+    s.randomize = randomize;
     let t = Training::deserialize(toml::Value::Table(training)).map_err(msg)?;
     if t.ppo.is_some() {
         return Err("the old `[ppo]` table must be upgraded first".into());

@@ -65,7 +65,9 @@ impl Experiment {
 
     /// The resolved configuration as TOML text (written first into every run directory).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(&self.file_form()).expect("experiment serialises")
+        let mut v = toml::Value::try_from(self.file_form()).expect("experiment serialises");
+        crate::sim::scenario::random::inline(&mut v, &self.scenario.randomize);
+        toml::to_string_pretty(&v).expect("experiment serialises")
     }
 
     fn file_form(&self) -> FileForm<'_> {

@@ -14,4 +14,4 @@ pub use episodes::{
 };
 pub use runner::{evaluate, evaluate_episodes, evaluate_until, evaluate_validation};
 pub use stats::{mean_sd, wilson_interval};
-pub use summary::{EpisodeMetrics, Spread, Summary, percentile};
+pub use summary::{EpisodeMetrics, Smoothness, Spread, StepStat, Summary, percentile};

@@ -8,9 +8,9 @@ use crate::agents::Policy;
 use crate::experiment::Experiment;
 use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
 use crate::protocol::stats::wilson_interval;
-use crate::protocol::summary::{EpisodeMetrics, SPREADS, Spread, Summary};
-use crate::sim::make_env;
+use crate::protocol::summary::{EpisodeMetrics, SPREADS, Smoothness, Spread, Summary};
 use crate::sim::scenario::{ActionMode, Protocol};
+use crate::sim::{Env, make_env};
 
 /// Runs the experiment's protocol with `policy`. Returns the summary and every episode.
 pub fn evaluate(exp: &Arc<Experiment>, policy: &mut dyn Policy) -> (Summary, Vec<Episode>) {
@@ -77,6 +77,9 @@ fn fly(
     // is abandoned. Helpers pass a `stop` that never fires; only the caller's is real.
     let share = |policy: &mut dyn Policy, stop: &dyn Fn() -> bool| {
         let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
+        // The nominal scenario unless the file asks for its distributions here too.
+        env.unwrapped_mut()
+            .randomize(exp.scenario.evaluation.randomized);
         let mut done = Vec::new();
         while !abandoned.load(Relaxed) {
             if stop() {
@@ -159,6 +162,7 @@ pub fn evaluate_episodes(
                 )
             })
             .collect(),
+        smoothness: Smoothness::of(runs.iter().map(|e| &e.trajectory)),
         mean_return: metrics.iter().map(|m| m.return_).sum::<f64>() / n.max(1) as f64,
         mean_action_episode,
         per_episode: metrics,

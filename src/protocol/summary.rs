@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::protocol::episodes::Trajectory;
 use crate::protocol::stats::wilson_interval;
 use crate::sim::scenario::ActionMode;
 
@@ -154,6 +155,58 @@ pub const SPREADS: &[SpreadMetric] = &[
     },
 ];
 
+/// One per-step quantity over every step of a protocol's episodes.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
+pub struct StepStat {
+    /// Mean over the steps.
+    pub mean: f64,
+    /// 95th percentile over the steps (linear interpolation).
+    pub p95: f64,
+}
+
+/// How smoothly a policy flies: the ownship's heading change |Δψ| and speed change |Δv|
+/// per step, over every step of every episode — what the smoothness penalty
+/// (`reward.c_turn`, `reward.c_speed`) pays for, and what a power budget feels.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
+pub struct Smoothness {
+    /// |Δψ| per step (degrees).
+    pub turn_deg: StepStat,
+    /// |Δv| per step (m/s; 0 without speed control).
+    pub speed_change_mps: StepStat,
+    /// Steps measured.
+    pub steps: u64,
+}
+
+impl Smoothness {
+    /// Over the steps of `trajectories` (`None`: no step was flown).
+    pub fn of<'a>(trajectories: impl IntoIterator<Item = &'a Trajectory>) -> Option<Smoothness> {
+        let (mut turns, mut speeds) = (Vec::new(), Vec::new());
+        for t in trajectories {
+            for w in t.ownship.windows(2) {
+                let turn = crate::sim::wrap_angle(w[1][2] - w[0][2]).abs().to_degrees();
+                turns.push(turn);
+                speeds.push((w[1][3] - w[0][3]).abs());
+            }
+        }
+        if turns.is_empty() {
+            return None;
+        }
+        let stat = |mut v: Vec<f32>| {
+            let mean = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+            v.sort_by(f32::total_cmp);
+            StepStat {
+                mean,
+                p95: percentile(&v, 95.0) as f64,
+            }
+        };
+        Some(Smoothness {
+            steps: turns.len() as u64,
+            turn_deg: stat(turns),
+            speed_change_mps: stat(speeds),
+        })
+    }
+}
+
 /// Everything the protocol measured for one policy.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 pub struct Summary {
@@ -191,6 +244,10 @@ pub struct Summary {
     /// The [`SPREADS`] statistics by key (`None`: no episode covered).
     #[serde(flatten)]
     pub spreads: std::collections::BTreeMap<String, Option<Spread>>,
+    /// Heading and speed changes per step ([`Smoothness`]); absent in summaries written
+    /// before it was reported.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothness: Option<Smoothness>,
     /// Mean episode return (the experiment's reward).
     pub mean_return: f64,
     /// With sampled actions: the protocol's first scenario flown with the mean action.
@@ -311,6 +368,19 @@ impl Summary {
         line("truncated", format!("{}", self.truncated));
         for s in SPREADS {
             line(s.label, spread(&self.spread(s.key), s.unit));
+        }
+        if let Some(m) = &self.smoothness {
+            line(
+                "turn per step",
+                format!("mean {:.2}°  p95 {:.2}°", m.turn_deg.mean, m.turn_deg.p95),
+            );
+            line(
+                "speed change / step",
+                format!(
+                    "mean {:.2} m/s  p95 {:.2} m/s",
+                    m.speed_change_mps.mean, m.speed_change_mps.p95
+                ),
+            );
         }
         line("mean return", format!("{:.3}", self.mean_return));
         if let Some(m) = &self.mean_action_episode {

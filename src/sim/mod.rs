@@ -30,3 +30,13 @@ pub type MadeEnv = TimeLimit<UasEnv>;
 pub fn make_env(exp: &Arc<Scenario>, seed: u64) -> MadeEnv {
     TimeLimit::new(UasEnv::new(exp.clone(), seed), exp.episode.max_steps)
 }
+
+/// A training environment: [`make_env`]'s, drawing the scenario's distributions at every
+/// reset, at the curriculum's first width until the trainer says how far it has come
+/// ([`VecEnv::set_training_progress`]).
+pub fn make_training_env(exp: &Arc<Scenario>, seed: u64) -> MadeEnv {
+    let mut env = make_env(exp, seed);
+    env.unwrapped_mut().randomize(true);
+    env.unwrapped_mut().set_training_progress(0.0);
+    env
+}

@@ -68,7 +68,12 @@ impl Observation {
     /// - per intruder w = [P_x, P_y, V_x, V_y, d, Vref_x, Vref_y] (eq. 8): its position and
     ///   velocity in the frame, its distance, and the ownship's velocity relative to it.
     ///
-    /// Each entry is divided by its scale from the experiment file.
+    /// Each entry is divided by its scale from the experiment file. With
+    /// `nearest_obstacles` / `nearest_intruders` = k below the count, the slots hold the k
+    /// nearest (obstacles by centre, intruders by position), in their listed order; above
+    /// it, the empty slots read as a hazard at rest [`ABSENT_SCALES`] position scales
+    /// straight ahead. At k = the count (or absent) every hazard in listed order: the
+    /// paper's layout, bit for bit.
     pub fn write(&self, x: &ObservationInput<'_>, out: &mut [f32]) {
         let frame = RobotFrame::new(x.position, x.goal, x.heading_dir);
         let dg = (x.goal - x.position).length();
@@ -90,14 +95,25 @@ impl Observation {
         }
         let ops = self.obstacle_position_scale_m as f32;
         let ods = self.obstacle_distance_scale_m as f32;
-        for &c in x.obstacle_centers {
+        let mut obstacle = |c: Vector| {
             let p = frame.point(c);
             push(p.y / ops);
             push(p.length() / ods);
+        };
+        let centers = x.obstacle_centers;
+        let slots = self.nearest_obstacles.map_or(centers.len(), |k| k as usize);
+        if slots == centers.len() {
+            centers.iter().for_each(|&c| obstacle(c));
+        } else {
+            let far =
+                frame.origin + frame.ex * (ABSENT_SCALES * self.obstacle_position_scale_m) as f32;
+            for i in nearest(x.position, centers.len(), |i| centers[i], slots) {
+                obstacle(i.map_or(far, |i| centers[i]));
+            }
         }
         let ips = self.intruder_position_scale_m as f32;
         let ids = self.intruder_distance_scale_m as f32;
-        for &(ip, iv) in x.intruders {
+        let mut intruder = |(ip, iv): (Vector, Vector)| {
             let p = frame.point(ip);
             let vi = frame.vector(iv);
             let vref = frame.vector(x.velocity - iv);
@@ -108,7 +124,49 @@ impl Observation {
             push(p.length() / ids);
             push(vref.x / vs);
             push(vref.y / vs);
+        };
+        let all = x.intruders;
+        let slots = self.nearest_intruders.map_or(all.len(), |k| k as usize);
+        if slots == all.len() {
+            all.iter().for_each(|&i| intruder(i));
+        } else {
+            let far =
+                frame.origin + frame.ex * (ABSENT_SCALES * self.intruder_position_scale_m) as f32;
+            for i in nearest(x.position, all.len(), |i| all[i].0, slots) {
+                intruder(i.map_or((far, Vector::ZERO), |i| all[i]));
+            }
         }
         debug_assert_eq!(k, out.len(), "observation buffer length");
     }
+}
+
+/// An empty slot reads as a hazard at rest this many of its position scales straight
+/// ahead (towards the goal): as far as the scales' airspace reaches and beyond.
+pub const ABSENT_SCALES: f64 = 4.0;
+
+/// The `k` slots of `n` hazards: the indices of the k nearest to `from` (ties by index),
+/// in listed order, then `None` for each empty slot when there are fewer than k.
+fn nearest(
+    from: Vector,
+    n: usize,
+    at: impl Fn(usize) -> Vector,
+    k: usize,
+) -> impl Iterator<Item = Option<usize>> {
+    let mut order: Vec<usize> = (0..n).collect();
+    if n > k {
+        order.sort_by(|&a, &b| {
+            let (da, db) = (
+                (at(a) - from).length_squared(),
+                (at(b) - from).length_squared(),
+            );
+            da.total_cmp(&db).then(a.cmp(&b))
+        });
+        order.truncate(k);
+        order.sort_unstable();
+    }
+    let pad = k.saturating_sub(n);
+    order
+        .into_iter()
+        .map(Some)
+        .chain(std::iter::repeat_n(None, pad))
 }

@@ -14,6 +14,10 @@ pub struct RewardInput<'a> {
     pub conflict: bool,
     /// The ownship is inside the goal region.
     pub goal: bool,
+    /// The step's heading change |Δψ| (degrees).
+    pub turn_deg: f64,
+    /// The step's speed change |Δv| (m/s).
+    pub speed_change_mps: f64,
 }
 
 impl Reward {
@@ -29,7 +33,21 @@ impl Reward {
     /// Eq. (13) is the case c_1 = 0 (no intruders), goal = 10, conflict = 16.
     /// A step that is both a conflict and inside the goal region is paid as a conflict: a
     /// conflict is never rewarded as an arrival (the paper does not say; safety first).
+    ///
+    /// Every step, the goal state's included, also pays the smoothness penalty the paper
+    /// names as future work ("a penalty of large heading or speed change due to the power
+    /// consumption", §3.4): `− scale·(c_turn·|Δψ| + c_speed·|Δv|)`, Δψ in degrees, Δv in
+    /// m/s. Both coefficients are 0 in the paper's cases (the term is then not computed).
     pub fn step(&self, x: RewardInput<'_>) -> f64 {
+        let r = self.state_term(&x);
+        if self.c_turn == 0.0 && self.c_speed == 0.0 {
+            return r;
+        }
+        r - self.scale * (self.c_turn * x.turn_deg + self.c_speed * x.speed_change_mps)
+    }
+
+    /// Eqs. (13)/(14) without the smoothness penalty.
+    fn state_term(&self, x: &RewardInput<'_>) -> f64 {
         if x.goal && !x.conflict {
             return self.scale * self.goal;
         }

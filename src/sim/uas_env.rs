@@ -34,6 +34,9 @@ pub struct EnvState {
     /// Conflict now, goal reached.
     flags: [bool; 2],
     next_start: Option<[u32; 2]>,
+    /// A randomised episode's drawn values, as f64 bits in draw order (a range two).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    episode_draws: Vec<u64>,
 }
 
 /// An intruder's state: constant velocity within an episode.
@@ -48,7 +51,17 @@ pub struct Intruder {
 /// One point-mass UAS flying to its goal among the experiment's obstacles and intruders.
 #[derive(Clone)]
 pub struct UasEnv {
+    /// The scenario this episode flies: `base` itself, or its copy with the counts applied
+    /// and (randomising) the distributions drawn.
     exp: Arc<Scenario>,
+    /// The scenario as read.
+    base: Arc<Scenario>,
+    /// Whether resets draw the base's distributions ([`UasEnv::randomize`]).
+    randomizing: bool,
+    /// The curriculum's width (1: the distributions as written).
+    width: f64,
+    /// This episode's drawn values (empty: none drawn).
+    episode_draws: Vec<crate::sim::scenario::random::Drawn>,
     airspace: Airspace,
     rng: Pcg64Mcg,
     goal: Vector,
@@ -66,6 +79,9 @@ pub struct UasEnv {
     /// episode, in order.
     forced: std::collections::VecDeque<f64>,
     drawn: Vec<f64>,
+    /// Quantiles in [0, 1] of the intruders' heading ranges that replace their reset draws
+    /// ([`UasEnv::force_headings`]).
+    forced_headings: Vec<f64>,
     // Scratch buffers, reused every step.
     intruder_pairs: Vec<(Vector, Vector)>,
     intruder_distances: Vec<f64>,
@@ -114,6 +130,16 @@ impl UasEnv {
             counts: [i.steps, i.conflict_steps],
             flags: [i.conflict, i.goal_reached],
             next_start: self.next_start.map(v),
+            episode_draws: self
+                .episode_draws
+                .iter()
+                .flat_map(|d| match d {
+                    crate::sim::scenario::random::Drawn::Value(x) => vec![x.to_bits()],
+                    crate::sim::scenario::random::Drawn::Range(r) => {
+                        vec![r[0].to_bits(), r[1].to_bits()]
+                    }
+                })
+                .collect(),
         }
     }
 
@@ -121,6 +147,12 @@ impl UasEnv {
     /// experiment; an error when its intruder count differs.
     pub fn restore(&mut self, s: &EnvState) -> Result<(), String> {
         const OWN: usize = 10;
+        if !s.episode_draws.is_empty() {
+            let bits: Vec<f64> = s.episode_draws.iter().map(|&b| f64::from_bits(b)).collect();
+            let (exp, draws) = crate::sim::scenario::random::episode_from(&self.base, &bits)?;
+            self.episode_draws = draws;
+            self.fly_scenario(exp);
+        }
         let n = self.exp.intruders.len();
         if s.floats.len() != OWN + 4 * n {
             return Err(format!(
@@ -157,7 +189,12 @@ impl UasEnv {
 
 impl UasEnv {
     /// A new environment seeded with `seed`; call `reset` before stepping.
-    pub fn new(exp: Arc<Scenario>, seed: u64) -> Self {
+    pub fn new(base: Arc<Scenario>, seed: u64) -> Self {
+        let exp = if base.varies() {
+            Arc::new(base.nominal_episode())
+        } else {
+            base.clone()
+        };
         let airspace = Airspace::new(&exp);
         let obstacle_centers = (0..airspace.obstacle_count())
             .map(|i| airspace.obstacle_center(i))
@@ -179,12 +216,45 @@ impl UasEnv {
             info: StepInfo::default(),
             next_start: None,
             forced: std::collections::VecDeque::new(),
+            forced_headings: Vec::new(),
             drawn: Vec::new(),
             intruder_pairs: Vec::with_capacity(n),
             intruder_distances: Vec::with_capacity(n),
             intruders_before: Vec::with_capacity(n),
             exp,
+            base,
+            randomizing: false,
+            width: 1.0,
+            episode_draws: Vec::new(),
         }
+    }
+
+    /// Whether the following resets draw the scenario's distributions (training turns it
+    /// on; the validation and test protocols fly the nominal scenario unless
+    /// `evaluation.randomized`). A scenario without distributions draws nothing either way.
+    pub fn randomize(&mut self, on: bool) {
+        self.randomizing = on;
+    }
+
+    /// Tells the environment how far training has come (steps over the budget, in [0, 1]):
+    /// the curriculum's width from the next reset on (none: 1).
+    pub fn set_training_progress(&mut self, p: f64) {
+        self.width = self.base.curriculum.map_or(1.0, |c| c.width_at(p));
+    }
+
+    /// The scenario as read (this episode's is [`UasEnv::scenario`]).
+    pub fn base_scenario(&self) -> &Arc<Scenario> {
+        &self.base
+    }
+
+    /// Flies `exp` from the next step on: the caches that depend on it rebuilt.
+    fn fly_scenario(&mut self, exp: Scenario) {
+        self.airspace = Airspace::new(&exp);
+        self.obstacle_centers = (0..self.airspace.obstacle_count())
+            .map(|i| self.airspace.obstacle_center(i))
+            .collect();
+        self.goal = v2(exp.goal.position_m);
+        self.exp = Arc::new(exp);
     }
 
     /// The scenario.
@@ -293,7 +363,13 @@ impl UasEnv {
             ) else {
                 return false;
             };
-            let heading = (spawn::uniform(&mut self.rng, spec.heading_deg) as f32).to_radians();
+            let mut heading = spawn::uniform(&mut self.rng, spec.heading_deg);
+            if let Some(&u) = self.forced_headings.get(self.intruders.len()) {
+                // The draw above is still taken: the rest of the episode's stream is the same.
+                let [lo, hi] = spec.heading_deg;
+                heading = lo + (hi - lo) * u;
+            }
+            let heading = (heading as f32).to_radians();
             let velocity = spec.speed_mps as f32 * Vector::new(heading.cos(), heading.sin());
             self.intruders.push(Intruder { position, velocity });
         }
@@ -412,6 +488,14 @@ impl UasEnv {
         self.forced.extend(z.iter().copied());
     }
 
+    /// Every following reset takes intruder k's heading at quantile `u[k]` of its range
+    /// (`lo + (hi − lo)·u`) instead of drawing it (intruders past `u`'s end draw theirs);
+    /// an empty slice restores the draws. A stress search chooses reset draws this way.
+    pub fn force_headings(&mut self, u: &[f64]) {
+        self.forced_headings.clear();
+        self.forced_headings.extend_from_slice(u);
+    }
+
     /// The standard normals drawn in this episode so far, in order (draw k of step t is
     /// `t·per_step + k`: the same components every step).
     pub fn drawn(&self) -> &[f64] {
@@ -446,7 +530,7 @@ impl UasEnv {
 
 impl Env for UasEnv {
     fn observation_dim(&self) -> usize {
-        self.exp.observation_dim()
+        self.base.observation_dim()
     }
 
     fn action_dim(&self) -> usize {
@@ -464,6 +548,13 @@ impl Env for UasEnv {
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> StepInfo {
         if let Some(s) = seed {
             self.rng = Pcg64Mcg::seed_from_u64(s);
+        }
+        if self.randomizing && !self.base.randomize.is_empty() {
+            // Domain randomisation: this episode's world, drawn first from its generator.
+            let (exp, draws) =
+                crate::sim::scenario::random::episode(&self.base, &mut self.rng, self.width);
+            self.episode_draws = draws;
+            self.fly_scenario(exp);
         }
         self.draw_episode();
         self.position = self.start;
@@ -490,11 +581,14 @@ impl Env for UasEnv {
         let a_h = action[0].clamp(-1.0, 1.0) * self.max_turn_rad;
         self.heading = wrap_angle(self.heading + a_h);
         // Paper eq. (12): v(t+1) = a_v, a_v ∈ [0, 40] m/s, held for the step.
+        let speed_before = self.speed;
         if d.speed_control {
             let [lo, hi] = d.speed_range_mps;
             let u = (action[1].clamp(-1.0, 1.0) + 1.0) * 0.5;
             self.speed = (lo + (hi - lo) * u as f64) as f32;
         }
+        let turn_deg = (a_h as f64).abs().to_degrees();
+        let speed_change_mps = (self.speed - speed_before).abs() as f64;
         let before = self.position;
         let mut flown = before + self.velocity() * dt;
         let wind = d.wind_mps;
@@ -571,6 +665,8 @@ impl Env for UasEnv {
             intruder_distances_m: &self.intruder_distances,
             conflict,
             goal,
+            turn_deg,
+            speed_change_mps,
         });
         let terminated = goal || (conflict && self.exp.safety.conflict_terminates);
         self.observe(obs);

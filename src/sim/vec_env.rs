@@ -67,6 +67,14 @@ impl<E: Env> VecEnv<E> {
         v
     }
 
+    /// Tells every environment how far training has come (steps done over the budget): the
+    /// curriculum's width for their next resets ([`crate::sim::UasEnv::set_training_progress`]).
+    pub fn set_training_progress(&mut self, p: f64) {
+        for e in &mut self.envs {
+            e.unwrapped_mut().set_training_progress(p);
+        }
+    }
+
     /// Number of environments.
     pub fn len(&self) -> usize {
         self.envs.len()

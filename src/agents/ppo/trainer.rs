@@ -30,7 +30,7 @@ use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
-use crate::sim::{MadeEnv, make_env};
+use crate::sim::{MadeEnv, make_training_env};
 
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
@@ -233,7 +233,7 @@ impl PpoTrainer {
         let envs = VecEnv::new(
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
-            |s| make_env(&exp, s),
+            |s| make_training_env(&exp, s),
         );
         let plain = PlainActorCritic::from_module(&model);
         let mut t = PpoTrainer {
@@ -299,6 +299,8 @@ impl PpoTrainer {
         let mut truncated = Vec::with_capacity(total);
         let mut final_values = vec![0.0f32; total];
         let mut actions = vec![0.0f32; n * a];
+        self.envs
+            .set_training_progress(self.p.global_step as f64 / self.total_timesteps.max(1) as f64);
         let std: Vec<f32> = self.plain.log_std.iter().map(|l| l.exp()).collect();
         let (actor, critic) = (
             MlpParams::from_module(&self.model.actor),

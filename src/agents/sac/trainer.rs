@@ -34,7 +34,7 @@ use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::{EpisodeStats, VecEnv};
-use crate::sim::{MadeEnv, make_env};
+use crate::sim::{MadeEnv, make_training_env};
 
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
@@ -128,7 +128,7 @@ impl SacTrainer {
         let mut init = Pcg64Mcg::seed_from_u64(seed ^ 0x5AC0_0000_0000_0001);
         let params = SacParams::new(d, a, &setup.networks, cfg.ent_coef, &mut init);
         let envs = VecEnv::new(cfg.num_envs, env_seed(seed), |s| {
-            make_env(&setup.scenario, s)
+            make_training_env(&setup.scenario, s)
         });
         Ok(SacTrainer {
             exp: setup.scenario.clone(),
@@ -188,7 +188,7 @@ impl SacTrainer {
         let file = path.with_file_name(&replay.file);
         let buffer = ReplayBuffer::load(&file, replay.crc32, cfg.buffer_size, d, a)?;
         let mut envs = VecEnv::new(cfg.num_envs, env_seed(ck.state.seed), |s| {
-            make_env(&setup.scenario, s)
+            make_training_env(&setup.scenario, s)
         });
         let (_, recent) = ck.state.rollout.restore(&mut envs).map_err(fail)?;
         let s = ck.state;
@@ -298,6 +298,9 @@ impl SacTrainer {
                 if self.global_step >= self.total_timesteps {
                     break;
                 }
+                self.envs.set_training_progress(
+                    self.global_step as f64 / self.total_timesteps.max(1) as f64,
+                );
                 let t0 = Instant::now();
                 self.choose_actions(&mut actions);
                 let t1 = Instant::now();

@@ -195,21 +195,46 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
     let _ = writeln!(s, "\n## Stress test of {}\n", st.policy);
     let _ = writeln!(
         s,
-        "The first {} encounters that {} flies without an NMAC under the model's own draws \
-         ({} scanned), each searched for its most likely failure — a Monte-Carlo tree search \
-         over the per-step disturbance draws (adaptive stress testing) — with the \
-         cross-entropy method's importance-sampling estimate of its failure probability and \
+        "The first {} encounters that {} flies without an NMAC in {} \
+         ({} scanned), each searched over {} for its most likely failure by a Monte-Carlo \
+         tree search (adaptive stress testing), the cross-entropy method and subset \
+         simulation, the last two with an estimate of the failure probability, and flown by \
          plain Monte Carlo beside them. {} episodes in all, every search rollout counted.\n",
         st.encounters.len(),
         st.policy,
+        if st.screen > 1 {
+            format!(
+                "its flight in the assessment and {} plain Monte Carlo episodes",
+                st.screen - 1
+            )
+        } else {
+            "its flight in the assessment (the model's own draws)".into()
+        },
         st.scanned,
+        if st.resets {
+            "its reset draws (the start where drawn from a box, the intruders' headings; \
+             the origins stay the encounter's) and the per-step disturbance draws"
+        } else {
+            "the per-step disturbance draws"
+        },
         st.episodes
     );
+    if st.encounters.is_empty() {
+        let _ = writeln!(
+            s,
+            "None of the {} encounters scanned flew clean through the screening: failures \
+             are not rare enough for a search to earn its keep (a smaller `--stress-screen` \
+             takes encounters where they are more frequent).\n",
+            st.scanned
+        );
+        return;
+    }
     let mut t = Markdown::new(&[
         "encounter",
         "most likely failure (tree search)",
         "tree search: failing / episodes (first at)",
         "P(failure) [95 %] (cross-entropy: episodes, first failure at, effective failures)",
+        "P(failure) [95 %] (subset simulation: episodes, first failure at, levels)",
         "plain Monte Carlo: failures / episodes (first at)",
         "Monte Carlo episodes per failure ÷ the faster search's first",
     ]);
@@ -225,6 +250,15 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
             first(e.estimate_first_failure_at),
             e.effective_failures
         );
+        let sub = format!(
+            "{:.2e} [{:.2e}, {}] ({}, {}, {})",
+            e.subset_probability,
+            e.subset_lower,
+            e.subset_upper.map_or("-".into(), |u| format!("{u:.2e}")),
+            e.subset_episodes,
+            first(e.subset_first_failure_at),
+            e.subset_levels.len()
+        );
         let mc = &e.monte_carlo;
         t.row(vec![
             e.encounter.to_string(),
@@ -236,13 +270,16 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
                 first(e.search_first_failure_at)
             ),
             p,
+            sub,
             format!(
                 "{} / {} ({})",
                 mc.failures,
                 mc.episodes,
                 first(mc.first_failure_at)
             ),
-            e.speedup.map_or("-".into(), |v| format!("{v:.1}×")),
+            e.speedup.map_or("-".into(), |v| {
+                format!("{}{v:.1}×", if e.speedup_bound { "≥ " } else { "" })
+            }),
         ]);
     }
     s.push_str(&t.render());
@@ -252,12 +289,17 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
         let _ = writeln!(
             s,
             "\nSpeedup over plain Monte Carlo (its episodes per failure — its own count where it \
-             saw one, else 1 / P̂ — over the faster search's episodes to its first failure): \
-             median {:.1}×, range {:.1}×–{:.1}× over {} encounters.\n",
+             saw one, else at least a third of its episodes (the rule of three) — over the \
+             faster search's episodes to its first failure): median {:.1}×, range \
+             {:.1}×–{:.1}× over {} encounters{}.\n",
             v[v.len() / 2],
             v[0],
             v[v.len() - 1],
-            v.len()
+            v.len(),
+            match st.encounters.iter().filter(|e| e.speedup_bound).count() {
+                0 => String::new(),
+                n => format!(" ({n} of them lower bounds: Monte Carlo saw no failure)"),
+            }
         );
     }
     if let Some(b) = &st.against {

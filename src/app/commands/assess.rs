@@ -17,7 +17,7 @@ use crate::app::recording::live::LiveView;
 use crate::app::run_dir::{self, OUTPUT_ROOT, SHIPPED_ROOT};
 use crate::assess::run::{Row, Tally};
 use crate::assess::stress::cem::CemSettings;
-use crate::assess::stress::study::{StressSettings, stress};
+use crate::assess::stress::study::{StressProgress, StressSettings, stress};
 use crate::assess::summary::StressReport;
 use crate::assess::{Context, EncounterModel, Settings, fly_encounters, summarize};
 use crate::error::{Error, Result, exit};
@@ -234,7 +234,8 @@ pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
     if let Some((file, cases)) = &suite_cases {
         let mut specs_all: Vec<String> = specs.clone();
         specs_all.push(args.reference.clone());
-        let report = run_suite(cli, &exp, file, cases, &specs_all, args.suite_episodes)?;
+        let episodes = capped("--suite-episodes", args.suite_episodes)?;
+        let report = run_suite(cli, &exp, file, cases, &specs_all, episodes)?;
         figure::suite_png(&report, &dir.file(AssessDir::SUITE_PNG))?;
         assessment.suite = Some(report);
     }
@@ -281,6 +282,21 @@ pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
     Ok(exit::OK)
 }
 
+/// `value` of a per-encounter budget (`flag`), capped by the encounter cap when it is set
+/// (the docs' examples run under it), with a note.
+fn capped(flag: &str, value: usize) -> Result<usize> {
+    match crate::app::budget::encounters_cap()? {
+        Some(cap) if (cap as usize) < value => {
+            eprintln!(
+                "note: {} caps {flag} at {cap} of {value} episodes",
+                crate::app::budget::ENCOUNTERS_VAR
+            );
+            Ok(cap as usize)
+        }
+        _ => Ok(value),
+    }
+}
+
 /// The stress test of the first policy (and, with --differential, against the second).
 fn stress_test(
     cli: &Cli,
@@ -292,10 +308,13 @@ fn stress_test(
 ) -> Result<(StressReport, Vec<(String, Episode)>)> {
     let settings = StressSettings {
         encounters: args.stress,
-        search_episodes: args.stress_episodes.max(1),
-        monte_carlo: args.monte_carlo,
+        screen: capped("--stress-screen", args.stress_screen.max(1))?,
+        search_episodes: capped("--stress-episodes", args.stress_episodes.max(1))?,
+        monte_carlo: capped("--monte-carlo", args.monte_carlo)?,
         cem: CemSettings::default(),
+        subset: crate::assess::stress::subset::SubsetSettings::default(),
         differential: args.differential,
+        resets: args.stress_resets,
         threads,
         seed: model.first_seed,
     };
@@ -321,9 +340,15 @@ fn stress_test(
     }
     let quiet = cli.quiet;
     let total = args.stress;
-    let out = stress(model, policies, &ctx.policies, &settings, &|k| {
-        if !quiet {
-            eprintln!("stressed {k}/{total} encounters");
+    let out = stress(model, policies, &ctx.policies, &settings, &|p| {
+        if quiet {
+            return;
+        }
+        match p {
+            StressProgress::Screened { scanned, chosen } => {
+                eprintln!("screened {scanned} encounters: {chosen}/{total} fly clean")
+            }
+            StressProgress::Stressed(k) => eprintln!("stressed {k}/{total} encounters"),
         }
     })
     .map_err(Error::Usage)?;
@@ -331,14 +356,19 @@ fn stress_test(
     let episodes = out
         .encounters
         .iter()
-        .map(|e| e.search_episodes + e.estimate_episodes + e.monte_carlo.episodes)
+        .map(|e| {
+            e.search_episodes + e.estimate_episodes + e.subset_episodes + e.monte_carlo.episodes
+        })
         .sum::<u64>()
-        + out.scanned;
+        + out.screening_episodes;
     Ok((
         StressReport {
             policy: ctx.policies[0].clone(),
             against: args.differential.then(|| ctx.policies[1].clone()),
             scanned: out.scanned,
+            screen: settings.screen as u64,
+            screening_episodes: out.screening_episodes,
+            resets: settings.resets,
             encounters: out.encounters,
             speedups,
             episodes,
@@ -511,6 +541,12 @@ fn reproduce_command(args: &AssessArgs, experiment: &str, out: &Path) -> String 
             " --stress {} --stress-episodes {} --monte-carlo {}",
             args.stress, args.stress_episodes, args.monte_carlo
         ));
+        if args.stress_resets {
+            c.push_str(" --stress-resets");
+        }
+        if args.stress_screen > 1 {
+            c.push_str(&format!(" --stress-screen {}", args.stress_screen));
+        }
         if args.differential {
             c.push_str(" --differential");
         }

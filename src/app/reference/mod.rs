@@ -109,6 +109,26 @@ fn fields() -> String {
         }
         out.push_str(&t.render());
     }
+    out.push_str(
+        "\n## Distributions\n\nThese fields may take a distribution instead of a value, drawn \
+         afresh for every training episode (`from`: the nominal value the validation and test \
+         protocols fly, where a `[curriculum]` starts; default the middle of a uniform range, \
+         the first choice). A real takes `{ uniform = [lo, hi] }` or `{ choice = [a, b, …] }`, \
+         a count `{ choice = [n, m, …] }`, a range `{ from = [lo, hi], to = [lo, hi] }` (widened \
+         from `from` to `to`). Every value of a distribution's support is validated as the \
+         field's value. `[]` is any entry of an array; a trailing `[]` a component of a point \
+         (`goal.position_m[0]`: in a file `position_m = [{ uniform = [800.0, 1200.0] }, 2000.0]`).\n\n",
+    );
+    let mut t = crate::app::table::Markdown::new(&["field", "takes", "what"]);
+    for (path, kind, doc) in crate::sim::scenario::random::RANDOMISABLE {
+        let takes = match kind {
+            crate::sim::scenario::random::Kind::Real => "uniform, choice",
+            crate::sim::scenario::random::Kind::Count => "choice",
+            crate::sim::scenario::random::Kind::Range => "from → to",
+        };
+        t.row(vec![format!("`{path}`"), takes.into(), cell(doc)]);
+    }
+    out.push_str(&t.render());
     out
 }
 

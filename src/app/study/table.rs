@@ -27,6 +27,10 @@ pub struct Row {
     pub path_ratio: f64,
     /// Mean time to goal of successful episodes (s).
     pub time_to_goal_s: f64,
+    /// Heading change per step, mean and p95 (degrees; [`crate::protocol::Smoothness`]).
+    pub turn_deg: (f64, f64),
+    /// Speed change per step, mean and p95 (m/s).
+    pub speed_change_mps: (f64, f64),
     /// Wall time per run (s).
     pub wall_time_s: f64,
 }
@@ -71,6 +75,14 @@ pub fn table(results: &[RunResult], variants: &[Variant]) -> Vec<Row> {
                 min_sep_p5: mean(&|r| r.eval.spread(MIN_SEPARATION).map(|s| s.p5 as f64)),
                 path_ratio: mean(&|r| r.eval.spread(PATH_RATIO).map(|s| s.mean as f64)),
                 time_to_goal_s: mean(&|r| r.eval.spread(TIME_TO_GOAL).map(|s| s.mean as f64)),
+                turn_deg: (
+                    mean(&|r| r.eval.smoothness.map(|m| m.turn_deg.mean)),
+                    mean(&|r| r.eval.smoothness.map(|m| m.turn_deg.p95)),
+                ),
+                speed_change_mps: (
+                    mean(&|r| r.eval.smoothness.map(|m| m.speed_change_mps.mean)),
+                    mean(&|r| r.eval.smoothness.map(|m| m.speed_change_mps.p95)),
+                ),
                 wall_time_s: mean(&|r| Some(r.wall_time_s)),
             }
         })
@@ -155,6 +167,23 @@ const COLUMNS: &[Column] = &[
         md_cell: |r| format!("{:.1}", r.time_to_goal_s),
         csv: &["time_to_goal_s"],
         csv_cells: |r| vec![r.time_to_goal_s.to_string()],
+    },
+    Column {
+        md: "turn / step: mean, p95 (°)",
+        md_cell: |r| format!("{:.2}, {:.2}", r.turn_deg.0, r.turn_deg.1),
+        csv: &["turn_mean_deg", "turn_p95_deg"],
+        csv_cells: |r| vec![r.turn_deg.0.to_string(), r.turn_deg.1.to_string()],
+    },
+    Column {
+        md: "speed change / step: mean, p95 (m/s)",
+        md_cell: |r| format!("{:.2}, {:.2}", r.speed_change_mps.0, r.speed_change_mps.1),
+        csv: &["speed_change_mean_mps", "speed_change_p95_mps"],
+        csv_cells: |r| {
+            vec![
+                r.speed_change_mps.0.to_string(),
+                r.speed_change_mps.1.to_string(),
+            ]
+        },
     },
     Column {
         md: "wall time per run (s)",

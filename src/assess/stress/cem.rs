@@ -34,6 +34,9 @@ pub struct CemSettings {
     pub smoothing: f64,
     /// Episodes of the final estimate.
     pub final_samples: usize,
+    /// The final estimate's share of episodes drawn from the model itself (α of the
+    /// defensive mixture): it bounds every weight by 1/α.
+    pub defensive: f64,
     /// Steps sharing one mean per draw component.
     pub block_steps: usize,
     /// Steps at most per episode.
@@ -44,7 +47,7 @@ pub struct CemSettings {
 
 impl Default for CemSettings {
     /// 500 episodes per iteration, ρ = 0.1, at most 10 iterations, α = 0.7, 2,000 final
-    /// episodes, blocks of 25 steps, 10,000 steps, seed 0.
+    /// episodes of which a fifth from the model, blocks of 25 steps, 10,000 steps, seed 0.
     fn default() -> Self {
         CemSettings {
             per_iteration: 500,
@@ -52,6 +55,7 @@ impl Default for CemSettings {
             iterations: 10,
             smoothing: 0.7,
             final_samples: 2000,
+            defensive: 0.2,
             block_steps: 25,
             max_steps: 10_000,
             seed: 0,
@@ -86,6 +90,7 @@ pub struct CemEstimate {
 }
 
 struct Sample {
+    reset: Vec<f64>,
     draws: Vec<f64>,
     log_w: f64,
     log_l: f64,
@@ -100,14 +105,23 @@ fn mean_at(mu: &[Vec<f64>], t: usize, c: usize, block: usize) -> f64 {
 
 fn sample<S: Simulator>(
     sim: &mut S,
-    mu: &[Vec<f64>],
+    (mu_reset, mu): (&[f64], &[Vec<f64>]),
     block: usize,
     rng: &mut Pcg64Mcg,
     max_steps: usize,
 ) -> Sample {
     let d = sim.draws_per_step();
-    let mut state = sim.start();
-    let (mut draws, mut log_w, mut log_l, mut steps) = (Vec::new(), 0.0, 0.0, 0);
+    let mut log_w = 0.0;
+    let reset: Vec<f64> = mu_reset
+        .iter()
+        .map(|&m| {
+            let e: f64 = StandardNormal.sample(rng);
+            log_w += 0.5 * m * m - m * (m + e);
+            m + e
+        })
+        .collect();
+    let mut state = sim.start(&reset);
+    let (mut draws, mut log_l, mut steps) = (Vec::new(), sim.reset_log_density(&reset), 0);
     let mut z = vec![0.0; d];
     for t in 0..max_steps {
         for (c, v) in z.iter_mut().enumerate() {
@@ -125,6 +139,7 @@ fn sample<S: Simulator>(
     }
     Sample {
         miss: sim.miss(&state),
+        reset,
         draws,
         log_w,
         log_l,
@@ -132,10 +147,29 @@ fn sample<S: Simulator>(
     }
 }
 
+/// `ln p(x)/q_μ(x)` of a sample's draws: `Σ (μ²/2 − μ·z)`.
+fn log_ratio((mu_reset, mu): (&[f64], &[Vec<f64>]), block: usize, d: usize, x: &Sample) -> f64 {
+    let r: f64 = mu_reset
+        .iter()
+        .zip(&x.reset)
+        .map(|(m, z)| 0.5 * m * m - m * z)
+        .sum();
+    r + x
+        .draws
+        .iter()
+        .enumerate()
+        .map(|(k, z)| {
+            let m = mean_at(mu, k / d, k % d, block);
+            0.5 * m * m - m * z
+        })
+        .sum::<f64>()
+}
+
 /// Keeps `x` as the most likely failure so far when it failed and is likelier.
 fn keep(x: &Sample, episodes: u64, best: &mut Option<Failure>) {
     if x.miss <= 0.0 && best.as_ref().is_none_or(|b| x.log_l > b.log_likelihood) {
         *best = Some(Failure {
+            reset: x.reset.clone(),
             draws: x.draws.clone(),
             log_likelihood: x.log_l,
             miss: x.miss,
@@ -153,6 +187,8 @@ pub fn estimate<S: Simulator>(sim: &mut S, s: &CemSettings) -> CemEstimate {
     let block = s.block_steps.max(1);
     // μ[b][c]: the mean of component c over the steps of block b.
     let mut mu: Vec<Vec<f64>> = Vec::new();
+    // The reset draws' means (one each: a reset is one draw per component).
+    let mut mu_reset = vec![0.0; sim.reset_draws()];
     let mut episodes = 0u64;
     let mut most_likely: Option<Failure> = None;
     let mut first_failure_at = None;
@@ -163,7 +199,7 @@ pub fn estimate<S: Simulator>(sim: &mut S, s: &CemSettings) -> CemEstimate {
         let mut batch: Vec<Sample> = (0..s.per_iteration.max(1))
             .map(|_| {
                 episodes += 1;
-                let x = sample(sim, &mu, block, &mut rng, s.max_steps);
+                let x = sample(sim, (&mu_reset, &mu), block, &mut rng, s.max_steps);
                 if x.miss <= 0.0 {
                     first_failure_at.get_or_insert(episodes);
                 }
@@ -196,6 +232,19 @@ pub fn estimate<S: Simulator>(sim: &mut S, s: &CemSettings) -> CemEstimate {
                 den[t / block][c] += w;
             }
         }
+        let (mut num_r, mut den_r) = (vec![0.0; mu_reset.len()], 0.0);
+        for x in &elite {
+            let w = (x.log_w - top).exp();
+            for (n, z) in num_r.iter_mut().zip(&x.reset) {
+                *n += w * z;
+            }
+            den_r += w;
+        }
+        if den_r > 0.0 {
+            for (m, n) in mu_reset.iter_mut().zip(&num_r) {
+                *m = s.smoothing * (n / den_r) + (1.0 - s.smoothing) * *m;
+            }
+        }
         if mu.len() < blocks {
             mu.resize(blocks, vec![0.0; d]);
         }
@@ -211,16 +260,29 @@ pub fn estimate<S: Simulator>(sim: &mut S, s: &CemSettings) -> CemEstimate {
             break;
         }
     }
-    // The estimate from the fitted proposal.
+    // The estimate from the fitted proposal, mixed defensively with the model (Hesterberg,
+    // Technometrics 37, 1995): q = α·p + (1 − α)·q_μ, so w = p/q = 1/(α + (1 − α)·q_μ/p) ≤ 1/α
+    // — a failure mode the fitted shift misses can no longer carry an unbounded weight.
     let m = s.final_samples.max(1);
+    let alpha = s.defensive.clamp(0.0, 1.0);
+    let (none_r, none) = (vec![0.0; mu_reset.len()], Vec::new());
     let (mut sum, mut sum_sq, mut fails) = (0.0f64, 0.0f64, 0u64);
     for _ in 0..m {
         episodes += 1;
-        let x = sample(sim, &mu, block, &mut rng, s.max_steps);
+        let nominal = rand::Rng::random::<f64>(&mut rng) < alpha;
+        let mut x = if nominal {
+            sample(sim, (&none_r, &none), block, &mut rng, s.max_steps)
+        } else {
+            sample(sim, (&mu_reset, &mu), block, &mut rng, s.max_steps)
+        };
+        if nominal {
+            x.log_w = log_ratio((&mu_reset, &mu), block, sim.draws_per_step().max(1), &x);
+        }
         keep(&x, episodes, &mut most_likely);
         if x.miss <= 0.0 {
             first_failure_at.get_or_insert(episodes);
-            let w = x.log_w.exp();
+            // x.log_w = ln p/q_μ.
+            let w = 1.0 / (alpha + (1.0 - alpha) * (-x.log_w).exp());
             sum += w;
             sum_sq += w * w;
             fails += 1;
@@ -264,6 +326,7 @@ mod tests {
         for seed in 0..8 {
             let mut walk = Walk {
                 steps: 16,
+                start_sd: 0.0,
                 scale: 1.0,
                 barrier: 14.0,
                 band: None,

@@ -81,7 +81,10 @@ pub struct MctsResult {
 pub fn search<S: Simulator>(sim: &mut S, s: &MctsSettings) -> MctsResult {
     let mut rng = Pcg64Mcg::seed_from_u64(s.seed);
     let d = sim.draws_per_step();
-    let root_state = sim.start();
+    // With reset draws the root's children are resets (their state the episode's start);
+    // the root's own state is never stepped.
+    let r = sim.reset_draws();
+    let root_state = sim.start(&vec![0.0; r]);
     let mut nodes: Vec<Node<S::State>> = vec![Node {
         state: root_state,
         log_l: 0.0,
@@ -111,6 +114,7 @@ pub fn search<S: Simulator>(sim: &mut S, s: &MctsSettings) -> MctsResult {
         // Selection down to a node that may widen (or an ended one).
         let mut path = vec![0usize];
         let mut draws: Vec<f64> = Vec::new();
+        let mut reset: Vec<f64> = Vec::new();
         let value;
         loop {
             let at = *path.last().expect("the root");
@@ -122,13 +126,28 @@ pub fn search<S: Simulator>(sim: &mut S, s: &MctsSettings) -> MctsResult {
             let allowed =
                 (s.widen_k * (node.visits.max(1) as f64).powf(s.widen_alpha)).ceil() as usize;
             if node.children.len() < allowed || node.depth + 1 >= s.max_steps {
-                // Expansion: a fresh draw for the next step, then a rollout.
-                let z: Vec<f64> = (0..d).map(|_| StandardNormal.sample(&mut rng)).collect();
-                let mut state = node.state.clone();
-                let ended = sim.step(&mut state, &z) || node.depth + 1 >= s.max_steps;
-                let log_l = node.log_l + sim.log_density(&z);
-                let depth = node.depth + 1;
-                draws.extend_from_slice(&z);
+                // Expansion: a fresh draw for the next step (at a resetting root: for the
+                // reset), then a rollout.
+                let resetting = at == 0 && r > 0;
+                let n = if resetting { r } else { d };
+                let z: Vec<f64> = (0..n).map(|_| StandardNormal.sample(&mut rng)).collect();
+                let (state, ended, log_l, depth) = if resetting {
+                    (sim.start(&z), false, sim.reset_log_density(&z), 0)
+                } else {
+                    let mut state = node.state.clone();
+                    let ended = sim.step(&mut state, &z) || node.depth + 1 >= s.max_steps;
+                    (
+                        state,
+                        ended,
+                        node.log_l + sim.log_density(&z),
+                        node.depth + 1,
+                    )
+                };
+                if resetting {
+                    reset = z.clone();
+                } else {
+                    draws.extend_from_slice(&z);
+                }
                 let (rest, rest_l, miss, rest_steps) = if ended {
                     (Vec::new(), 0.0, sim.miss(&state), 0)
                 } else {
@@ -158,6 +177,7 @@ pub fn search<S: Simulator>(sim: &mut S, s: &MctsSettings) -> MctsResult {
                     {
                         draws.extend_from_slice(&rest);
                         result.most_likely = Some(Failure {
+                            reset: reset.clone(),
                             draws: draws.clone(),
                             log_likelihood: total_l,
                             miss,
@@ -188,7 +208,11 @@ pub fn search<S: Simulator>(sim: &mut S, s: &MctsSettings) -> MctsResult {
                 .max_by(|a, b| a.0.total_cmp(&b.0))
                 .map(|(_, zc)| (zc.1, zc.0.clone()))
                 .expect("a node that may not widen has children");
-            draws.extend_from_slice(&z);
+            if at == 0 && r > 0 {
+                reset = z;
+            } else {
+                draws.extend_from_slice(&z);
+            }
             path.push(best);
         }
         lo = lo.min(value);
@@ -214,6 +238,7 @@ mod tests {
     fn the_search_finds_a_planted_failure_and_reports_its_likelihood() {
         let mut walk = Walk {
             steps: 8,
+            start_sd: 0.0,
             scale: 1.0,
             barrier: f64::INFINITY,
             band: Some((3, 2.0, 2.1)),

@@ -14,13 +14,17 @@
 //!   distance (AST's reward), for the most likely failure path;
 //! - [`cem`]: the cross-entropy method (Rubinstein & Kroese 2004) fitting a mean-shifted
 //!   Gaussian proposal to the failing draws, then an importance-sampling estimate of the
-//!   failure probability with its interval.
+//!   failure probability with its interval;
+//! - [`subset`]: subset simulation (Au & Beck 2001), nested levels of the miss distance
+//!   climbed with Markov chains over every step's draws: the fastest to a first failure
+//!   where failures are rare, and a second estimate with its interval.
 //!
 //! Every simulated episode is counted, the searches' own rollouts included.
 
 pub mod cem;
 pub mod mcts;
 pub mod study;
+pub mod subset;
 pub mod uas;
 
 /// ln √(2π).
@@ -31,14 +35,25 @@ pub fn log_phi(z: &[f64]) -> f64 {
     z.iter().map(|z| -0.5 * z * z - LN_SQRT_2PI).sum()
 }
 
-/// A system under test, stepped with chosen disturbance draws from a fixed starting state.
+/// A system under test, reset with chosen draws (where its reset has a density) and
+/// stepped with chosen disturbance draws.
 pub trait Simulator {
     /// What a search keeps to go on from a point of an episode.
     type State: Clone;
     /// Standard normals each step takes.
     fn draws_per_step(&self) -> usize;
-    /// The episode's first state.
-    fn start(&mut self) -> Self::State;
+    /// Standard normals the episode's reset takes (0: the search starts every episode the
+    /// same way). Each maps to a reset draw of the scenario (a uniform one through Φ).
+    fn reset_draws(&self) -> usize {
+        0
+    }
+    /// The episode's first state, from `reset_draws` standard normals.
+    fn start(&mut self, reset: &[f64]) -> Self::State;
+    /// The log-density of the reset values those draws give, under the scenario (uniform
+    /// draws: `−Σ ln width`, the same for all).
+    fn reset_log_density(&self, _reset: &[f64]) -> f64 {
+        0.0
+    }
     /// One step with the draws `z` (`draws_per_step` of them); `true` when the episode ended.
     fn step(&mut self, state: &mut Self::State, z: &[f64]) -> bool;
     /// How far the episode so far stayed from failing (≤ 0: it failed), in the system's
@@ -54,6 +69,8 @@ pub trait Simulator {
 /// A failure found: the draws that cause it, their log-likelihood, its miss distance.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Failure {
+    /// The reset's draws ([`Simulator::reset_draws`]; empty when it has none).
+    pub reset: Vec<f64>,
     /// Every step's draws, concatenated.
     pub draws: Vec<f64>,
     /// Log-likelihood of the draws under the disturbance model.
@@ -103,6 +120,8 @@ pub(crate) mod toy {
     #[derive(Debug, Clone)]
     pub struct Walk {
         pub steps: usize,
+        /// σ of a Gaussian start `x_0 = start_sd·z` (0: x_0 = 0, no reset draw).
+        pub start_sd: f64,
         pub scale: f64,
         pub barrier: f64,
         /// Step and `[lo, hi)` of a planted failure band (instead of the barrier).
@@ -122,10 +141,13 @@ pub(crate) mod toy {
         fn draws_per_step(&self) -> usize {
             1
         }
-        fn start(&mut self) -> State {
+        fn reset_draws(&self) -> usize {
+            usize::from(self.start_sd > 0.0)
+        }
+        fn start(&mut self, reset: &[f64]) -> State {
             State {
                 t: 0,
-                x: 0.0,
+                x: reset.first().map_or(0.0, |z| self.start_sd * z),
                 hit: false,
                 closest: f64::INFINITY,
             }
@@ -144,6 +166,12 @@ pub(crate) mod toy {
             }
             s.t += 1;
             s.t >= self.steps || s.hit
+        }
+        fn reset_log_density(&self, reset: &[f64]) -> f64 {
+            if reset.is_empty() {
+                return 0.0;
+            }
+            super::log_phi(reset) - reset.len() as f64 * self.start_sd.ln()
         }
         fn miss(&self, s: &State) -> f64 {
             match self.band {

@@ -9,13 +9,15 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 
 use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
 use crate::agents::Policy;
 use crate::assess::EncounterModel;
 use crate::assess::stress::cem::{CemSettings, estimate};
 use crate::assess::stress::mcts::{MctsResult, MctsSettings, search};
-use crate::assess::stress::uas::{PairSim, UasSim};
+use crate::assess::stress::subset::SubsetSettings;
+use crate::assess::stress::uas::{PairSim, ResetDraws, UasSim};
 use crate::assess::stress::{Failure, Simulator, rollout};
 
 use crate::protocol::{Episode, EpisodeSpec, run_episode};
@@ -27,6 +29,11 @@ use crate::sim::{Env, make_env};
 pub struct StressSettings {
     /// Encounters searched.
     pub encounters: usize,
+    /// Episodes an encounter must fly clean to be searched: its flight in the assessment
+    /// (the model's own draws), then plain Monte Carlo episodes. 1: every encounter the
+    /// policy flies clean; more: only those where failures are rare, where a search has to
+    /// earn its keep.
+    pub screen: usize,
     /// The tree search's episodes per encounter.
     pub search_episodes: usize,
     /// Plain Monte Carlo episodes per encounter (the baseline the search is measured
@@ -34,12 +41,32 @@ pub struct StressSettings {
     pub monte_carlo: usize,
     /// The cross-entropy method's settings (its seed is offset per encounter).
     pub cem: CemSettings,
+    /// Subset simulation's settings (its seed is offset per encounter, its episode cap the
+    /// scenario's).
+    pub subset: SubsetSettings,
     /// Also search for draws where the first policy fails and the second flies clean.
     pub differential: bool,
+    /// Search the encounters' reset draws too ([`crate::assess::stress::uas::ResetDraws`]):
+    /// the failure probability is then over them as well, given the encounter's origins.
+    pub resets: bool,
     /// Worker threads.
     pub threads: usize,
     /// Seed of the searches.
     pub seed: u64,
+}
+
+/// What a study reports while it runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StressProgress {
+    /// Encounters screened so far, and how many of them passed.
+    Screened {
+        /// Encounters screened.
+        scanned: u64,
+        /// Of which chosen.
+        chosen: usize,
+    },
+    /// Encounters searched so far.
+    Stressed(usize),
 }
 
 /// Plain Monte Carlo on one encounter.
@@ -106,12 +133,31 @@ pub struct StressedEncounter {
     pub effective_failures: f64,
     /// The estimate's most likely failure.
     pub estimate_most_likely: Option<FoundFailure>,
+    /// Subset simulation's failure probability, with its interval.
+    pub subset_probability: f64,
+    /// Lower end of the 95 % interval.
+    pub subset_lower: f64,
+    /// Upper end (`None`: no failure reached).
+    pub subset_upper: Option<f64>,
+    /// Its coefficient of variation.
+    pub subset_cov: f64,
+    /// Its levels (thresholds on the miss distance, m).
+    pub subset_levels: Vec<f64>,
+    /// Episodes subset simulation simulated.
+    pub subset_episodes: u64,
+    /// Its first failing episode (1-based), if any.
+    pub subset_first_failure_at: Option<u64>,
+    /// Its most likely failure.
+    pub subset_most_likely: Option<FoundFailure>,
     /// Plain Monte Carlo on the same encounter.
     pub monte_carlo: MonteCarlo,
-    /// Episodes plain Monte Carlo needs per failure — from its own count where it saw one,
-    /// else `1 / P̂` — over the episodes the faster search (tree or cross-entropy) needed
-    /// for its first failure.
+    /// Episodes plain Monte Carlo needs per failure — `1 / p̂` from its own count where it
+    /// saw one — over the episodes the fastest search (tree, cross-entropy or subset) needed for its
+    /// first failure. Where Monte Carlo saw none in `M` episodes, a lower bound: the rule of
+    /// three's 95 % upper limit `p ≤ 3 / M` makes it need at least `M / 3` (`speedup_bound`).
     pub speedup: Option<f64>,
+    /// `speedup` is a lower bound (Monte Carlo saw no failure).
+    pub speedup_bound: bool,
     /// Differential: the likeliest draws where this policy fails and the other flies clean.
     pub differential: Option<FoundFailure>,
     /// …and the other way round.
@@ -122,8 +168,10 @@ pub struct StressedEncounter {
 pub struct StressOutcome {
     /// Each stressed encounter, in encounter order.
     pub encounters: Vec<StressedEncounter>,
-    /// Encounters scanned to find them (the others had an NMAC under the model's own draws).
+    /// Encounters scanned to find them (the others failed in the screening).
     pub scanned: u64,
+    /// Episodes the screening flew.
+    pub screening_episodes: u64,
     /// Each most likely failure flown again from its draws, with its label: the policy's
     /// failures, then the differential ones (the second policy's flight beside the first's).
     pub episodes: Vec<(String, Episode)>,
@@ -136,11 +184,16 @@ fn replay(
     model: &EncounterModel,
     policy: &mut dyn Policy,
     spec: &EpisodeSpec,
-    draws: &[f64],
+    found: &Failure,
 ) -> Option<Episode> {
     let mut env = make_env(&model.scenario, spec.seed);
-    env.unwrapped_mut().force_draws(draws);
-    let ep = run_episode(&mut env, policy, spec, ActionMode::Mean);
+    env.unwrapped_mut().force_draws(&found.draws);
+    let mut spec = *spec;
+    if !found.reset.is_empty() {
+        let r = ResetDraws::of(&model.scenario, &spec)?;
+        spec.start = r.apply(&found.reset, &mut env).or(spec.start);
+    }
+    let ep = run_episode(&mut env, policy, &spec, ActionMode::Mean);
     let failed = crate::sim::scenario::Safety::within(
         ep.metrics.min_separation_m as f64,
         model.scenario.safety.nmac_m(),
@@ -159,7 +212,7 @@ fn replayed(
     episodes: &mut Vec<(String, Episode)>,
 ) -> bool {
     let Some(f) = found else { return true };
-    match replay(model, policy, spec, &f.draws) {
+    match replay(model, policy, spec, f) {
         Some(ep) => {
             episodes.push((label, ep));
             true
@@ -168,7 +221,8 @@ fn replayed(
     }
 }
 
-fn monte_carlo(sim: &mut UasSim<'_>, episodes: usize, seed: u64) -> MonteCarlo {
+/// `episodes` plain Monte Carlo episodes of `sim` (`stop`: until the first failure).
+fn monte_carlo(sim: &mut UasSim<'_>, episodes: usize, seed: u64, stop: bool) -> MonteCarlo {
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let mut mc = MonteCarlo {
         episodes: 0,
@@ -177,30 +231,113 @@ fn monte_carlo(sim: &mut UasSim<'_>, episodes: usize, seed: u64) -> MonteCarlo {
     };
     for _ in 0..episodes {
         mc.episodes += 1;
-        let start = sim.start();
+        let reset: Vec<f64> = (0..sim.reset_draws())
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        let start = sim.start(&reset);
         let (_, _, miss, _) = rollout(sim, start, &mut rng, usize::MAX);
         if miss <= 0.0 {
             mc.failures += 1;
             mc.first_failure_at.get_or_insert(mc.episodes);
+            if stop {
+                break;
+            }
         }
     }
     mc
 }
 
-/// See [`StressedEncounter::speedup`].
-fn speedup(mc: &MonteCarlo, p_is: f64, tree: Option<u64>, cem: Option<u64>) -> Option<f64> {
-    // Plain Monte Carlo's own rate wherever it saw a failure: the cross-entropy estimate
-    // runs low on rare encounters (its proposal can miss a failure mode Monte Carlo finds).
-    let p = if mc.failures > 0 {
-        mc.failures as f64 / mc.episodes as f64
+/// See [`StressedEncounter::speedup`]: the speedup over the fastest search's first
+/// failure (`first`) and whether it is a lower bound.
+fn speedup(mc: &MonteCarlo, first: Option<u64>) -> (Option<f64>, bool) {
+    // Plain Monte Carlo's own rate, not an estimate: the cross-entropy one runs low on
+    // rare encounters (its proposal can miss a failure mode Monte Carlo finds).
+    let Some(first) = first else {
+        return (None, false);
+    };
+    if mc.failures > 0 {
+        let per_failure = mc.episodes as f64 / mc.failures as f64;
+        (Some(per_failure / first as f64), false)
+    } else if mc.episodes > 0 {
+        (Some(mc.episodes as f64 / 3.0 / first as f64), true)
     } else {
-        p_is
-    };
-    let first = match (tree, cem) {
-        (Some(a), Some(b)) => a.min(b),
-        (a, b) => a.or(b)?,
-    };
-    (p > 0.0).then(|| 1.0 / p / first as f64)
+        (None, false)
+    }
+}
+
+/// The first `s.encounters` encounters of `model` whose flight in the assessment and whose
+/// `s.screen − 1` further Monte Carlo episodes all fly clean, screened in parallel batches
+/// in encounter order (the choice does not depend on the thread count), and the episodes
+/// the screening flew.
+fn screen(
+    model: &EncounterModel,
+    fork: &dyn Fn(usize) -> Result<Box<dyn Policy + Send>, String>,
+    s: &StressSettings,
+    progress: &(dyn Fn(StressProgress) + Sync),
+) -> Result<(Vec<EpisodeSpec>, u64, u64), String> {
+    let threads = s.threads.max(1);
+    let mut copies = (0..threads)
+        .map(|_| fork(0))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (mut chosen, mut scanned, mut flown_all) = (Vec::new(), 0u64, 0u64);
+    let limit = 100 * s.encounters as u64 + 100;
+    let mut i = 0u64;
+    while chosen.len() < s.encounters && i < limit {
+        let batch: Vec<u64> = (i..(i + 4 * threads as u64).min(limit)).collect();
+        i += batch.len() as u64;
+        let next = AtomicUsize::new(0);
+        let verdicts: Mutex<Vec<(u64, bool, u64)>> = Mutex::new(Vec::new());
+        std::thread::scope(|scope| {
+            for p in copies.iter_mut() {
+                let (next, verdicts, batch) = (&next, &verdicts, &batch);
+                scope.spawn(move || {
+                    while let Some(&index) = batch.get(next.fetch_add(1, Relaxed)) {
+                        let spec = model.spec(index);
+                        // The model's own draws: the encounter as the assessment flew it.
+                        let mut env = make_env(&model.scenario, spec.seed);
+                        let ep = run_episode(&mut env, p.as_mut(), &spec, ActionMode::Mean);
+                        let mut clean = !crate::sim::scenario::Safety::within(
+                            ep.metrics.min_separation_m as f64,
+                            model.scenario.safety.nmac_m(),
+                        );
+                        let mut flown = 1;
+                        if clean && s.screen > 1 {
+                            let mut sim = UasSim::new(model.scenario.clone(), p.as_mut(), spec)
+                                .searching_resets(s.resets);
+                            let mc = monte_carlo(
+                                &mut sim,
+                                s.screen - 1,
+                                s.seed.wrapping_add(spec.seed) ^ 0x5c7ee7,
+                                true,
+                            );
+                            flown += mc.episodes;
+                            clean = mc.failures == 0;
+                        }
+                        verdicts
+                            .lock()
+                            .expect("verdicts")
+                            .push((index, clean, flown));
+                    }
+                });
+            }
+        });
+        let mut v = verdicts.into_inner().expect("verdicts");
+        v.sort_by_key(|x| x.0);
+        for (index, clean, flown) in v {
+            if chosen.len() < s.encounters {
+                scanned += 1;
+                flown_all += flown;
+                if clean {
+                    chosen.push(model.spec(index));
+                }
+            }
+        }
+        progress(StressProgress::Screened {
+            scanned,
+            chosen: chosen.len(),
+        });
+    }
+    Ok((chosen, scanned, flown_all))
 }
 
 /// Stresses `policies[0]` (and, differentially, against `policies[1]`) on the first
@@ -210,35 +347,14 @@ pub fn stress(
     policies: &[Box<dyn Policy>],
     names: &[String],
     s: &StressSettings,
-    progress: &(dyn Fn(usize) + Sync),
+    progress: &(dyn Fn(StressProgress) + Sync),
 ) -> Result<StressOutcome, String> {
     let fork = |i: usize| -> Result<Box<dyn Policy + Send>, String> {
         policies[i]
             .fork()
             .ok_or_else(|| format!("{}: cannot be copied for a stress search", names[i]))
     };
-    // The encounters the policy flies clean with the model's own draws.
-    let mut chosen = Vec::new();
-    let mut scanned = 0u64;
-    {
-        let mut p = fork(0)?;
-        let mut i = 0u64;
-        while chosen.len() < s.encounters && i < 100 * s.encounters as u64 + 100 {
-            let spec = model.spec(i);
-            // The model's own draws: the encounter's episode as the assessment flew it.
-            let mut env = make_env(&model.scenario, spec.seed);
-            let ep = run_episode(&mut env, p.as_mut(), &spec, ActionMode::Mean);
-            scanned += 1;
-            let nmac = crate::sim::scenario::Safety::within(
-                ep.metrics.min_separation_m as f64,
-                model.scenario.safety.nmac_m(),
-            );
-            if !nmac {
-                chosen.push(spec);
-            }
-            i += 1;
-        }
-    }
+    let (chosen, scanned, screening_episodes) = screen(model, &fork, s, progress)?;
     let differential = s.differential && policies.len() > 1;
     let next = AtomicUsize::new(0);
     type Done = (usize, StressedEncounter, Vec<(String, Episode)>, bool);
@@ -260,7 +376,8 @@ pub fn stress(
                         break;
                     };
                     let seed = s.seed.wrapping_add(spec.seed);
-                    let mut sim = UasSim::new(model.scenario.clone(), a.as_mut(), spec);
+                    let mut sim = UasSim::new(model.scenario.clone(), a.as_mut(), spec)
+                        .searching_resets(s.resets);
                     let mcts = search(
                         &mut sim,
                         &MctsSettings {
@@ -276,7 +393,15 @@ pub fn stress(
                             ..s.cem
                         },
                     );
-                    let mc = monte_carlo(&mut sim, s.monte_carlo, seed ^ 0xc0ffee);
+                    let sub = crate::assess::stress::subset::estimate(
+                        &mut sim,
+                        &SubsetSettings {
+                            seed: seed ^ 0x50b5e7,
+                            max_steps: model.scenario.episode.max_steps as usize,
+                            ..s.subset
+                        },
+                    );
+                    let mc = monte_carlo(&mut sim, s.monte_carlo, seed ^ 0xc0ffee, false);
                     drop(sim);
                     let mut episodes = Vec::new();
                     let mut replays = replayed(
@@ -291,8 +416,10 @@ pub fn stress(
                     if let Some(b) = b.as_mut() {
                         let pair = |x: &mut dyn Policy, y: &mut dyn Policy| -> MctsResult {
                             let mut sim = PairSim {
-                                a: UasSim::new(model.scenario.clone(), x, spec),
-                                b: UasSim::new(model.scenario.clone(), y, spec),
+                                a: UasSim::new(model.scenario.clone(), x, spec)
+                                    .searching_resets(s.resets),
+                                b: UasSim::new(model.scenario.clone(), y, spec)
+                                    .searching_resets(s.resets),
                             };
                             search(
                                 &mut sim,
@@ -327,6 +454,12 @@ pub fn stress(
                         );
                         diff_rev = r.most_likely.as_ref().map(FoundFailure::from);
                     }
+                    let firsts = [
+                        mcts.first_failure_at,
+                        cem.first_failure_at,
+                        sub.first_failure_at,
+                    ];
+                    let (speedup, speedup_bound) = speedup(&mc, firsts.into_iter().flatten().min());
                     let e = StressedEncounter {
                         encounter: spec.index as u64,
                         seed: spec.seed,
@@ -341,12 +474,16 @@ pub fn stress(
                         estimate_first_failure_at: cem.first_failure_at,
                         effective_failures: cem.effective_failures,
                         estimate_most_likely: cem.most_likely.as_ref().map(FoundFailure::from),
-                        speedup: speedup(
-                            &mc,
-                            cem.probability,
-                            mcts.first_failure_at,
-                            cem.first_failure_at,
-                        ),
+                        subset_probability: sub.probability,
+                        subset_lower: sub.lower,
+                        subset_upper: sub.upper,
+                        subset_cov: sub.cov,
+                        subset_levels: sub.levels.clone(),
+                        subset_episodes: sub.episodes,
+                        subset_first_failure_at: sub.first_failure_at,
+                        subset_most_likely: sub.most_likely.as_ref().map(FoundFailure::from),
+                        speedup,
+                        speedup_bound,
                         monte_carlo: mc,
                         differential: diff,
                         differential_reverse: diff_rev,
@@ -355,7 +492,7 @@ pub fn stress(
                         .lock()
                         .expect("results")
                         .push((k, e, episodes, replays));
-                    progress(done.fetch_add(1, Relaxed) + 1);
+                    progress(StressProgress::Stressed(done.fetch_add(1, Relaxed) + 1));
                 }
             });
         }
@@ -379,6 +516,7 @@ pub fn stress(
     Ok(StressOutcome {
         encounters,
         scanned,
+        screening_episodes,
         episodes,
     })
 }

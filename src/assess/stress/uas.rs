@@ -22,6 +22,76 @@ pub struct UasSim<'a> {
     nmac_m: f64,
     log_sigma_per_step: f64,
     per_step: usize,
+    reset: Option<ResetDraws>,
+}
+
+/// The reset draws a search may choose ([`UasSim::searching_resets`]): the start where the
+/// scenario draws it uniformly from a box (x, then y), then every intruder's heading
+/// (uniform in its range). The intruders' origins stay the encounter's: they are drawn
+/// under the spawn rule by rejection, a density the search does not model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResetDraws {
+    start_box: Option<([f64; 2], [f64; 2])>,
+    headings: usize,
+    /// `−Σ ln width` over the non-degenerate ranges (m for the box, rad for headings).
+    log_density: f64,
+}
+
+impl ResetDraws {
+    /// The reset draws of `scenario`'s encounter `spec` (`None`: it has none).
+    pub fn of(scenario: &Scenario, spec: &EpisodeSpec) -> Option<Self> {
+        let start_box = match scenario.start {
+            crate::sim::scenario::Start::Box { x_m, y_m } if spec.start.is_none() => {
+                Some((x_m, y_m))
+            }
+            _ => None,
+        };
+        let headings = scenario.intruders.len();
+        if start_box.is_none() && headings == 0 {
+            return None;
+        }
+        let ln_w = |r: [f64; 2]| {
+            if r[1] > r[0] {
+                -(r[1] - r[0]).ln()
+            } else {
+                0.0
+            }
+        };
+        let mut log_density = start_box.map_or(0.0, |(x, y)| ln_w(x) + ln_w(y));
+        for i in &scenario.intruders {
+            log_density += ln_w([i.heading_deg[0].to_radians(), i.heading_deg[1].to_radians()]);
+        }
+        Some(ResetDraws {
+            start_box,
+            headings,
+            log_density,
+        })
+    }
+
+    /// Standard normals a reset takes.
+    pub fn len(&self) -> usize {
+        2 * usize::from(self.start_box.is_some()) + self.headings
+    }
+
+    /// Whether it takes none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Sets `env`'s next reset's headings from the draws `z`, each through Φ to a quantile
+    /// of its range, and returns the start they give (`None`: the start is not drawn).
+    pub fn apply(&self, z: &[f64], env: &mut MadeEnv) -> Option<[f64; 2]> {
+        // Φ(z) = erfc(−z/√2)/2.
+        let u: Vec<f64> = z
+            .iter()
+            .map(|&z| 0.5 * libm::erfc(-z / std::f64::consts::SQRT_2))
+            .collect();
+        let p = |r: [f64; 2], u: f64| r[0] + (r[1] - r[0]) * u;
+        let start = self.start_box.map(|(x, y)| [p(x, u[0]), p(y, u[1])]);
+        env.unwrapped_mut()
+            .force_headings(&u[2 * usize::from(start.is_some())..]);
+        start
+    }
 }
 
 /// The state a search keeps: the environment and its last observation.
@@ -66,7 +136,15 @@ impl<'a> UasSim<'a> {
             scenario,
             policy,
             spec,
+            reset: None,
         }
+    }
+
+    /// With `on`, searches the encounter's reset draws too ([`ResetDraws`]); without them
+    /// the encounter starts as its seed draws it.
+    pub fn searching_resets(mut self, on: bool) -> Self {
+        self.reset = ResetDraws::of(&self.scenario, &self.spec).filter(|r| on && !r.is_empty());
+        self
     }
 
     /// `miss` of a closest approach `d`: beyond the NMAC radius (≤ 0: inside it; at 0 m
@@ -87,15 +165,24 @@ impl Simulator for UasSim<'_> {
         self.per_step
     }
 
-    fn start(&mut self) -> UasState {
+    fn reset_draws(&self) -> usize {
+        self.reset.as_ref().map_or(0, ResetDraws::len)
+    }
+
+    fn reset_log_density(&self, _reset: &[f64]) -> f64 {
+        self.reset.as_ref().map_or(0.0, |r| r.log_density)
+    }
+
+    fn start(&mut self, reset: &[f64]) -> UasState {
         let mut env = make_env(&self.scenario, self.spec.seed);
         let mut obs = vec![0.0; env.observation_dim()];
         let action = vec![0.0; env.action_dim()];
-        env.unwrapped_mut().set_next_start(
-            self.spec
-                .start
-                .map(|p| rapier2d::math::Vector::new(p[0] as f32, p[1] as f32)),
-        );
+        let start = match &self.reset {
+            Some(r) => r.apply(reset, &mut env).or(self.spec.start),
+            None => self.spec.start,
+        };
+        env.unwrapped_mut()
+            .set_next_start(start.map(|p| rapier2d::math::Vector::new(p[0] as f32, p[1] as f32)));
         env.reset(Some(self.spec.seed), &mut obs);
         self.policy.begin_episode(self.spec.seed, ActionMode::Mean);
         UasState { env, obs, action }
@@ -145,10 +232,18 @@ impl Simulator for PairSim<'_, '_> {
         self.a.per_step
     }
 
-    fn start(&mut self) -> PairState {
+    fn reset_draws(&self) -> usize {
+        self.a.reset_draws()
+    }
+
+    fn reset_log_density(&self, reset: &[f64]) -> f64 {
+        self.a.reset_log_density(reset)
+    }
+
+    fn start(&mut self, reset: &[f64]) -> PairState {
         PairState {
-            a: self.a.start(),
-            b: self.b.start(),
+            a: self.a.start(reset),
+            b: self.b.start(reset),
             a_done: false,
             b_done: false,
         }

@@ -180,6 +180,18 @@ pub const FIELDS: &[Field] = &[
         real(NON_NEGATIVE_LENGTH),
         "redraw an intruder origin closer than this to the start or the goal (0: off)",
     ),
+    f(
+        "spawn.intruder_count",
+        "-",
+        Limit::Int(0, MAX_HAZARDS as i64),
+        "intruders per episode; more than listed repeat the list (absent: one per entry)",
+    ),
+    f(
+        "spawn.obstacle_count",
+        "-",
+        Limit::Int(0, MAX_HAZARDS as i64),
+        "obstacles per episode: the first n listed (absent: all)",
+    ),
     // [safety]
     f(
         "safety.separation_m",
@@ -286,6 +298,18 @@ pub const FIELDS: &[Field] = &[
         real(POSITIVE_LENGTH),
         "divides the intruder distance d_i",
     ),
+    f(
+        "observation.nearest_intruders",
+        "-",
+        Limit::Int(0, MAX_HAZARDS as i64),
+        "intruder slots: the k nearest, in listed order, empty ones padded (absent: one per listed intruder)",
+    ),
+    f(
+        "observation.nearest_obstacles",
+        "-",
+        Limit::Int(0, MAX_HAZARDS as i64),
+        "obstacle slots: the k nearest by centre, in listed order (absent: one per listed obstacle)",
+    ),
     // [reward]
     f(
         "reward.length_unit_m",
@@ -329,6 +353,18 @@ pub const FIELDS: &[Field] = &[
         "length unit",
         real(COEFFICIENT),
         "distance at which the arctan term is half-way",
+    ),
+    f(
+        "reward.c_turn",
+        "1/deg",
+        real(Real::AtLeast(0.0, MAX_COEFFICIENT)),
+        "smoothness penalty per degree of heading change per step (absent: 0, the paper's)",
+    ),
+    f(
+        "reward.c_speed",
+        "1/(m/s)",
+        real(Real::AtLeast(0.0, MAX_COEFFICIENT)),
+        "smoothness penalty per m/s of speed change per step (absent: 0, the paper's)",
     ),
     f(
         "reward.scale",
@@ -379,5 +415,30 @@ pub const FIELDS: &[Field] = &[
         "episodes",
         Limit::Int(0, u32::MAX as i64),
         "the successes the paper reports on this protocol (optional)",
+    ),
+    f(
+        "evaluation.randomized",
+        "-",
+        Limit::Flag,
+        "validation and test episodes draw the distributions too (default: the nominal case)",
+    ),
+    // [curriculum]
+    f(
+        "curriculum.start",
+        "-",
+        Limit::UNIT,
+        "fraction of the training steps at which the distributions start widening",
+    ),
+    f(
+        "curriculum.end",
+        "-",
+        Limit::UNIT,
+        "fraction of the training steps by which they are as wide as written",
+    ),
+    f(
+        "curriculum.initial",
+        "-",
+        Limit::UNIT,
+        "width before the start (0: the nominal scenario; default 0)",
     ),
 ];

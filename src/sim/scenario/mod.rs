@@ -7,6 +7,7 @@
 //! coefficients assume its 10 m pixel: that is the explicit field [`Reward::length_unit_m`].
 
 mod fields;
+pub mod random;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -59,6 +60,14 @@ pub struct Scenario {
     pub episode: EpisodeLimit,
     /// Test protocol.
     pub evaluation: Evaluation,
+    /// How the distributions widen over training (absent: as written from the start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curriculum: Option<random::Curriculum>,
+    /// The fields that take a distribution per training episode ([`random`]); the typed
+    /// fields hold their nominal values. Read from and written back into the fields' own
+    /// places in the file ([`random::extract`], [`random::inline`]).
+    #[serde(skip)]
+    pub randomize: Vec<random::Randomized>,
 }
 
 impl Scenario {
@@ -81,6 +90,7 @@ impl Scenario {
         "reward",
         "episode",
         "evaluation",
+        "curriculum",
     ];
 }
 
@@ -238,13 +248,22 @@ pub struct Spawn {
     /// Resample an intruder origin closer than this to the ownship's start or to the goal
     /// (the authors' intruder code uses 700 m). 0 disables the rule.
     pub min_intruder_distance_m: f64,
+    /// Intruders per episode (absent: one per `[[intruders]]` entry). More than listed: the
+    /// list repeats (intruder k flies entry k mod n's distributions, under the same rule).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub intruder_count: Option<u32>,
+    /// Obstacles per episode: the first n listed (absent: all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obstacle_count: Option<u32>,
 }
 
 impl Default for Spawn {
-    /// No rejection.
+    /// No rejection; every listed intruder and obstacle.
     fn default() -> Self {
         Spawn {
             min_intruder_distance_m: 0.0,
+            intruder_count: None,
+            obstacle_count: None,
         }
     }
 }
@@ -377,12 +396,23 @@ pub struct Observation {
     pub intruder_position_scale_m: f64,
     /// Divides the intruder distance d_i (15 px).
     pub intruder_distance_scale_m: f64,
+    /// Intruder slots k of the observation: the k nearest intruders, in their listed order,
+    /// empty slots padded ([`Observation::write`]). Absent: one slot per listed intruder
+    /// (the paper's layout).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nearest_intruders: Option<u32>,
+    /// Obstacle slots k: the k nearest obstacles (by centre), in their listed order.
+    /// Absent: one per listed obstacle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nearest_obstacles: Option<u32>,
 }
 
 /// Reward coefficients of paper eq. 13 (static) and eq. 14 (intruders). Both are
 /// `R = scale · goal` on the goal state, otherwise
 /// `R = scale · (−c_g·d_g − c_0 + Σ_i c_1·(atan(c_2·(d_i − c_3)) − π/2) − conflict·[conflict])`,
-/// with distances in units of `length_unit_m`. The equation itself lives in `reward.rs`.
+/// with distances in units of `length_unit_m`, minus the smoothness penalty
+/// `scale · (c_turn·|Δψ| + c_speed·|Δv|)` on every step. The equation itself lives in
+/// `reward.rs`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Reward {
@@ -405,6 +435,12 @@ pub struct Reward {
     /// Distance (in `length_unit_m`) at which the arctan term is half-way.
     #[serde(default)]
     pub c_3: f64,
+    /// Smoothness penalty per degree of heading change per step (0: none, the paper's).
+    #[serde(default)]
+    pub c_turn: f64,
+    /// Smoothness penalty per m/s of speed change per step (0: none, the paper's).
+    #[serde(default)]
+    pub c_speed: f64,
     /// Multiplies every reward, goal included: the authors divide the intruder reward by 100.
     pub scale: f64,
 }
@@ -432,6 +468,10 @@ pub struct Evaluation {
     /// ignored where an override changed the protocol's size below it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub paper_successes: Option<u32>,
+    /// Validation and test episodes draw the scenario's distributions too (default: they
+    /// fly the nominal scenario — the paper case's).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub randomized: bool,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -482,9 +522,82 @@ impl Scenario {
         if self.dynamics.speed_control { 2 } else { 1 }
     }
 
-    /// Length of the observation vector (paper eqs. 5–8).
+    /// Length of the observation vector (paper eqs. 5–8): s0, then 2 per obstacle slot and
+    /// 7 per intruder slot.
     pub fn observation_dim(&self) -> usize {
         let s0 = if self.observation.goal_vector { 5 } else { 3 };
-        s0 + 2 * self.obstacles.len() + 7 * self.intruders.len()
+        s0 + 2 * self.obstacle_slots() + 7 * self.intruder_slots()
+    }
+
+    /// Intruders an episode flies at the nominal values: `spawn.intruder_count`, else one
+    /// per listed entry.
+    pub fn intruder_count(&self) -> usize {
+        self.spawn
+            .intruder_count
+            .map_or(self.intruders.len(), |n| n as usize)
+    }
+
+    /// Obstacles an episode has at the nominal values.
+    pub fn obstacle_count(&self) -> usize {
+        self.spawn
+            .obstacle_count
+            .map_or(self.obstacles.len(), |n| n as usize)
+    }
+
+    /// The observation's intruder slots: `observation.nearest_intruders`, else one per
+    /// listed intruder (so a count above the list flies the nearest of them in the paper's
+    /// layout, and one below it pads).
+    pub fn intruder_slots(&self) -> usize {
+        self.observation
+            .nearest_intruders
+            .map_or(self.intruders.len(), |k| k as usize)
+    }
+
+    /// The observation's obstacle slots: `observation.nearest_obstacles`, else one per
+    /// listed obstacle.
+    pub fn obstacle_slots(&self) -> usize {
+        self.observation
+            .nearest_obstacles
+            .map_or(self.obstacles.len(), |k| k as usize)
+    }
+
+    /// Whether an episode's world differs from the typed fields (counts to apply or
+    /// distributions to draw): the environment then flies a copy ([`random::episode`]).
+    pub fn varies(&self) -> bool {
+        !self.randomize.is_empty()
+            || self.spawn.intruder_count.is_some()
+            || self.spawn.obstacle_count.is_some()
+    }
+
+    /// Applies `spawn.intruder_count` and `spawn.obstacle_count` to the lists (the counts
+    /// are then cleared): intruders beyond the listed ones repeat the list, obstacles are
+    /// the first n. Validation keeps the counts within what the lists allow.
+    pub fn apply_counts(&mut self) {
+        if let Some(n) = self.spawn.intruder_count.take() {
+            let listed = self.intruders.clone();
+            self.intruders = (0..n as usize)
+                .filter_map(|k| listed.get(k % listed.len().max(1)).cloned())
+                .collect();
+        }
+        if let Some(n) = self.spawn.obstacle_count.take() {
+            self.obstacles.truncate(n as usize);
+        }
+    }
+
+    /// The scenario an episode flies without drawing: the counts applied, the observation's
+    /// slots fixed at this scenario's layout.
+    pub fn nominal_episode(&self) -> Scenario {
+        self.clone().nominal_episode_of(self)
+    }
+
+    /// This scenario (a copy of `base`, some fields drawn) as an episode flies it: no
+    /// distributions, the counts applied, the observation's slots at `base`'s layout.
+    pub(crate) fn nominal_episode_of(mut self, base: &Scenario) -> Scenario {
+        self.randomize.clear();
+        self.curriculum = None;
+        self.apply_counts();
+        self.observation.nearest_intruders = Some(base.intruder_slots() as u32);
+        self.observation.nearest_obstacles = Some(base.obstacle_slots() as u32);
+        self
     }
 }

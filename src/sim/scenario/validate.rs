@@ -114,6 +114,7 @@ impl Scenario {
                 ),
             ));
         }
+        self.check_randomized()?;
         let points = n as u64 * u64::from(self.episode.max_steps);
         if points > limits::MAX_PROTOCOL_POINTS {
             return Err(fail(
@@ -145,6 +146,64 @@ impl Scenario {
 }
 
 impl Scenario {
+    /// Counts the lists can meet, an observation of fixed width where a count varies, a
+    /// curriculum with something to widen, and every distribution's support valid: each
+    /// extreme value on its own (the others nominal) is checked as the field's value,
+    /// limits and consistency both.
+    fn check_randomized(&self) -> Checked {
+        if let Some(n) = self.spawn.obstacle_count
+            && n as usize > self.obstacles.len()
+        {
+            return Err(fail(
+                "spawn.obstacle_count",
+                format!("{n} obstacles, but {} are listed", self.obstacles.len()),
+            ));
+        }
+        if self.spawn.intruder_count.is_some_and(|n| n > 0) && self.intruders.is_empty() {
+            return Err(fail(
+                "spawn.intruder_count",
+                "no [[intruders]] entry to fly",
+            ));
+        }
+        if let Some(c) = &self.curriculum {
+            c.check()?;
+            if self.randomize.is_empty() {
+                return Err(fail(
+                    "curriculum",
+                    "nothing in this scenario takes a distribution to widen",
+                ));
+            }
+        }
+        for r in &self.randomize {
+            for x in r.dist.extremes() {
+                let mut s = self.clone();
+                s.randomize.clear();
+                s.curriculum = None;
+                super::random::apply(&mut s, &r.field, x).map_err(|m| fail(&r.field, m))?;
+                let counted = s.spawn.obstacle_count.map(|n| n as usize);
+                if let Some(n) = counted
+                    && n > s.obstacles.len()
+                {
+                    return Err(fail(
+                        &r.field,
+                        format!("{n} obstacles, but {} are listed", s.obstacles.len()),
+                    ));
+                }
+                s.validate().map_err(|v| {
+                    let at = match x {
+                        super::random::Drawn::Value(v) => format!("{v}"),
+                        super::random::Drawn::Range(r) => format!("[{}, {}]", r[0], r[1]),
+                    };
+                    fail(
+                        &r.field,
+                        format!("its distribution reaches {at}, where {v}"),
+                    )
+                })?;
+            }
+        }
+        Ok(())
+    }
+
     /// The goal region and the start region must not lie wholly inside one obstacle's
     /// separation zone (obstacle grown by `safety.separation_m`): every episode would be a
     /// conflict. Both shapes are convex, so a region is inside when its extreme points are.

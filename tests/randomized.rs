@@ -1,0 +1,330 @@
+//! Randomised scenarios: distributions in place of values, nearest-k observations, counts,
+//! the curriculum — seeded, within their support, and leaving the paper's cases bit for bit.
+
+mod common;
+
+use std::sync::Arc;
+
+use workbench::experiment::BUILTIN;
+use workbench::sim::scenario::random::Drawn;
+use workbench::sim::{Env, Scenario, make_env, make_training_env};
+
+/// Flies `steps` steps of `scenario` from `seed` with a fixed turning pattern and returns
+/// every observation, as bits (`training`: drawing its distributions, fully wide).
+fn observations(scenario: &Arc<Scenario>, seed: u64, training: bool, steps: usize) -> Vec<u32> {
+    let mut env = if training {
+        let mut e = make_training_env(scenario, seed);
+        e.unwrapped_mut().set_training_progress(1.0);
+        e
+    } else {
+        make_env(scenario, seed)
+    };
+    let mut obs = vec![0.0; env.observation_dim()];
+    let mut out = Vec::new();
+    env.reset(Some(seed), &mut obs);
+    out.extend(obs.iter().map(|x| x.to_bits()));
+    let mut action = vec![0.0; env.action_dim()];
+    for t in 0..steps {
+        action[0] = ((t % 7) as f32 - 3.0) / 3.0;
+        if env.step(&action, &mut obs).done() {
+            env.reset(None, &mut obs);
+        }
+        out.extend(obs.iter().map(|x| x.to_bits()));
+    }
+    out
+}
+
+/// The nearest k with k equal to the count is today's observation, bit for bit, on every
+/// paper case (training environments included: no distribution, nothing drawn).
+#[test]
+fn nearest_k_at_the_count_is_the_paper_observation_bit_for_bit() {
+    for (name, _) in BUILTIN {
+        let plain = common::exp(name, &[]);
+        let (ni, no) = (
+            plain.scenario.intruders.len(),
+            plain.scenario.obstacles.len(),
+        );
+        let set_i = format!("observation.nearest_intruders={ni}");
+        let set_o = format!("observation.nearest_obstacles={no}");
+        let slotted = common::exp(name, &[&set_i, &set_o]);
+        assert_eq!(
+            plain.scenario.observation_dim(),
+            slotted.scenario.observation_dim()
+        );
+        for seed in [1, 2] {
+            let a = observations(&plain.scenario, seed, false, 600);
+            assert_eq!(
+                a,
+                observations(&slotted.scenario, seed, false, 600),
+                "{name}"
+            );
+            assert_eq!(a, observations(&plain.scenario, seed, true, 600), "{name}");
+        }
+    }
+}
+
+/// Fewer slots than intruders: the slots hold the nearest, in listed order; more slots than
+/// intruders: the empty ones read as a hazard at rest far ahead.
+#[test]
+fn nearest_k_keeps_the_nearest_in_listed_order_and_pads_the_rest() {
+    let exp = common::exp("moving_stochastic", &["observation.nearest_intruders=2"]);
+    assert_eq!(exp.scenario.observation_dim(), 5 + 7 * 2);
+    let mut env = make_env(&exp.scenario, 3);
+    let mut obs = vec![0.0; env.observation_dim()];
+    env.reset(Some(3), &mut obs);
+    let u = env.unwrapped();
+    let p = u.position();
+    let mut d: Vec<(f32, usize)> = u
+        .intruders()
+        .iter()
+        .enumerate()
+        .map(|(i, x)| ((x.position - p).length(), i))
+        .collect();
+    d.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut kept = [d[0].1, d[1].1];
+    kept.sort();
+    let scale = exp.scenario.observation.intruder_distance_scale_m as f32;
+    for (slot, &i) in kept.iter().enumerate() {
+        let dist = (u.intruders()[i].position - p).length();
+        assert!(
+            (obs[5 + 7 * slot + 4] - dist / scale).abs() < 1e-4,
+            "slot {slot}"
+        );
+    }
+    // Five slots for three intruders: two padded, at 4 position scales straight ahead.
+    let exp = common::exp("moving_stochastic", &["observation.nearest_intruders=5"]);
+    let mut env = make_env(&exp.scenario, 3);
+    let mut obs5 = vec![0.0; env.observation_dim()];
+    env.reset(Some(3), &mut obs5);
+    assert_eq!(
+        &obs5[..5 + 21],
+        &observations(&common::exp("moving_stochastic", &[]).scenario, 3, false, 0)
+            .iter()
+            .map(|b| f32::from_bits(*b))
+            .collect::<Vec<_>>()[..]
+    );
+    let o = &exp.scenario.observation;
+    for slot in 3..5 {
+        let w = &obs5[5 + 7 * slot..5 + 7 * (slot + 1)];
+        let far = 4.0 * o.intruder_position_scale_m as f32;
+        assert!(
+            (w[0] - far / o.intruder_position_scale_m as f32).abs() < 1e-5,
+            "{w:?}"
+        );
+        assert!(w[1].abs() < 1e-6, "{w:?}");
+        assert_eq!((w[2], w[3]), (0.0, 0.0));
+        assert!(
+            (w[4] - far / o.intruder_distance_scale_m as f32).abs() < 1e-3,
+            "{w:?}"
+        );
+    }
+}
+
+/// A distribution in place of a value: training episodes draw it (seeded, in its support),
+/// the protocols fly the nominal value, the resolved file round-trips it.
+#[test]
+fn a_randomised_field_is_drawn_per_training_episode_and_nominal_in_evaluation() {
+    let exp = common::exp(
+        "moving_stochastic",
+        &["intruders.0.speed_mps={ uniform = [10.0, 30.0], from = 20.0 }"],
+    );
+    let s = &exp.scenario;
+    assert_eq!(
+        s.intruders[0].speed_mps, 20.0,
+        "the typed field holds the nominal"
+    );
+    assert_eq!(s.randomize.len(), 1);
+    assert_eq!(s.randomize[0].field, "intruders[0].speed_mps");
+    let speeds = |training: bool, seed: u64| -> Vec<f32> {
+        let mut env = if training {
+            make_training_env(s, seed)
+        } else {
+            make_env(s, seed)
+        };
+        let mut obs = vec![0.0; env.observation_dim()];
+        (0..200)
+            .map(|k| {
+                env.reset(Some(seed + k), &mut obs);
+                env.unwrapped().intruders()[0].velocity.length()
+            })
+            .collect()
+    };
+    let drawn = speeds(true, 1);
+    assert!(
+        drawn
+            .iter()
+            .all(|v| (10.0 - 1e-3..=30.0 + 1e-3).contains(v)),
+        "{drawn:?}"
+    );
+    let (lo, hi) = drawn
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(lo < 11.0 && hi > 29.0, "the support is covered: {lo}–{hi}");
+    assert_eq!(drawn, speeds(true, 1), "seeded");
+    assert!(speeds(false, 1).iter().all(|v| (v - 20.0).abs() < 1e-4));
+    // The resolved file keeps the distribution in its place.
+    let text = exp.to_toml();
+    assert!(
+        text.contains("uniform") && text.contains("from = 20.0"),
+        "{text}"
+    );
+    let again = workbench::experiment::file::parse(&text).unwrap();
+    assert_eq!(&again, exp.as_ref());
+}
+
+/// More intruders than listed (the list repeats) under a fixed observation width, a
+/// curriculum that starts at the nominal case, and a mid-episode checkpoint of a drawn
+/// episode that resumes bit for bit.
+#[test]
+fn counts_curriculum_and_resume_of_a_randomised_episode() {
+    let exp = common::exp(
+        "moving_stochastic",
+        &[
+            "spawn.intruder_count={ choice = [3, 4, 5], from = 3 }",
+            "intruders.1.heading_deg={ from = [0.0, 90.0], to = [-45.0, 135.0] }",
+            "curriculum={ start = 0.25, end = 0.75 }",
+        ],
+    );
+    let s = &exp.scenario;
+    assert_eq!(s.observation_dim(), 5 + 21, "the paper's layout");
+    let mut env = make_training_env(s, 5);
+    let mut obs = vec![0.0; env.observation_dim()];
+    // Progress 0: width 0, every episode the nominal one.
+    for k in 0..50 {
+        env.reset(Some(k), &mut obs);
+        assert_eq!(env.unwrapped().intruders().len(), 3);
+    }
+    env.unwrapped_mut().set_training_progress(1.0);
+    let mut counts = [0usize; 6];
+    for k in 0..300 {
+        env.reset(Some(k), &mut obs);
+        counts[env.unwrapped().intruders().len()] += 1;
+        assert_eq!(obs.len(), 26);
+    }
+    assert!(
+        counts[3] > 60 && counts[4] > 60 && counts[5] > 60,
+        "{counts:?}"
+    );
+    // A drawn episode's state, mid-flight, restores into a fresh environment.
+    env.reset(Some(1234), &mut obs);
+    let action = vec![0.3f32];
+    for _ in 0..20 {
+        env.step(&action, &mut obs);
+    }
+    let state = env.unwrapped().state();
+    let mut fresh = make_training_env(s, 0);
+    fresh.unwrapped_mut().set_training_progress(1.0);
+    fresh.unwrapped_mut().restore(&state).unwrap();
+    assert_eq!(
+        fresh.unwrapped().intruders().len(),
+        env.unwrapped().intruders().len()
+    );
+    let (mut a, mut b) = (obs.clone(), obs.clone());
+    for _ in 0..30 {
+        let ta = env.step(&action, &mut a);
+        let tb = fresh.step(&action, &mut b);
+        assert_eq!(ta.reward.to_bits(), tb.reward.to_bits());
+        assert_eq!(
+            a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            b.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+    let _ = Drawn::Value(0.0);
+}
+
+/// Bad distributions are refused before any work, naming the field.
+#[test]
+fn bad_randomisations_are_errors_naming_the_field() {
+    let load = |set: &[&str]| {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        workbench::experiment::load(
+            "moving_stochastic",
+            std::path::Path::new("no-such-dir"),
+            &set,
+        )
+        .unwrap_err()
+        .to_string()
+    };
+    let e = load(&["intruders.0.speed_mps={ uniform = [30.0, 20.0] }"]);
+    assert!(
+        e.contains("intruders[0].speed_mps") && e.contains("inverted"),
+        "{e}"
+    );
+    let e = load(&["intruders.0.speed_mps={ normal = [20.0, 2.0] }"]);
+    assert!(e.contains("unknown distribution `normal`"), "{e}");
+    let e = load(&[
+        "intruders.0.speed_mps={ uniform = [10.0, 30.0] }",
+        "curriculum={ start = 0.6, end = 0.2 }",
+    ]);
+    assert!(
+        e.contains("curriculum.end") && e.contains("before it starts"),
+        "{e}"
+    );
+    let e = load(&["spawn.obstacle_count=1"]);
+    assert!(
+        e.contains("spawn.obstacle_count") && e.contains("0 are listed"),
+        "{e}"
+    );
+    // A support that leaves the field's limits.
+    let e = load(&["intruders.0.speed_mps={ uniform = [10.0, 50000.0] }"]);
+    assert!(
+        e.contains("intruders[0].speed_mps") && e.contains("50000"),
+        "{e}"
+    );
+    let e = load(&["curriculum={ start = 0.1, end = 0.2 }"]);
+    assert!(
+        e.contains("nothing in this scenario takes a distribution"),
+        "{e}"
+    );
+}
+
+/// The same through the binary: the error names the field and nothing runs.
+#[test]
+fn the_binary_refuses_a_bad_distribution() {
+    let o = common::workbench(&[
+        "eval",
+        "moving_stochastic",
+        "--policy",
+        "straight",
+        "--set",
+        "goal.position_m.0={ uniform = [900.0, 900.0] }",
+    ]);
+    assert!(!o.status.success());
+    let e = common::stderr(&o);
+    assert!(
+        e.contains("goal.position_m[0]") && e.contains("empty or inverted"),
+        "{e}"
+    );
+}
+
+/// Each shipped `<case>_robust` experiment is its case at the nominal values — the same
+/// world, observation layout, reward and protocols — with distributions to train on.
+#[test]
+fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
+    for (robust, case) in [
+        ("moving_stochastic_robust", "moving_stochastic"),
+        (
+            "static_circle_noisy_position_robust",
+            "static_circle_noisy_position",
+        ),
+    ] {
+        let r = common::exp(robust, &[]);
+        let c = common::exp(case, &[]);
+        assert!(r.scenario.randomize.len() >= 4, "{robust}");
+        assert!(r.scenario.curriculum.is_some(), "{robust}");
+        assert_eq!(r.scenario.observation_dim(), c.scenario.observation_dim());
+        let mut nominal = r.scenario.nominal_episode();
+        nominal.name = c.scenario.name.clone();
+        nominal.summary = c.scenario.summary.clone();
+        assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
+        assert_eq!(r.algorithm, c.algorithm, "{robust}: trained as its case");
+        // Its protocol flies the case: the same episodes, bit for bit.
+        let a = observations(&r.scenario, 9, false, 300);
+        assert_eq!(a, observations(&c.scenario, 9, false, 300), "{robust}");
+        assert_ne!(
+            a,
+            observations(&r.scenario, 9, true, 300),
+            "{robust} trains on draws"
+        );
+    }
+}
