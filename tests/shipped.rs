@@ -23,16 +23,34 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/trained")
 }
 
-/// Every paper case's shipped seed runs of every algorithm.
-fn all_runs() -> Vec<(&'static str, AlgorithmKind, RunDir)> {
-    BUILTIN
-        .iter()
-        .flat_map(|(name, _)| {
-            ALGORITHMS.iter().flat_map(move |a| {
-                shipped_runs_of(&root(), name, a.kind)
-                    .into_iter()
-                    .map(move |r| (*name, a.kind, r))
-            })
+/// Every experiment with shipped runs: the paper cases, then the other experiment files
+/// of `experiments/` with a folder under `experiments/trained/` (the `<case>_robust` ones).
+fn shipped_experiments() -> Vec<String> {
+    let mut names: Vec<String> = BUILTIN.iter().map(|(n, _)| n.to_string()).collect();
+    let mut others: Vec<String> = std::fs::read_dir(root())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !names.contains(n))
+        .collect();
+    others.sort();
+    names.extend(others);
+    names
+}
+
+/// Every shipped experiment's seed runs of every algorithm.
+fn all_runs() -> Vec<(String, AlgorithmKind, RunDir)> {
+    shipped_experiments()
+        .into_iter()
+        .flat_map(|name| {
+            ALGORITHMS
+                .iter()
+                .flat_map(|a| {
+                    shipped_runs_of(&root(), &name, a.kind)
+                        .into_iter()
+                        .map(|r| (name.clone(), a.kind, r))
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>()
         })
         .collect()
 }
@@ -98,7 +116,7 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
             "{name}: `eval` defaults to seed 1"
         );
     }
-    // Every shipped run of every algorithm.
+    // Every shipped run of every algorithm, of every experiment with a folder here.
     let all = all_runs();
     assert!(all.len() >= 3 * BUILTIN.len());
     for (name, kind, r) in &all {
@@ -118,7 +136,7 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
             AlgorithmKind::Sac => 1,
             AlgorithmKind::Ppo | AlgorithmKind::PpoLagrangian => 4,
         };
-        let exp = current(name, kind);
+        let exp = current(&name, kind);
         let seed = r.read_summary().unwrap().seed;
         let mut t = workbench::agents::new_trainer(&exp.train_setup(), seed).unwrap();
         // The columns the shipped log was written with (a newer build may log more).
@@ -177,7 +195,7 @@ fn same_scores(now: &Summary, recorded: &Summary, what: &str) {
 #[test]
 fn slow_every_shipped_policy_scores_as_recorded() {
     for (name, kind, r) in all_runs() {
-        let exp = current(name, kind);
+        let exp = current(&name, kind);
         let at = r.path().display().to_string();
         let (mut last, header, _) =
             workbench::agents::load_policy(&r.checkpoint(), &exp.scenario).unwrap();
@@ -203,7 +221,7 @@ fn slow_every_shipped_policy_scores_as_recorded() {
 #[ignore = "rewrites experiments/trained/*/eval*_summary.json; run on purpose"]
 fn reship_every_shipped_summary() {
     for (name, kind, r) in all_runs() {
-        let exp = current(name, kind);
+        let exp = current(&name, kind);
         let at = r.path().display().to_string();
         let targets = [
             (r.checkpoint(), r.eval_summary(), r.read_eval().unwrap()),
