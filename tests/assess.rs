@@ -733,3 +733,34 @@ fn stress_searches_over_reset_draws_agree_with_monte_carlo() {
         sub.upper
     );
 }
+
+/// "More intruders": a suite sets the intruder count a file leaves out; the shifted cases
+/// fly four and five intruders in the paper's three-slot observation, and a count that is
+/// not whole is refused naming the shift.
+#[test]
+fn a_suite_sets_the_intruder_count() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let exp = common::exp("moving_stochastic", &[]);
+    let load = |set: &[String]| {
+        workbench::experiment::load("moving_stochastic", &root.join("experiments"), set)
+    };
+    let suite = |magnitudes: &str| -> workbench::assess::suite::SuiteFile {
+        toml::from_str(&format!(
+            "experiment = \"moving_stochastic\"\n[[shift]]\nname = \"more intruders\"\n\
+             field = \"spawn.intruder_count\"\napply = \"set\"\nmagnitudes = {magnitudes}\n"
+        ))
+        .unwrap()
+    };
+    let cases =
+        workbench::assess::suite::cases(&suite("[4.0, 5.0]"), "s.toml", &exp, &load).unwrap();
+    for ((_, e), n) in cases.iter().zip([4, 5]) {
+        assert_eq!(e.scenario.intruder_count(), n);
+        assert_eq!(e.scenario.observation_dim(), exp.scenario.observation_dim());
+        let mut env = workbench::sim::make_env(&e.scenario, 1);
+        let mut obs = vec![0.0; workbench::sim::Env::observation_dim(&env)];
+        workbench::sim::Env::reset(&mut env, Some(1), &mut obs);
+        assert_eq!(env.unwrapped().intruders().len(), n);
+    }
+    let e = workbench::assess::suite::cases(&suite("[3.5]"), "s.toml", &exp, &load).unwrap_err();
+    assert!(e.to_string().contains("not a whole number"), "{e}");
+}

@@ -217,6 +217,13 @@ fn overrides_of(
                 _ => None,
             };
             let value = match (apply, number(v), range) {
+                // A count takes a whole number, written as an integer.
+                (Apply::Set, Some(_), _) if v.is_integer() => {
+                    if m.fract() != 0.0 || m < 0.0 {
+                        return Err(format!("`{path}` is a count: {m} is not a whole number"));
+                    }
+                    format!("{}", m as i64)
+                }
                 (Apply::Set, Some(_), _) => toml_number(m),
                 (Apply::Scale, Some(x), _) => toml_number(x * m),
                 (Apply::Scale, None, Some([Some(a), Some(b)])) => {
@@ -267,8 +274,19 @@ pub fn cases(
             ),
         });
     }
-    let table = toml::Value::try_from(exp.scenario.as_ref())
+    let mut table = toml::Value::try_from(exp.scenario.as_ref())
         .map_err(|e| Error::Runtime(format!("the scenario as TOML: {e}")))?;
+    // The counts a file may leave out stand at their values, so that a shift can set them
+    // ("more intruders": `spawn.intruder_count`).
+    if let Some(spawn) = table.get_mut("spawn").and_then(toml::Value::as_table_mut) {
+        let counts = [
+            ("intruder_count", exp.scenario.intruder_count()),
+            ("obstacle_count", exp.scenario.obstacle_count()),
+        ];
+        for (key, n) in counts {
+            spawn.entry(key).or_insert(toml::Value::Integer(n as i64));
+        }
+    }
     let mut out = Vec::new();
     for (i, s) in suite.shifts.iter().enumerate() {
         if s.magnitudes.is_empty() {
