@@ -236,7 +236,7 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
         "P(failure) [95 %] (cross-entropy: episodes, first failure at, effective failures)",
         "P(failure) [95 %] (subset simulation: episodes, first failure at, levels)",
         "plain Monte Carlo: failures / episodes (first at)",
-        "Monte Carlo episodes per failure ÷ the faster search's first",
+        "Monte Carlo episodes per failure ÷ the fastest search's first",
     ]);
     let first = |v: Option<u64>| v.map_or("-".into(), |v| v.to_string());
     for e in &st.encounters {
@@ -290,7 +290,7 @@ fn stress_section(s: &mut String, st: &crate::assess::summary::StressReport, dir
             s,
             "\nSpeedup over plain Monte Carlo (its episodes per failure — its own count where it \
              saw one, else at least a third of its episodes (the rule of three) — over the \
-             faster search's episodes to its first failure): median {:.1}×, range \
+             fastest search's episodes to its first failure): median {:.1}×, range \
              {:.1}×–{:.1}× over {} encounters{}.\n",
             v[v.len() / 2],
             v[0],
