@@ -202,6 +202,13 @@ fn override_line(table: &toml::Value, path: &str, value: String) -> String {
     format!("{path}={value}")
 }
 
+/// Whether `path` is a whole-number field of the scenario (a count).
+fn is_count(path: &str) -> bool {
+    crate::sim::scenario::FIELDS
+        .iter()
+        .any(|f| f.path == path && matches!(f.limit, crate::fields::Limit::Int(..)))
+}
+
 /// The overrides of one shift at one magnitude.
 fn overrides_of(
     table: &toml::Value,
@@ -218,7 +225,7 @@ fn overrides_of(
             };
             let value = match (apply, number(v), range) {
                 // A count takes a whole number, written as an integer.
-                (Apply::Set, Some(_), _) if v.is_integer() => {
+                (Apply::Set, Some(_), _) if is_count(path) => {
                     if m.fract() != 0.0 || m < 0.0 {
                         return Err(format!("`{path}` is a count: {m} is not a whole number"));
                     }
