@@ -6,7 +6,6 @@ mod common;
 use std::sync::Arc;
 
 use workbench::experiment::BUILTIN;
-use workbench::sim::scenario::random::Drawn;
 use workbench::sim::{Env, Scenario, make_env, make_training_env};
 
 /// Flies `steps` steps of `scenario` from `seed` with a fixed turning pattern and returns
@@ -229,7 +228,6 @@ fn counts_curriculum_and_resume_of_a_randomised_episode() {
             b.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
         );
     }
-    let _ = Drawn::Value(0.0);
 }
 
 /// Bad distributions are refused before any work, naming the field.

@@ -2,7 +2,7 @@
 //! holds at zero events, and McNemar's exact test on discordant pairs.
 
 /// The 97.5 % standard normal quantile (two-sided 95 % intervals).
-const Z_95: f64 = 1.959_963_984_540_054;
+pub(crate) const Z_95: f64 = 1.959_963_984_540_054;
 
 /// Paired binary outcomes of `n` encounters flown by a system and by its reference:
 /// `both` had the event in both flights, `only_system` only with the system, `only_reference`

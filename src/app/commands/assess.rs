@@ -60,17 +60,7 @@ pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
             args.deviation_m
         )));
     }
-    let encounters = match crate::app::budget::encounters_cap()? {
-        Some(cap) if cap < args.encounters => {
-            eprintln!(
-                "note: {} caps the assessment at {cap} of {} encounters",
-                crate::app::budget::ENCOUNTERS_VAR,
-                args.encounters
-            );
-            cap
-        }
-        _ => args.encounters,
-    };
+    let encounters = capped("--encounters", args.encounters)?;
     let model = EncounterModel::of(&exp.scenario).map_err(Error::Usage)?;
     // The policies act in the encounters' world (the same observation layout).
     let mut world = (*exp).clone();
@@ -234,7 +224,7 @@ pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
     if let Some((file, cases)) = &suite_cases {
         let mut specs_all: Vec<String> = specs.clone();
         specs_all.push(args.reference.clone());
-        let episodes = capped("--suite-episodes", args.suite_episodes)?;
+        let episodes = capped("--suite-episodes", args.suite_episodes as u64)? as usize;
         let report = run_suite(cli, &exp, file, cases, &specs_all, episodes)?;
         figure::suite_png(&report, &dir.file(AssessDir::SUITE_PNG))?;
         assessment.suite = Some(report);
@@ -282,16 +272,17 @@ pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
     Ok(exit::OK)
 }
 
-/// `value` of a per-encounter budget (`flag`), capped by the encounter cap when it is set
-/// (the docs' examples run under it), with a note.
-fn capped(flag: &str, value: usize) -> Result<usize> {
+/// `value` of an assessment's budget (`flag`: the encounters, or a per-encounter count of
+/// episodes), capped by the encounter cap when it is set (the docs' examples run under it),
+/// with a note.
+fn capped(flag: &str, value: u64) -> Result<u64> {
     match crate::app::budget::encounters_cap()? {
-        Some(cap) if (cap as usize) < value => {
+        Some(cap) if cap < value => {
             eprintln!(
-                "note: {} caps {flag} at {cap} of {value} episodes",
+                "note: {} caps {flag} at {cap} of {value}",
                 crate::app::budget::ENCOUNTERS_VAR
             );
-            Ok(cap as usize)
+            Ok(cap)
         }
         _ => Ok(value),
     }
@@ -308,9 +299,9 @@ fn stress_test(
 ) -> Result<(StressReport, Vec<(String, Episode)>)> {
     let settings = StressSettings {
         encounters: args.stress,
-        screen: capped("--stress-screen", args.stress_screen.max(1))?,
-        search_episodes: capped("--stress-episodes", args.stress_episodes.max(1))?,
-        monte_carlo: capped("--monte-carlo", args.monte_carlo)?,
+        screen: capped("--stress-screen", args.stress_screen.max(1) as u64)? as usize,
+        search_episodes: capped("--stress-episodes", args.stress_episodes.max(1) as u64)? as usize,
+        monte_carlo: capped("--monte-carlo", args.monte_carlo as u64)? as usize,
         cem: CemSettings::default(),
         subset: crate::assess::stress::subset::SubsetSettings::default(),
         differential: args.differential,

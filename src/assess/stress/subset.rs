@@ -21,8 +21,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::assess::stress::{Failure, Simulator};
 
-/// The 97.5 % standard normal quantile.
-const Z_95: f64 = 1.959_963_984_540_054;
+use crate::assess::stats::Z_95;
 
 /// The method's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]

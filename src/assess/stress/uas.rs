@@ -143,7 +143,7 @@ impl<'a> UasSim<'a> {
     /// With `on`, searches the encounter's reset draws too ([`ResetDraws`]); without them
     /// the encounter starts as its seed draws it.
     pub fn searching_resets(mut self, on: bool) -> Self {
-        self.reset = ResetDraws::of(&self.scenario, &self.spec).filter(|r| on && !r.is_empty());
+        self.reset = ResetDraws::of(&self.scenario, &self.spec).filter(|_| on);
         self
     }
 

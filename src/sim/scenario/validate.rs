@@ -180,15 +180,6 @@ impl Scenario {
                 s.randomize.clear();
                 s.curriculum = None;
                 super::random::apply(&mut s, &r.field, x).map_err(|m| fail(&r.field, m))?;
-                let counted = s.spawn.obstacle_count.map(|n| n as usize);
-                if let Some(n) = counted
-                    && n > s.obstacles.len()
-                {
-                    return Err(fail(
-                        &r.field,
-                        format!("{n} obstacles, but {} are listed", s.obstacles.len()),
-                    ));
-                }
                 s.validate().map_err(|v| {
                     let at = match x {
                         super::random::Drawn::Value(v) => format!("{v}"),
