@@ -23,6 +23,17 @@ pub(crate) fn success(i: &StepInfo) -> bool {
     i.goal_reached && i.conflict_steps == 0
 }
 
+/// Training progress as the caller gave it: a number in [0, 1].
+pub(crate) fn progress(p: f64) -> PyResult<f64> {
+    if (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "training progress must be in [0, 1] (steps done over the budget), got {p}"
+        )))
+    }
+}
+
 pub(crate) fn vector(p: Option<(f64, f64)>) -> Option<Vector> {
     p.map(|(x, y)| Vector::new(x as f32, y as f32))
 }
@@ -95,11 +106,16 @@ impl PyEnv {
 
 #[pymethods]
 impl PyEnv {
+    /// `randomize`: resets draw the scenario's distributions (`UasEnv::randomize`), at the
+    /// full width until [`PyEnv::set_training_progress`] says otherwise.
     #[new]
-    fn new(experiment: &PyExperiment, seed: u64) -> Self {
+    #[pyo3(signature = (experiment, seed, randomize = true))]
+    fn new(experiment: &PyExperiment, seed: u64, randomize: bool) -> Self {
         let exp = &experiment.exp;
+        let mut env = make_env(&exp.scenario, seed);
+        env.unwrapped_mut().randomize(randomize);
         PyEnv {
-            env: make_env(&exp.scenario, seed),
+            env,
             obs: vec![0.0; exp.scenario.observation_dim()],
             action: vec![0.0; exp.scenario.action_dim()],
             exp: exp.clone(),
@@ -108,6 +124,13 @@ impl PyEnv {
             conflict: false,
             separation_m: f64::INFINITY,
         }
+    }
+
+    /// The curriculum's width from the next reset on: `p` is training's progress in [0, 1]
+    /// (`UasEnv::set_training_progress`).
+    fn set_training_progress(&mut self, p: f64) -> PyResult<()> {
+        self.env.unwrapped_mut().set_training_progress(progress(p)?);
+        Ok(())
     }
 
     /// Starts an episode: `seed` reseeds the generator (else its stream continues), `start`

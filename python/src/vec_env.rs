@@ -78,8 +78,10 @@ struct Outputs<'a> {
 
 #[pymethods]
 impl PyVecEnv {
+    /// `randomize`: as `Env`'s, for every environment.
     #[new]
-    fn new(experiment: &PyExperiment, num_envs: usize) -> PyResult<Self> {
+    #[pyo3(signature = (experiment, num_envs, randomize = true))]
+    fn new(experiment: &PyExperiment, num_envs: usize, randomize: bool) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be >= 1"));
         }
@@ -87,7 +89,11 @@ impl PyVecEnv {
         let (d, a) = (exp.scenario.observation_dim(), exp.scenario.action_dim());
         Ok(PyVecEnv {
             envs: (0..num_envs)
-                .map(|i| make_env(&exp.scenario, i as u64))
+                .map(|i| {
+                    let mut env = make_env(&exp.scenario, i as u64);
+                    env.unwrapped_mut().randomize(randomize);
+                    env
+                })
                 .collect(),
             obs_dim: d,
             act_dim: a,
@@ -99,6 +105,15 @@ impl PyVecEnv {
             counts: vec![0; COUNTS * num_envs],
             autoreset: vec![false; num_envs],
         })
+    }
+
+    /// The curriculum's width from each environment's next reset on (`Env`'s).
+    fn set_training_progress(&mut self, p: f64) -> PyResult<()> {
+        let p = crate::env::progress(p)?;
+        for e in &mut self.envs {
+            e.unwrapped_mut().set_training_progress(p);
+        }
+        Ok(())
     }
 
     /// Number of environments.

@@ -164,3 +164,32 @@ def test_deepcopy_continues_alike_and_experiments_pickle():
     vtwin = copy.deepcopy(vec)
     acts = np.zeros((3, 1), np.float32)
     assert all(same(vec.step(acts)[0], vtwin.step(acts)[0]) for _ in range(30))
+
+
+def _intruder_speeds(env, seeds):
+    speeds = []
+    for s in seeds:
+        env.reset(seed=s)
+        speeds += [float(np.hypot(vx, vy)) for (_, _, vx, vy) in env.state()["intruders"]]
+    return np.array(speeds)
+
+
+def test_randomized_experiment_draws_at_every_reset_unless_told_not_to():
+    robust = "experiments/moving_stochastic_robust.toml"  # intruder speeds uniform in [15, 30] m/s
+    drawn = _intruder_speeds(uas_workbench.make(robust), range(20))
+    assert len(np.unique(drawn.round(3))) > 30
+    assert drawn.min() >= 15.0 - 1e-3 and drawn.max() <= 30.0 + 1e-3
+    again = _intruder_speeds(uas_workbench.make(robust), range(20))
+    assert np.array_equal(drawn, again)  # seeded
+    nominal = _intruder_speeds(uas_workbench.make(robust, randomize=False), range(5))
+    assert np.allclose(nominal, 20.0, atol=1e-3)
+    # The curriculum (from the nominal scenario at progress 0) is the caller's to tell.
+    env = uas_workbench.make(robust)
+    env.set_training_progress(0.0)
+    assert np.allclose(_intruder_speeds(env, range(5)), 20.0, atol=1e-3)
+    with pytest.raises(ValueError, match=r"training progress must be in \[0, 1\]"):
+        env.set_training_progress(1.5)
+    vec = uas_workbench.make_vec(robust, 4)
+    obs, _ = vec.reset(seed=0)
+    vec.set_training_progress(0.25)
+    assert obs.shape == (4, vec.experiment.observation_dim)

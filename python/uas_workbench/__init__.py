@@ -180,6 +180,12 @@ class UasEnv(gym.Env):
     its stream; the first ``reset()`` without a seed draws one at random.
     ``reset(options={"start": (x, y)})`` starts the ownship at a fixed point (m), as the static
     protocols do. ``info`` carries :data:`INFO_KEYS`.
+
+    ``randomize=True`` (the default) draws a randomised experiment's distributions at every
+    reset, as ``workbench run``'s training environments do, at their full width until
+    :meth:`set_training_progress` (the curriculum) says otherwise; ``randomize=False`` flies
+    the nominal scenario, what the validation and test protocols fly. An experiment without
+    distributions draws nothing either way.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -191,6 +197,7 @@ class UasEnv(gym.Env):
         experiments_dir: str | os.PathLike | None = None,
         set: Iterable[str] | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        randomize: bool = True,
         **overrides: Any,
     ):
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -205,10 +212,11 @@ class UasEnv(gym.Env):
         )
         self.observation_space, self.action_space = _spaces(self.experiment)
         self._obs_dim = self.experiment.observation_dim
-        self._env = _native.Env(self.experiment, 0)
+        self._env = _native.Env(self.experiment, 0, bool(randomize))
         self._seeded = False
         kwargs: dict[str, Any] = {
-            "experiment": experiment if isinstance(experiment, Experiment) else os.fspath(experiment)
+            "experiment": experiment if isinstance(experiment, Experiment) else os.fspath(experiment),
+            "randomize": bool(randomize),
         }
         if experiments_dir is not None:
             kwargs["experiments_dir"] = os.fspath(experiments_dir)
@@ -222,6 +230,12 @@ class UasEnv(gym.Env):
             kwargs=kwargs,
             disable_env_checker=False,
         )
+
+    def set_training_progress(self, progress: float) -> None:
+        """Training's progress in [0, 1] (steps done over the budget): the curriculum's width
+        of the distributions from the next reset on (``[curriculum]`` in the experiment file;
+        without one the full width)."""
+        self._env.set_training_progress(float(progress))
 
     def render(self):
         """With ``render_mode="rgb_array"``: the episode so far as an RGB frame
@@ -276,6 +290,7 @@ class UasVectorEnv(VectorEnv):
 
     ``reset(seed=s)`` seeds environment ``i`` with ``s + i`` (a list gives one seed per
     environment); ``options={"reset_mask": mask}`` resets only where ``mask`` is true.
+    ``randomize`` and :meth:`set_training_progress` are :class:`UasEnv`'s, for every environment.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -288,6 +303,7 @@ class UasVectorEnv(VectorEnv):
         experiments_dir: str | os.PathLike | None = None,
         set: Iterable[str] | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        randomize: bool = True,
         **overrides: Any,
     ):
         if render_mode is not None:
@@ -299,7 +315,7 @@ class UasVectorEnv(VectorEnv):
             experiment, experiments_dir=experiments_dir, set=set, **overrides
         )
         self.num_envs = int(num_envs)
-        self._env = _native.VecEnv(self.experiment, self.num_envs)
+        self._env = _native.VecEnv(self.experiment, self.num_envs, bool(randomize))
         self.single_observation_space, self.single_action_space = _spaces(self.experiment)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -310,6 +326,10 @@ class UasVectorEnv(VectorEnv):
         mask.flags.writeable = False
         self._masks = dict.fromkeys(_MASK_KEYS, mask)
         self.render_mode = None
+
+    def set_training_progress(self, progress: float) -> None:
+        """:meth:`UasEnv.set_training_progress` for every environment."""
+        self._env.set_training_progress(float(progress))
 
     def _buffers(self):
         n = self.num_envs
@@ -375,11 +395,14 @@ def make(
     *,
     experiments_dir: str | os.PathLike | None = None,
     set: Iterable[str] | Mapping[str, Any] | None = None,
+    randomize: bool = True,
     **overrides: Any,
 ) -> UasEnv:
     """A :class:`UasEnv` for an experiment name or TOML path, with ``--set`` overrides:
     ``make("static_circle", **{"reward.c_g": 0.01})`` or ``set=["reward.c_g=0.01"]``."""
-    return UasEnv(experiment, experiments_dir=experiments_dir, set=set, **overrides)
+    return UasEnv(
+        experiment, experiments_dir=experiments_dir, set=set, randomize=randomize, **overrides
+    )
 
 
 def make_vec(
@@ -388,10 +411,18 @@ def make_vec(
     *,
     experiments_dir: str | os.PathLike | None = None,
     set: Iterable[str] | Mapping[str, Any] | None = None,
+    randomize: bool = True,
     **overrides: Any,
 ) -> UasVectorEnv:
     """A :class:`UasVectorEnv` of ``num_envs`` environments (next-step autoreset)."""
-    return UasVectorEnv(experiment, num_envs, experiments_dir=experiments_dir, set=set, **overrides)
+    return UasVectorEnv(
+        experiment,
+        num_envs,
+        experiments_dir=experiments_dir,
+        set=set,
+        randomize=randomize,
+        **overrides,
+    )
 
 
 class Policy:
