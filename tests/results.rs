@@ -105,9 +105,20 @@ fn slow_the_results_tables_are_what_workbench_results_prints_now() {
         .collect();
     let tables = workbench::app::results::markdown(&exps, &root.join("experiments/trained"))
         .expect("shipped runs read");
-    for file in DEFAULT_FILES {
+    let robust: Vec<_> = workbench::app::results::ROBUST_EXPERIMENTS
+        .iter()
+        .map(|name| common::exp(name, &[]))
+        .collect();
+    let robust_tables =
+        workbench::app::results::markdown(&robust, &root.join("experiments/trained"))
+            .expect("shipped robust runs read");
+    let pages = DEFAULT_FILES
+        .iter()
+        .map(|f| (*f, &tables))
+        .chain([(workbench::app::results::ROBUST_PAGE, &robust_tables)]);
+    for (file, tables) in pages {
         let text = std::fs::read_to_string(root.join(file)).unwrap();
-        let now = update(&text, &tables).expect("the file has the results markers");
+        let now = update(&text, tables).expect("the file has the results markers");
         assert!(
             now == text,
             "{file}'s results table is stale: run `workbench results --update`"

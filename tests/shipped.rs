@@ -116,6 +116,17 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
             "{name}: `eval` defaults to seed 1"
         );
     }
+    // The robust experiments ship like the paper rows (docs/src/results-robust.md).
+    for name in [
+        "moving_stochastic_robust",
+        "static_circle_noisy_position_robust",
+    ] {
+        let seeds: Vec<u64> = shipped_runs(&root(), name)
+            .iter()
+            .map(|r| r.read_summary().unwrap().seed)
+            .collect();
+        assert_eq!(seeds, [1, 2, 3], "{name}: seeds 1, 2, 3 shipped");
+    }
     // Every shipped run of every algorithm, of every experiment with a folder here.
     let all = all_runs();
     assert!(all.len() >= 3 * BUILTIN.len());

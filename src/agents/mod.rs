@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod log;
 pub mod network;
 pub mod nn;
+mod orca;
 pub mod ppo;
 pub mod sac;
 mod straight;
@@ -19,6 +20,7 @@ pub use algorithm::{
     resume_trainer,
 };
 pub use network::{Activation, MlpSpec, NetworkConfig, Networks};
+pub use orca::{Orca, OrcaConfig};
 pub use straight::Straight;
 pub use trainer::{Profile, Trainer};
 pub use velocity_obstacle::{VelocityObstacle, VelocityObstacleConfig};
@@ -35,10 +37,15 @@ use crate::sim::scenario::{ActionMode, Scenario};
 pub struct Baselines {
     /// `[baselines.velocity_obstacle]`.
     pub velocity_obstacle: VelocityObstacleConfig,
+    /// `[baselines.orca]`.
+    pub orca: OrcaConfig,
 }
 
 /// `[baselines.velocity_obstacle]`'s fields.
 pub const VELOCITY_OBSTACLE_FIELDS: &[crate::fields::Field] = velocity_obstacle::FIELDS;
+
+/// `[baselines.orca]`'s fields.
+pub const ORCA_FIELDS: &[crate::fields::Field] = orca::FIELDS;
 
 /// A controller of the ownship. Actions are raw policy outputs in [-1, 1] per component
 /// (heading change, then speed when the experiment has speed control); the environment
@@ -154,6 +161,11 @@ pub const BASELINES: &[Baseline] = &[
                 scenario,
             ))
         },
+    },
+    Baseline {
+        name: "orca",
+        about: "optimal reciprocal collision avoidance, projected onto the turn limit ([baselines.orca])",
+        make: |scenario, tuning| Box::new(Orca::new(tuning.orca.clone(), scenario)),
     },
 ];
 

@@ -164,8 +164,19 @@ pub const ALGORITHM_MARKERS: [&str; 2] = [
     "<!-- end of algorithms -->",
 ];
 
-/// The files `workbench results --update` rewrites when it names none.
+/// The files `workbench results --update` rewrites with the paper cases' tables when it
+/// names none.
 pub const DEFAULT_FILES: [&str; 2] = ["docs/src/results.md", "README.md"];
+
+/// The robust policies' results page, which `workbench results --update` also rewrites
+/// when it names no file, with the tables of [`ROBUST_EXPERIMENTS`].
+pub const ROBUST_PAGE: &str = "docs/src/results-robust.md";
+
+/// The shipped experiments trained on randomised scenarios (`experiments/<name>.toml`).
+pub const ROBUST_EXPERIMENTS: [&str; 2] = [
+    "moving_stochastic_robust",
+    "static_circle_noisy_position_robust",
+];
 
 /// Both tables.
 pub struct Tables {

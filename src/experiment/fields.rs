@@ -88,4 +88,10 @@ pub const SECTIONS: &[Section] = &[
         fields: agents::VELOCITY_OBSTACLE_FIELDS,
         defaults: Some(|| toml_of(agents::VelocityObstacleConfig::default())),
     },
+    Section {
+        prefix: "baselines.orca",
+        about: "tuning of the ORCA baseline",
+        fields: agents::ORCA_FIELDS,
+        defaults: Some(|| toml_of(agents::OrcaConfig::default())),
+    },
 ];

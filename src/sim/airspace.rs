@@ -98,6 +98,12 @@ impl Airspace {
         c.shape().distance_to_point(c.position(), p, true)
     }
 
+    /// The point of obstacle `i` nearest to `p` (`p` itself inside it).
+    pub fn obstacle_closest_point(&self, i: usize, p: Vector) -> Vector {
+        let c = &self.colliders[self.obstacles[i].collider];
+        c.shape().project_point(c.position(), p, true).point
+    }
+
     /// Smallest distance from the straight path `a → b` to obstacle `i`'s boundary; 0 when the
     /// path touches or crosses it. Positions between two steps are taken on this segment, so a
     /// flight that cuts an obstacle's corner between samples is still seen.

@@ -62,57 +62,89 @@ pub(crate) fn cmd_figures(cli: &Cli, args: &FiguresArgs) -> Result<i32> {
 }
 
 pub(crate) fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
-    let names: Vec<String> = if args.experiments.is_empty() {
-        experiment::BUILTIN
-            .iter()
-            .map(|(n, _)| n.to_string())
-            .collect()
-    } else {
-        args.experiments.clone()
-    };
-    let exps = names
+    let builtin: Vec<String> = experiment::BUILTIN
         .iter()
-        .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
-        .collect::<Result<Vec<_>>>()?;
-    let files: Vec<std::path::PathBuf> = match &args.update {
-        Some(f) if f.is_empty() => results::DEFAULT_FILES.iter().map(Into::into).collect(),
-        Some(f) => f.clone(),
-        None => Vec::new(),
-    };
+        .map(|(n, _)| n.to_string())
+        .collect();
+    // (files, experiments) to write: named ones, or the paper cases' pages and the robust one.
+    let jobs: Vec<(Vec<std::path::PathBuf>, Vec<String>)> =
+        match (&args.update, args.experiments.is_empty()) {
+            (Some(f), true) if f.is_empty() => vec![
+                (
+                    results::DEFAULT_FILES.iter().map(Into::into).collect(),
+                    builtin,
+                ),
+                (
+                    vec![results::ROBUST_PAGE.into()],
+                    results::ROBUST_EXPERIMENTS
+                        .iter()
+                        .map(|n| n.to_string())
+                        .collect(),
+                ),
+            ],
+            (Some(f), _) if f.is_empty() => vec![(
+                results::DEFAULT_FILES.iter().map(Into::into).collect(),
+                args.experiments.clone(),
+            )],
+            (f, all) => vec![(
+                f.clone().unwrap_or_default(),
+                if all {
+                    builtin
+                } else {
+                    args.experiments.clone()
+                },
+            )],
+        };
+    // Every file and experiment checked before any table is computed.
+    let mut loaded = Vec::new();
+    for (files, names) in jobs {
+        let exps = names
+            .iter()
+            .map(|n| experiment::load(n, &cli.experiments_dir, &[]).map(Arc::new))
+            .collect::<Result<Vec<_>>>()?;
+        let mut texts = Vec::new();
+        for f in &files {
+            texts.push(marked_text(f)?);
+        }
+        loaded.push((files, texts, exps));
+    }
+    for (files, texts, exps) in loaded {
+        let tables = results::markdown(&exps, &args.root)?;
+        if files.is_empty() {
+            print!("{}", tables.full);
+        }
+        for (f, text) in files.iter().zip(texts) {
+            let new = results::update(&text, &tables).expect("markers checked");
+            crate::app::output::atomic_write(f, new.as_bytes())?;
+            if !cli.quiet {
+                println!("results written into {}", f.display());
+            }
+        }
+    }
+    Ok(exit::OK)
+}
+
+/// A file `workbench results --update` may rewrite: its text, which has a pair of markers.
+fn marked_text(f: &std::path::Path) -> Result<String> {
     let empty = results::Tables {
         full: String::new(),
         summary: String::new(),
         algorithms: String::new(),
     };
-    let mut texts = Vec::new();
-    for f in &files {
-        let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
-        if results::update(&text, &empty).is_none() {
-            return Err(Error::Usage(format!(
-                "{} lacks the results markers (`{}` … `{}`, `{}` … `{}`, or `{}` … `{}`)",
-                f.display(),
-                results::MARKERS[0],
-                results::MARKERS[1],
-                results::SUMMARY_MARKERS[0],
-                results::SUMMARY_MARKERS[1],
-                results::ALGORITHM_MARKERS[0],
-                results::ALGORITHM_MARKERS[1]
-            )));
-        }
-        texts.push(text);
+    let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+    if results::update(&text, &empty).is_none() {
+        return Err(Error::Usage(format!(
+            "{} lacks the results markers (`{}` … `{}`, `{}` … `{}`, or `{}` … `{}`)",
+            f.display(),
+            results::MARKERS[0],
+            results::MARKERS[1],
+            results::SUMMARY_MARKERS[0],
+            results::SUMMARY_MARKERS[1],
+            results::ALGORITHM_MARKERS[0],
+            results::ALGORITHM_MARKERS[1]
+        )));
     }
-    let tables = results::markdown(&exps, &args.root)?;
-    if files.is_empty() {
-        print!("{}", tables.full);
-    }
-    for (f, text) in files.iter().zip(texts) {
-        let new = results::update(&text, &tables).expect("markers checked");
-        crate::app::output::atomic_write(f, new.as_bytes())?;
-        if !cli.quiet {
-            println!("results written into {}", f.display());
-        }
-    }
-    Ok(exit::OK)
+    Ok(text)
 }
 
 pub(crate) fn cmd_export(cli: &Cli, args: &ExportArgs) -> Result<i32> {
