@@ -315,7 +315,19 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
         nominal.name = c.scenario.name.clone();
         nominal.summary = c.scenario.summary.clone();
         assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
-        assert_eq!(r.algorithm, c.algorithm, "{robust}: trained as its case");
+        // Trained as its case, but for moving_stochastic_robust's entropy bonus (0: with the
+        // paper's 0.01 its policy's spread runs away on the randomised case; the file says so)
+        // and its 2×128 networks.
+        let mut trained = r.algorithm.clone();
+        if robust == "moving_stochastic_robust" {
+            assert_eq!(trained.ppo.ent_coef, 0.0, "{robust}");
+            assert_eq!(r.network.actor.hidden, [128, 128], "{robust}");
+            assert_eq!(r.network.critic.hidden, [128, 128], "{robust}");
+            trained.ppo.ent_coef = c.algorithm.ppo.ent_coef;
+        } else {
+            assert_eq!(r.network, c.network, "{robust}");
+        }
+        assert_eq!(trained, c.algorithm, "{robust}: trained as its case");
         // Its protocol flies the case: the same episodes, bit for bit.
         let a = observations(&r.scenario, 9, false, 300);
         assert_eq!(a, observations(&c.scenario, 9, false, 300), "{robust}");
