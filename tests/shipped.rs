@@ -117,10 +117,7 @@ fn every_paper_case_ships_three_complete_seed_runs_of_its_current_file() {
         );
     }
     // The robust experiments ship like the paper rows (docs/src/results-robust.md).
-    for name in [
-        "moving_stochastic_robust",
-        "static_circle_noisy_position_robust",
-    ] {
+    for name in workbench::app::results::ROBUST_EXPERIMENTS {
         let seeds: Vec<u64> = shipped_runs(&root(), name)
             .iter()
             .map(|r| r.read_summary().unwrap().seed)

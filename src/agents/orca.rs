@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
 use crate::fields::{Field, Limit, Real};
-use crate::sim::scenario::{Obstacle, Scenario, Uncertainty};
+use crate::sim::scenario::{Obstacle, Scenario};
 use crate::sim::{UasEnv, wrap_angle};
 
 /// Tuning of ORCA: the experiment file's `[baselines.orca]` table (absent fields take the
@@ -317,14 +317,10 @@ pub(crate) fn reachable(v: Vector, heading: f32, max_turn: f32, lo: f32, hi: f32
 #[derive(Debug, Clone)]
 pub struct Orca {
     config: OrcaConfig,
-    /// Clearance kept from obstacles: separation + noise radius + buffer.
-    obstacle_margin_m: f32,
     /// Preferred speed (the experiment's initial speed).
     cruise_mps: f32,
     /// Reachable speeds [lo, hi]: the speed range under speed control, else the cruise.
     speeds: [f32; 2],
-    /// Obstacle radius when a circle (exact disc), `None` for a rectangle.
-    circles: Vec<Option<f32>>,
 }
 
 impl Orca {
@@ -337,37 +333,31 @@ impl Orca {
         } else {
             [cruise_mps, cruise_mps]
         };
-        let noise_m = match exp.uncertainty {
-            Uncertainty::PositionRing { radius_m, .. } => radius_m as f32,
-            Uncertainty::None => 0.0,
-        };
         Orca {
-            obstacle_margin_m: exp.safety.separation_m as f32 + noise_m + config.buffer_m,
             config,
             cruise_mps,
             speeds,
-            circles: Vec::new(),
         }
     }
 
-    /// Every hazard's half-plane for the ownship of `env`, flying `own_vel`.
-    fn lines(&mut self, env: &UasEnv, own_vel: Vector) -> Vec<Line> {
+    /// Every hazard's half-plane for the ownship of `env`, flying `own_vel`, from the
+    /// episode's scenario (a randomised one may have drawn its radii and noise).
+    fn lines(&self, env: &UasEnv, own_vel: Vector) -> Vec<Line> {
         let c = &self.config;
+        let exp = env.scenario();
         let p = env.position();
-        let dt = env.scenario().dynamics.dt_s as f32;
+        let dt = exp.dynamics.dt_s as f32;
         let air = env.airspace();
-        // The episode's obstacles (a randomised scenario may have drawn their radii).
-        self.circles.clear();
-        self.circles
-            .extend(env.scenario().obstacles.iter().map(|o| match o {
-                Obstacle::Circle { radius_m, .. } => Some(*radius_m as f32),
-                _ => None,
-            }));
+        let separation = exp.safety.separation_m as f32;
+        // Clearance from obstacles: separation + the largest position error + buffer.
+        let margin = separation + exp.uncertainty.max_error_m() as f32 + c.buffer_m;
         let mut lines = Vec::with_capacity(air.obstacle_count() + env.intruders().len());
         for i in 0..air.obstacle_count() {
-            let (at, radius) = match self.circles.get(i).copied().flatten() {
-                Some(r) => (air.obstacle_center(i), r + self.obstacle_margin_m),
-                None => (air.obstacle_closest_point(i, p), self.obstacle_margin_m),
+            let (at, radius) = match exp.obstacles.get(i) {
+                Some(Obstacle::Circle { radius_m, .. }) => {
+                    (air.obstacle_center(i), *radius_m as f32 + margin)
+                }
+                _ => (air.obstacle_closest_point(i, p), margin),
             };
             lines.push(orca_line(
                 own_vel,
@@ -379,13 +369,12 @@ impl Orca {
                 1.0,
             ));
         }
-        let radius = env.scenario().safety.separation_m as f32 + c.buffer_m;
         for intruder in env.intruders() {
             lines.push(orca_line(
                 own_vel,
                 intruder.position - p,
                 own_vel - intruder.velocity,
-                radius,
+                separation + c.buffer_m,
                 c.time_horizon_s,
                 dt,
                 c.intruder_responsibility,

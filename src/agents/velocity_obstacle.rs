@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
 use crate::fields::{Field, Limit, Real};
-use crate::sim::scenario::{Scenario, Uncertainty};
+use crate::sim::scenario::Scenario;
 use crate::sim::{UasEnv, wrap_angle};
 
 /// Tuning of the velocity-obstacle avoider: the experiment file's
@@ -113,11 +113,8 @@ impl VelocityObstacle {
         } else {
             Vec::new()
         };
-        let noise_m = match exp.uncertainty {
-            Uncertainty::PositionRing { radius_m, .. } => radius_m as f32,
-            Uncertainty::None => 0.0,
-        };
-        let obstacle_margin_m = exp.safety.separation_m as f32 + noise_m + config.buffer_m;
+        let obstacle_margin_m =
+            (exp.safety.separation_m + exp.uncertainty.max_error_m()) as f32 + config.buffer_m;
         VelocityObstacle {
             config,
             obstacle_margin_m,

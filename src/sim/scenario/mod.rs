@@ -370,6 +370,16 @@ pub enum Uncertainty {
     },
 }
 
+impl Uncertainty {
+    /// The largest position error (m): the ring's radius, 0 with exact positions.
+    pub fn max_error_m(&self) -> f64 {
+        match self {
+            Uncertainty::PositionRing { radius_m, .. } => *radius_m,
+            Uncertainty::None => 0.0,
+        }
+    }
+}
+
 impl Default for Uncertainty {
     /// No uncertainty.
     fn default() -> Self {
