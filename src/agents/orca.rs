@@ -369,7 +369,14 @@ impl Orca {
                 1.0,
             ));
         }
-        for intruder in env.intruders() {
+        for (j, intruder) in env.intruders().iter().enumerate() {
+            // Another ORCA aircraft takes half of the avoidance (van den Berg et al. 2011,
+            // §5: reciprocity); anything else, `intruder_responsibility` of it.
+            let share = if env.reciprocates(j) {
+                0.5
+            } else {
+                c.intruder_responsibility
+            };
             lines.push(orca_line(
                 own_vel,
                 intruder.position - p,
@@ -377,7 +384,7 @@ impl Orca {
                 separation + c.buffer_m,
                 c.time_horizon_s,
                 dt,
-                c.intruder_responsibility,
+                share,
             ));
         }
         lines

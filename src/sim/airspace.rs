@@ -148,6 +148,22 @@ impl Airspace {
         self.zone_radius
     }
 
+    /// Makes room for at least `n` intruders (new ones at the origin until placed): a
+    /// multi-agent aircraft's traffic is the scripted intruders and the other aircraft.
+    pub fn ensure_intruders(&mut self, n: usize) {
+        while self.intruders.len() < n {
+            let body = self
+                .bodies
+                .insert(RigidBodyBuilder::kinematic_position_based().build());
+            let zone = self.colliders.insert_with_parent(
+                ColliderBuilder::ball(self.zone_radius).sensor(true),
+                body,
+                &mut self.bodies,
+            );
+            self.intruders.push(IntruderSlot { body, zone });
+        }
+    }
+
     /// Moves the kinematic intruder bodies and their zone colliders.
     pub fn set_intruder_positions(&mut self, positions: impl IntoIterator<Item = Vector>) {
         for (slot, p) in self.intruders.iter().zip(positions) {

@@ -5,6 +5,7 @@
 
 pub mod airspace;
 pub mod env;
+pub mod multi_env;
 pub mod observation;
 pub mod reward;
 pub mod scenario;
@@ -16,6 +17,7 @@ pub mod vec_env;
 use std::sync::Arc;
 
 pub use env::{Env, StepInfo, Transition};
+pub use multi_env::MultiEnv;
 pub use scenario::Scenario;
 pub use time_limit::TimeLimit;
 pub use uas_env::{UasEnv, wrap_angle};

@@ -59,6 +59,9 @@ pub struct ObservationInput<'a> {
     pub obstacle_centers: &'a [Vector],
     /// (position, velocity) of every intruder.
     pub intruders: &'a [(Vector, Vector)],
+    /// Whether each intruder is a learning aircraft: `Some` adds the learner feature to
+    /// every slot (a multi-agent scenario's `multi.learner_feature`).
+    pub learner: Option<&'a [bool]>,
 }
 
 impl Observation {
@@ -66,7 +69,8 @@ impl Observation {
     /// - s0 = [d_g, v_x, v_y] (eq. 5), plus [g_x, g_y] when `goal_vector` (eq. 7);
     /// - per obstacle w = [P_y, d] (eq. 6): centre's y in the frame, distance to the centre;
     /// - per intruder w = [P_x, P_y, V_x, V_y, d, Vref_x, Vref_y] (eq. 8): its position and
-    ///   velocity in the frame, its distance, and the ownship's velocity relative to it.
+    ///   velocity in the frame, its distance, and the ownship's velocity relative to it;
+    ///   with `learner` an eighth value, 1 for a learning aircraft.
     ///
     /// Each entry is divided by its scale from the experiment file. With
     /// `nearest_obstacles` / `nearest_intruders` = k below the count, the slots hold the k
@@ -113,7 +117,8 @@ impl Observation {
         }
         let ips = self.intruder_position_scale_m as f32;
         let ids = self.intruder_distance_scale_m as f32;
-        let mut intruder = |(ip, iv): (Vector, Vector)| {
+        let flags = x.learner;
+        let mut intruder = |(ip, iv): (Vector, Vector), learner: bool| {
             let p = frame.point(ip);
             let vi = frame.vector(iv);
             let vref = frame.vector(x.velocity - iv);
@@ -124,16 +129,25 @@ impl Observation {
             push(p.length() / ids);
             push(vref.x / vs);
             push(vref.y / vs);
+            if flags.is_some() {
+                push(f32::from(u8::from(learner)));
+            }
         };
+        let is_learner = |i: usize| flags.is_some_and(|f| f.get(i).copied().unwrap_or(false));
         let all = x.intruders;
         let slots = self.nearest_intruders.map_or(all.len(), |k| k as usize);
         if slots == all.len() {
-            all.iter().for_each(|&i| intruder(i));
+            all.iter()
+                .enumerate()
+                .for_each(|(j, &i)| intruder(i, is_learner(j)));
         } else {
             let far =
                 frame.origin + frame.ex * (ABSENT_SCALES * self.intruder_position_scale_m) as f32;
             for i in nearest(x.position, all.len(), |i| all[i].0, slots) {
-                intruder(i.map_or((far, Vector::ZERO), |i| all[i]));
+                match i {
+                    Some(i) => intruder(all[i], is_learner(i)),
+                    None => intruder((far, Vector::ZERO), false),
+                }
             }
         }
         debug_assert_eq!(k, out.len(), "observation buffer length");

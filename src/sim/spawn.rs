@@ -36,9 +36,21 @@ pub fn origin(
     min_d: f32,
     tries: usize,
 ) -> Option<Vector> {
+    origin_clear_of(rng, spec, &[start, goal], min_d, tries)
+}
+
+/// A uniform origin in `spec`'s box at least `min_d` from every point of `avoid` (a
+/// multi-agent episode's starts and goals), within `tries` draws.
+pub fn origin_clear_of(
+    rng: &mut Pcg64Mcg,
+    spec: &IntruderSpec,
+    avoid: &[Vector],
+    min_d: f32,
+    tries: usize,
+) -> Option<Vector> {
     for _ in 0..tries.max(1) {
         let p = Vector::new(uniform(rng, spec.x_m) as f32, uniform(rng, spec.y_m) as f32);
-        if min_d <= 0.0 || (p.distance(start) >= min_d && p.distance(goal) >= min_d) {
+        if min_d <= 0.0 || avoid.iter().all(|&q| p.distance(q) >= min_d) {
             return Some(p);
         }
     }

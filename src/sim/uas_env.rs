@@ -13,6 +13,7 @@ use crate::sim::airspace::Airspace;
 use crate::sim::env::{Env, StepInfo, Transition};
 use crate::sim::observation::ObservationInput;
 use crate::sim::reward::RewardInput;
+use crate::sim::scenario::multi::Control;
 use crate::sim::scenario::{Scenario, Start, Uncertainty};
 use crate::sim::spawn;
 
@@ -46,6 +47,16 @@ pub struct Intruder {
     pub position: Vector,
     /// Velocity (m/s).
     pub velocity: Vector,
+}
+
+/// The ownship's part of one step ([`UasEnv::fly`]): the segment it flew (from `before`
+/// to `flown`, before any position noise) and its heading and speed changes.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Flight {
+    before: Vector,
+    flown: Vector,
+    turn_deg: f64,
+    speed_change_mps: f64,
 }
 
 /// One point-mass UAS flying to its goal among the experiment's obstacles and intruders.
@@ -82,6 +93,15 @@ pub struct UasEnv {
     /// Quantiles in [0, 1] of the intruders' heading ranges that replace their reset draws
     /// ([`UasEnv::force_headings`]).
     forced_headings: Vec<f64>,
+    /// For each intruder, who flies it: `None` scripted, else the aircraft's controller (a
+    /// multi-agent scenario's traffic, [`UasEnv::set_traffic`]; empty: scripted only).
+    traffic_control: Vec<Option<Control>>,
+    /// Whether each intruder is a learning aircraft (the observation's learner feature).
+    traffic_learner: Vec<bool>,
+    /// Who flies this aircraft (`None`: the single ownship of a paper scenario).
+    own_control: Option<Control>,
+    /// Whether the observation carries the learner feature (`multi.learner_feature`).
+    learner_feature: bool,
     // Scratch buffers, reused every step.
     intruder_pairs: Vec<(Vector, Vector)>,
     intruder_distances: Vec<f64>,
@@ -218,6 +238,10 @@ impl UasEnv {
             forced: std::collections::VecDeque::new(),
             forced_headings: Vec::new(),
             drawn: Vec::new(),
+            traffic_control: Vec::new(),
+            traffic_learner: Vec::new(),
+            own_control: None,
+            learner_feature: exp.is_multi() && exp.multi_settings().learner_feature,
             intruder_pairs: Vec::with_capacity(n),
             intruder_distances: Vec::with_capacity(n),
             intruders_before: Vec::with_capacity(n),
@@ -255,6 +279,18 @@ impl UasEnv {
             .collect();
         self.goal = v2(exp.goal.position_m);
         self.exp = Arc::new(exp);
+    }
+
+    /// The environment's generator: a multi-agent scenario draws its episode (every start,
+    /// goal and intruder) from its first aircraft's, so that one aircraft flies exactly as
+    /// the single ownship.
+    pub(crate) fn rng_mut(&mut self) -> &mut Pcg64Mcg {
+        &mut self.rng
+    }
+
+    /// Reseeds the generator (Gymnasium's `reset(seed=…)` without the reset).
+    pub(crate) fn reseed(&mut self, seed: u64) {
+        self.rng = Pcg64Mcg::seed_from_u64(seed);
     }
 
     /// The scenario.
@@ -393,6 +429,97 @@ impl UasEnv {
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
     }
 
+    /// The episode's first state from the drawn start, goal and intruders: heading at the
+    /// goal, the reset speed, the initial assessment and observation.
+    fn begin(&mut self, obs: &mut [f32]) -> StepInfo {
+        self.position = self.start;
+        // Initial heading: pointing at the goal (experiments/README.md, "Shared dynamics").
+        let to_goal = self.goal - self.position;
+        self.heading = to_goal.y.atan2(to_goal.x);
+        self.speed = self.exp.dynamics.initial_speed_mps as f32;
+        self.info = StepInfo::default();
+        self.drawn.clear();
+        let start = self.start;
+        let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
+        self.assess(start, start, &here);
+        // The initial state is not a step: a start inside a zone is reported by
+        // `min_separation_m`, not counted as a conflict step.
+        self.info.conflict_steps = 0;
+        self.observe(obs);
+        self.info
+    }
+
+    /// Starts an episode of one aircraft of a multi-agent scenario at `start` for `goal`
+    /// among `traffic` (the scripted intruders, then the other aircraft; `learner[j]`:
+    /// whether traffic `j` is a learning aircraft) — what [`Env::reset`] does after its
+    /// draws, with the draws made by [`crate::sim::multi_env::MultiEnv`].
+    pub(crate) fn begin_at(
+        &mut self,
+        start: Vector,
+        goal: Vector,
+        traffic: &[Intruder],
+        control: &[Option<Control>],
+        obs: &mut [f32],
+    ) -> StepInfo {
+        self.start = start;
+        self.goal = goal;
+        self.next_start = None;
+        self.set_traffic_now(traffic, control);
+        self.begin(obs)
+    }
+
+    /// Makes this the aircraft flown by `control` in a multi-agent scenario.
+    pub(crate) fn set_control(&mut self, control: Control) {
+        self.own_control = Some(control);
+    }
+
+    /// Who flies this aircraft (`None`: the single ownship of a paper scenario).
+    pub fn control(&self) -> Option<Control> {
+        self.own_control
+    }
+
+    /// Who flies intruder `j`: `None` for a scripted intruder, else the aircraft's
+    /// controller (a multi-agent scenario's traffic).
+    pub fn traffic_control(&self, j: usize) -> Option<Control> {
+        self.traffic_control.get(j).copied().flatten()
+    }
+
+    /// Whether intruder `j` is an aircraft flown by the same controller as this one (and so
+    /// avoids as this one does): what a reciprocal method such as ORCA shares the avoidance
+    /// with. Scripted intruders and the single ownship's hazards never reciprocate.
+    pub fn reciprocates(&self, j: usize) -> bool {
+        match (self.own_control, self.traffic_control(j)) {
+            (Some(me), Some(them)) => me == them || them == Control::Orca,
+            _ => false,
+        }
+    }
+
+    /// The hazards that moved around this aircraft in a multi-agent step: where each was
+    /// before the step (`before[j]`) and is now (`traffic[j]`); then [`UasEnv::land`].
+    pub(crate) fn set_traffic(
+        &mut self,
+        before: &[Vector],
+        traffic: &[Intruder],
+        control: &[Option<Control>],
+    ) {
+        self.intruders_before.clear();
+        self.intruders_before.extend_from_slice(before);
+        self.set_traffic_now(traffic, control);
+    }
+
+    fn set_traffic_now(&mut self, traffic: &[Intruder], control: &[Option<Control>]) {
+        self.intruders.clear();
+        self.intruders.extend_from_slice(traffic);
+        self.traffic_control.clear();
+        self.traffic_control.extend_from_slice(control);
+        self.traffic_learner.clear();
+        self.traffic_learner
+            .extend(control.iter().map(|c| *c == Some(Control::Learner)));
+        self.airspace.ensure_intruders(traffic.len());
+        self.airspace
+            .set_intruder_positions(self.intruders.iter().map(|i| i.position));
+    }
+
     /// Distances, conflict and goal flags after a step flown along `before → flown` (the
     /// commanded motion; the intruders from `intruders_before`) that ended at
     /// `self.position` (= `flown` unless position noise moved it). Conflicts and the minimum
@@ -523,6 +650,7 @@ impl UasEnv {
             goal: self.goal,
             obstacle_centers: &self.obstacle_centers,
             intruders: &self.intruder_pairs,
+            learner: self.learner_feature.then_some(&self.traffic_learner[..]),
         };
         self.exp.observation.write(&input, obs);
     }
@@ -557,24 +685,21 @@ impl Env for UasEnv {
             self.fly_scenario(exp);
         }
         self.draw_episode();
-        self.position = self.start;
-        // Initial heading: pointing at the goal (experiments/README.md, "Shared dynamics").
-        let to_goal = self.goal - self.position;
-        self.heading = to_goal.y.atan2(to_goal.x);
-        self.speed = self.exp.dynamics.initial_speed_mps as f32;
-        self.info = StepInfo::default();
-        self.drawn.clear();
-        let start = self.start;
-        let here: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
-        self.assess(start, start, &here);
-        // The initial state is not a step: a start inside a zone is reported by
-        // `min_separation_m`, not counted as a conflict step.
-        self.info.conflict_steps = 0;
-        self.observe(obs);
-        self.info
+        self.begin(obs)
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition {
+        let flight = self.fly(action);
+        self.move_intruders();
+        self.land(flight, obs)
+    }
+}
+
+impl UasEnv {
+    /// The ownship's part of a step (paper eqs. 10, 12, the wind, the position noise of
+    /// §4.1.3): heading, speed and position updated, the step counted. The hazards' part
+    /// follows ([`UasEnv::land`]).
+    pub(crate) fn fly(&mut self, action: &[f32]) -> Flight {
         let d = &self.exp.dynamics;
         let dt = d.dt_s as f32;
         // Paper eq. (10): ψ(t+1) = ψ(t) + a_h, a_h ∈ [-30°, 30°].
@@ -627,7 +752,22 @@ impl Env for UasEnv {
         self.position = next;
         self.info.path_length_m += (next - before).length();
         self.info.steps += 1;
+        Flight {
+            before,
+            flown,
+            turn_deg,
+            speed_change_mps,
+        }
+    }
 
+    /// The scripted intruders' step: the disturbance's heading and speed changes, constant
+    /// velocity for `dt` with the wind's drift.
+    fn move_intruders(&mut self) {
+        let sd = self.exp.disturbance;
+        let dt = self.exp.dynamics.dt_s as f32;
+        let wind = self.exp.dynamics.wind_mps;
+        let calm = wind == [0.0, 0.0];
+        let drift = Vector::new(wind[0] as f32, wind[1] as f32) * dt;
         self.intruders_before.clear();
         let (sd_h, sd_v) = (sd.intruder_heading_sd_deg, sd.intruder_speed_sd_mps);
         for j in 0..self.intruders.len() {
@@ -657,6 +797,17 @@ impl Env for UasEnv {
         self.airspace
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
 
+    }
+
+    /// The rest of a step once every hazard has moved: the conflict and distances over the
+    /// flown segment, the reward (paper eqs. 13–14), the observation.
+    pub(crate) fn land(&mut self, flight: Flight, obs: &mut [f32]) -> Transition {
+        let Flight {
+            before,
+            flown,
+            turn_deg,
+            speed_change_mps,
+        } = flight;
         let intruders_before = std::mem::take(&mut self.intruders_before);
         let (conflict, goal) = self.assess(before, flown, &intruders_before);
         self.intruders_before = intruders_before;

@@ -192,6 +192,56 @@ pub const FIELDS: &[Field] = &[
         Limit::Int(0, MAX_HAZARDS as i64),
         "obstacles per episode: the first n listed (absent: all)",
     ),
+    // [[aircraft]]
+    f(
+        "aircraft",
+        "-",
+        Limit::Count(MAX_AIRCRAFT),
+        "a multi-agent scenario's aircraft, each with its start, goal and controller (absent: the single ownship)",
+    ),
+    f(
+        "aircraft[].start.x_m",
+        "m",
+        range(false),
+        "start box: x range (uniform; absent box: the scenario's [start])",
+    ),
+    f(
+        "aircraft[].start.y_m",
+        "m",
+        range(false),
+        "start box: y range",
+    ),
+    f(
+        "aircraft[].goal_m",
+        "m",
+        Limit::Point(LENGTH),
+        "goal centre, region radius goal.radius_m (absent: goal.position_m)",
+    ),
+    f(
+        "aircraft[].control",
+        "-",
+        Limit::Choice(super::multi::Control::WORDS),
+        "who flies it: the learning policy, or a baseline (default: learner)",
+    ),
+    // [multi]
+    f(
+        "multi.jitter_m",
+        "m",
+        real(NON_NEGATIVE_LENGTH),
+        "starts and goals move by a uniform offset within ± this on each axis per episode (0: none)",
+    ),
+    f(
+        "multi.conflict_ends",
+        "-",
+        Limit::Choice(super::multi::ConflictEnds::WORDS),
+        "what a conflict ends: nothing, the aircraft in conflict, or the episode",
+    ),
+    f(
+        "multi.learner_feature",
+        "-",
+        Limit::Flag,
+        "each intruder slot gets an eighth value: 1 for a learning aircraft, 0 otherwise",
+    ),
     // [safety]
     f(
         "safety.separation_m",

@@ -7,12 +7,14 @@
 //! coefficients assume its 10 m pixel: that is the explicit field [`Reward::length_unit_m`].
 
 mod fields;
+pub mod multi;
 pub mod random;
 mod validate;
 
 use serde::{Deserialize, Serialize};
 
 pub use fields::FIELDS;
+pub use multi::StartBox;
 pub use validate::limits;
 
 /// Everything that defines one case's world: dynamics, safety, reward, episode cap,
@@ -43,6 +45,13 @@ pub struct Scenario {
     #[serde(default)]
     /// Rejection rule for intruder origins.
     pub spawn: Spawn,
+    /// The aircraft of a multi-agent scenario, each with its start, goal and controller
+    /// (empty: the paper's single ownship, flying `[start]` to `[goal]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub aircraft: Vec<multi::AircraftSpec>,
+    /// A multi-agent scenario's rules (absent: [`multi::Multi::default`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub multi: Option<multi::Multi>,
     /// Separation standard and what a conflict does.
     pub safety: Safety,
     #[serde(default)]
@@ -83,6 +92,8 @@ impl Scenario {
         "obstacles",
         "intruders",
         "spawn",
+        "aircraft",
+        "multi",
         "safety",
         "uncertainty",
         "disturbance",
@@ -533,10 +544,15 @@ impl Scenario {
     }
 
     /// Length of the observation vector (paper eqs. 5–8): s0, then 2 per obstacle slot and
-    /// 7 per intruder slot.
+    /// 7 per intruder slot (8 with a multi-agent scenario's `multi.learner_feature`).
     pub fn observation_dim(&self) -> usize {
         let s0 = if self.observation.goal_vector { 5 } else { 3 };
-        s0 + 2 * self.obstacle_slots() + 7 * self.intruder_slots()
+        s0 + 2 * self.obstacle_slots() + self.intruder_slot_width() * self.intruder_slots()
+    }
+
+    /// Values per intruder slot: 7 (eq. 8), plus the learner feature when it is on.
+    pub fn intruder_slot_width(&self) -> usize {
+        7 + usize::from(self.is_multi() && self.multi_settings().learner_feature)
     }
 
     /// Intruders an episode flies at the nominal values: `spawn.intruder_count`, else one
@@ -556,11 +572,12 @@ impl Scenario {
 
     /// The observation's intruder slots: `observation.nearest_intruders`, else one per
     /// listed intruder (so a count above the list flies the nearest of them in the paper's
-    /// layout, and one below it pads).
+    /// layout, and one below it pads) and, in a multi-agent scenario, one per other aircraft.
     pub fn intruder_slots(&self) -> usize {
+        let traffic = self.intruders.len() + self.aircraft.len().saturating_sub(1);
         self.observation
             .nearest_intruders
-            .map_or(self.intruders.len(), |k| k as usize)
+            .map_or(traffic, |k| k as usize)
     }
 
     /// The observation's obstacle slots: `observation.nearest_obstacles`, else one per

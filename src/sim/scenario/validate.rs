@@ -22,6 +22,8 @@ pub mod limits {
     pub const SCALE: [f64; 2] = [1.0e-6, 1.0e6];
     /// Most obstacles and most intruders.
     pub const MAX_HAZARDS: usize = 256;
+    /// Most aircraft of a multi-agent scenario.
+    pub const MAX_AIRCRAFT: usize = 64;
     /// Most steps of an episode.
     pub const MAX_EPISODE_STEPS: u32 = 100_000;
     /// Most episodes of a test protocol (boundary starts or seeded episodes).
@@ -87,7 +89,7 @@ impl Scenario {
         }
         self.check_reachable()?;
         crate::sim::spawn::check(self).map_err(|m| fail("spawn.min_intruder_distance_m", m))?;
-        if self.reward.c_1 != 0.0 && self.intruders.is_empty() {
+        if self.reward.c_1 != 0.0 && self.intruders.is_empty() && self.aircraft.len() < 2 {
             return Err(fail(
                 "reward.c_1",
                 "the arctan term sums over intruders, and this experiment has none",
@@ -115,6 +117,7 @@ impl Scenario {
             ));
         }
         self.check_randomized()?;
+        self.check_multi()?;
         let points = n as u64 * u64::from(self.episode.max_steps);
         if points > limits::MAX_PROTOCOL_POINTS {
             return Err(fail(
