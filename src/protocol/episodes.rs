@@ -223,5 +223,6 @@ pub fn fly_episode<E: Env>(
         steps: info.steps,
         truncated: last.truncated,
         return_,
+        agent: None,
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod draws;
 pub mod episodes;
+pub mod multi;
 pub mod runner;
 pub mod stats;
 pub mod summary;

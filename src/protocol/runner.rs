@@ -7,6 +7,7 @@ use std::sync::Arc;
 use crate::agents::Policy;
 use crate::experiment::Experiment;
 use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
+use crate::protocol::multi::{MultiEpisode, MultiSummary, pilots, run_multi_episode};
 use crate::protocol::stats::wilson_interval;
 use crate::protocol::summary::{EpisodeMetrics, SPREADS, Smoothness, Spread, Summary};
 use crate::sim::scenario::{ActionMode, Protocol};
@@ -67,8 +68,48 @@ fn fly(
     specs: &[EpisodeSpec],
     stop: &dyn Fn() -> bool,
 ) -> Option<Vec<Episode>> {
-    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
     let mode = exp.scenario.evaluation.actions;
+    let make = || {
+        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
+        // The nominal scenario unless the file asks for its distributions here too.
+        env.unwrapped_mut()
+            .randomize(exp.scenario.evaluation.randomized);
+        env
+    };
+    share_out(exp, policy, specs, stop, make, |env, policy, spec| {
+        run_episode(env, policy, spec, mode)
+    })
+}
+
+/// [`fly`] for a multi-agent scenario: every episode with `policy` on each learning aircraft
+/// and the `[[aircraft]]` controllers on the others.
+fn fly_multi(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    specs: &[EpisodeSpec],
+    stop: &dyn Fn() -> bool,
+) -> Option<Vec<MultiEpisode>> {
+    let mode = exp.scenario.evaluation.actions;
+    let make = || {
+        let env = crate::sim::MultiEnv::new(exp.scenario.clone(), exp.scenario.evaluation.seed);
+        (env, pilots(exp))
+    };
+    share_out(exp, policy, specs, stop, make, |(env, pilots), policy, spec| {
+        run_multi_episode(env, policy, pilots, spec, mode)
+    })
+}
+
+/// Runs `run` on every spec, shared among threads, each with its own context from `make`
+/// and its own copy of the policy; results in spec order.
+fn share_out<C, T: Send>(
+    exp: &Arc<Experiment>,
+    policy: &mut dyn Policy,
+    specs: &[EpisodeSpec],
+    stop: &dyn Fn() -> bool,
+    make: impl Fn() -> C + Sync,
+    run: impl Fn(&mut C, &mut dyn Policy, &EpisodeSpec) -> T + Sync,
+) -> Option<Vec<T>> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
     let threads = eval_threads(exp, specs.len());
     let forks: Vec<Box<dyn Policy + Send>> = (1..threads).map_while(|_| policy.fork()).collect();
     let next = AtomicUsize::new(0);
@@ -76,10 +117,7 @@ fn fly(
     // One participant's share: episodes taken one at a time until none is left or the run
     // is abandoned. Helpers pass a `stop` that never fires; only the caller's is real.
     let share = |policy: &mut dyn Policy, stop: &dyn Fn() -> bool| {
-        let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
-        // The nominal scenario unless the file asks for its distributions here too.
-        env.unwrapped_mut()
-            .randomize(exp.scenario.evaluation.randomized);
+        let mut ctx = make();
         let mut done = Vec::new();
         while !abandoned.load(Relaxed) {
             if stop() {
@@ -88,11 +126,11 @@ fn fly(
             }
             let i = next.fetch_add(1, Relaxed);
             let Some(spec) = specs.get(i) else { break };
-            done.push((i, run_episode(&mut env, policy, spec, mode)));
+            done.push((i, run(&mut ctx, policy, spec)));
         }
         done
     };
-    let mut slots: Vec<Option<Episode>> = (0..specs.len()).map(|_| None).collect();
+    let mut slots: Vec<Option<T>> = (0..specs.len()).map(|_| None).collect();
     std::thread::scope(|scope| {
         let helpers: Vec<_> = forks
             .into_iter()
@@ -130,8 +168,15 @@ pub fn evaluate_episodes(
     stop: &dyn Fn() -> bool,
 ) -> Option<(Summary, Vec<Episode>)> {
     let mode = exp.scenario.evaluation.actions;
-    let runs = fly(exp, policy, specs, stop)?;
-    let mean_action_episode = (mode == ActionMode::Sampled).then(|| {
+    let (runs, multi) = if exp.scenario.is_multi() {
+        let episodes = fly_multi(exp, policy, specs, stop)?;
+        let multi = MultiSummary::of(&episodes, exp.scenario.aircraft.len());
+        let runs = episodes.into_iter().flat_map(|e| e.agents).collect();
+        (runs, Some(multi))
+    } else {
+        (fly(exp, policy, specs, stop)?, None)
+    };
+    let mean_action_episode = (mode == ActionMode::Sampled && multi.is_none()).then(|| {
         let mut env = make_env(&exp.scenario, exp.scenario.evaluation.seed);
         run_episode(&mut env, policy, &specs[0], ActionMode::Mean).metrics
     });
@@ -166,6 +211,7 @@ pub fn evaluate_episodes(
         mean_return: metrics.iter().map(|m| m.return_).sum::<f64>() / n.max(1) as f64,
         mean_action_episode,
         per_episode: metrics,
+        multi,
     };
     Some((summary, runs))
 }

@@ -60,6 +60,10 @@ pub struct EpisodeMetrics {
     #[serde(rename = "return")]
     /// Sum of the experiment's rewards.
     pub return_: f64,
+    /// In a multi-agent protocol, which learning aircraft this row is (0 = the first
+    /// `control = "learner"` entry); absent for the single ownship.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<usize>,
 }
 
 /// Order statistics of a sample.
@@ -252,8 +256,12 @@ pub struct Summary {
     pub mean_return: f64,
     /// With sampled actions: the protocol's first scenario flown with the mean action.
     pub mean_action_episode: Option<EpisodeMetrics>,
-    /// Every episode's metrics.
+    /// Every episode's metrics (in a multi-agent protocol one row per agent and episode).
     pub per_episode: Vec<EpisodeMetrics>,
+    /// A multi-agent protocol's all-agents success, pairs and worst agent
+    /// ([`crate::protocol::multi::MultiSummary`]); absent for the single ownship.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub multi: Option<crate::protocol::multi::MultiSummary>,
 }
 
 /// Failed episodes listed by [`Summary::table`].
@@ -331,8 +339,9 @@ impl Summary {
             line(
                 "",
                 format!(
-                    "episode {:>3}  start ({:.0}, {:.0}) m  {}  after {} steps  return {:.2}{near}  min separation {:.1} m",
+                    "episode {:>3}{}  start ({:.0}, {:.0}) m  {}  after {} steps  return {:.2}{near}  min separation {:.1} m",
                     m.index,
+                    m.agent.map_or(String::new(), |a| format!(" agent {a}")),
                     m.start_m[0],
                     m.start_m[1],
                     if m.conflict_steps > 0 {
@@ -391,6 +400,9 @@ impl Summary {
                     m.success, m.min_separation_m, m.conflict_steps, m.steps
                 ),
             );
+        }
+        if let Some(m) = &self.multi {
+            out.push_str(&m.table());
         }
         out
     }

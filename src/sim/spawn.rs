@@ -69,6 +69,9 @@ pub fn check(exp: &Scenario) -> Result<(), String> {
     let mut rng = Pcg64Mcg::seed_from_u64(0x59A3_0000);
     let goal = Vector::new(exp.goal.position_m[0] as f32, exp.goal.position_m[1] as f32);
     let starts = 256;
+    if exp.is_multi() {
+        return check_multi(exp, &mut rng, min_d, starts);
+    }
     for _ in 0..starts {
         let start = match &exp.start {
             Start::Box { x_m, y_m } => Vector::new(
@@ -96,5 +99,32 @@ pub fn check(exp: &Scenario) -> Result<(), String> {
     }
     Err(format!(
         "no start of {starts} drawn admits an origin ≥ {min_d} m from the start and the goal for every intruder: the rule cannot be met"
+    ))
+}
+
+/// [`check`] for a multi-agent scenario: the origins must keep clear of every aircraft's
+/// start (drawn from its box, jitter ignored) and goal centre.
+fn check_multi(exp: &Scenario, rng: &mut Pcg64Mcg, min_d: f32, draws: usize) -> Result<(), String> {
+    for _ in 0..draws {
+        let mut avoid = Vec::with_capacity(2 * exp.aircraft.len());
+        for k in 0..exp.aircraft.len() {
+            let b = exp.aircraft_start(k);
+            avoid.push(Vector::new(
+                uniform(rng, b.x_m) as f32,
+                uniform(rng, b.y_m) as f32,
+            ));
+            let g = exp.aircraft_goal(k);
+            avoid.push(Vector::new(g[0] as f32, g[1] as f32));
+        }
+        if exp
+            .intruders
+            .iter()
+            .all(|spec| origin_clear_of(rng, spec, &avoid, min_d, 2_000).is_some())
+        {
+            return Ok(());
+        }
+    }
+    Err(format!(
+        "no set of {draws} aircraft starts drawn admits an origin ≥ {min_d} m from every start and goal for every intruder: the rule cannot be met"
     ))
 }
