@@ -259,6 +259,9 @@ pub struct TrainSetup {
     pub total_timesteps: u64,
     /// Threads of the update.
     pub threads: usize,
+    /// `[baselines]`: the tuning of the controllers that fly a multi-agent scenario's
+    /// aircraft that are not learners.
+    pub baselines: crate::agents::Baselines,
 }
 
 /// `[algorithm]`'s own field (each sub-table has its own list).

@@ -88,6 +88,7 @@ impl Experiment {
             networks: self.network.clone(),
             total_timesteps: self.run.total_timesteps,
             threads: self.run.threads(),
+            baselines: self.baselines.clone(),
         }
     }
 
@@ -122,6 +123,27 @@ impl Experiment {
                 self.scenario.episode.max_steps as f64
             };
             lag.check(max_cost).map_err(|v| within(at, v))?;
+        }
+        if self.scenario.is_multi() {
+            if self.algorithm.kind == AlgorithmKind::Sac {
+                return Err(Violation {
+                    field: "algorithm.kind".into(),
+                    message: "sac does not train multi-agent scenarios ([[aircraft]]): use ppo \
+                              (one policy shared by every learning aircraft)"
+                        .into(),
+                });
+            }
+            let learners = self.scenario.learner_count();
+            if self.algorithm.ppo.num_envs % learners != 0 {
+                return Err(Violation {
+                    field: "algorithm.ppo.num_envs".into(),
+                    message: format!(
+                        "{} rows do not split into episodes of {learners} learning aircraft: \
+                         with [[aircraft]] num_envs counts rows, a multiple of the learners",
+                        self.algorithm.ppo.num_envs
+                    ),
+                });
+            }
         }
         if let Some(sac) = &self.algorithm.sac {
             sac.check_consistency()

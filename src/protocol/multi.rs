@@ -76,7 +76,17 @@ pub fn run_multi_episode(
         let row = [p.x, p.y, e.heading(), e.speed()];
         paths[k].push(row);
         t.ownship.push(row);
-        t.intruder_count = e.intruders().len();
+        // Its hazards as a fixed list: the scripted intruders, then every other aircraft
+        // (where it is, or where it left the airspace).
+        let others = (0..env.aircraft_count()).filter(|&j| j != k);
+        t.intruders.extend(
+            env.intruders()
+                .iter()
+                .map(|i| i.position)
+                .chain(others.map(|j| env.aircraft(j).position()))
+                .map(|p| [p.x, p.y]),
+        );
+        t.intruder_count = env.intruders().len() + env.aircraft_count() - 1;
         t.conflict.push(e.info().conflict);
         t.separation.push(e.info().separation_m);
     };
@@ -224,7 +234,12 @@ impl MultiSummary {
             all_agents_success_rate: all as f64 / n.max(1) as f64,
             all_agents_success_interval: wilson_interval(all, n),
             agent_successes: (0..agents)
-                .map(|k| episodes.iter().filter(|e| e.agents[k].metrics.success).count())
+                .map(|k| {
+                    episodes
+                        .iter()
+                        .filter(|e| e.agents[k].metrics.success)
+                        .count()
+                })
                 .collect(),
             conflict_pairs: pairs.iter().map(|p| p.conflict_episodes).sum(),
             min_pairwise_separation_m: Spread::of(episodes.iter().filter_map(|e| {

@@ -94,9 +94,14 @@ fn fly_multi(
         let env = crate::sim::MultiEnv::new(exp.scenario.clone(), exp.scenario.evaluation.seed);
         (env, pilots(exp))
     };
-    share_out(exp, policy, specs, stop, make, |(env, pilots), policy, spec| {
-        run_multi_episode(env, policy, pilots, spec, mode)
-    })
+    share_out(
+        exp,
+        policy,
+        specs,
+        stop,
+        make,
+        |(env, pilots), policy, spec| run_multi_episode(env, policy, pilots, spec, mode),
+    )
 }
 
 /// Runs `run` on every spec, shared among threads, each with its own context from `make`

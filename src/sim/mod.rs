@@ -6,6 +6,7 @@
 pub mod airspace;
 pub mod env;
 pub mod multi_env;
+pub mod multi_vec_env;
 pub mod observation;
 pub mod reward;
 pub mod scenario;

@@ -84,7 +84,10 @@ impl MultiEnv {
     /// The environment of a multi-agent scenario, seeded with `seed` (aircraft `k`'s own
     /// stream — position noise — with `seed + k`); call `reset` before stepping.
     pub fn new(base: Arc<Scenario>, seed: u64) -> Self {
-        assert!(base.is_multi(), "MultiEnv needs a scenario with [[aircraft]]");
+        assert!(
+            base.is_multi(),
+            "MultiEnv needs a scenario with [[aircraft]]"
+        );
         let n = base.aircraft.len();
         let mut own = (*base).clone();
         // Every aircraft's slots at the scenario's layout (its traffic count varies).
@@ -563,7 +566,10 @@ mod tests {
                 1.0,
             ];
             for (i, (&got, &w)) in obs.iter().zip(&want).enumerate() {
-                assert!((got - w).abs() < 1e-5, "aircraft {k} obs[{i}]: {got} vs {w}");
+                assert!(
+                    (got - w).abs() < 1e-5,
+                    "aircraft {k} obs[{i}]: {got} vs {w}"
+                );
             }
             // Eq. (14) in 10 m px: scale·(−c_g·198 − c_0 + c_1·(atan(c_2·(196 − c_3)) − π/2)).
             let r = &s.reward;
@@ -571,7 +577,11 @@ mod tests {
                 * (-r.c_g * 198.0 - r.c_0
                     + r.c_1 * ((r.c_2 * (196.0 - r.c_3)).atan() - std::f64::consts::FRAC_PI_2));
             let t = env.transition(k).unwrap();
-            assert!((t.reward as f64 - want).abs() < 1e-5, "{} vs {want}", t.reward);
+            assert!(
+                (t.reward as f64 - want).abs() < 1e-5,
+                "{} vs {want}",
+                t.reward
+            );
             assert!(!t.info.conflict && !t.terminated && !t.truncated);
         }
         // Straight on they meet at 2,000 m after 50 s: a conflict for both, one pair.
@@ -606,7 +616,10 @@ mod tests {
         assert_eq!(env.outcome(1), Outcome::Arrived);
         assert!(env.transition(1).unwrap().terminated);
         env.step(&[0.0, 0.0]);
-        assert!(env.transition(1).is_none(), "no step for an aircraft that left");
+        assert!(
+            env.transition(1).is_none(),
+            "no step for an aircraft that left"
+        );
         // Aircraft 0's slot is empty now: the padding reads a hazard at rest far ahead.
         let far = (crate::sim::observation::ABSENT_SCALES * s.observation.intruder_position_scale_m)
             as f32;
@@ -618,7 +631,10 @@ mod tests {
 
     #[test]
     fn conflict_rules_end_the_aircraft_or_the_episode() {
-        for (ends, both) in [(ConflictEnds::Aircraft, true), (ConflictEnds::Episode, true)] {
+        for (ends, both) in [
+            (ConflictEnds::Aircraft, true),
+            (ConflictEnds::Episode, true),
+        ] {
             let mut s = head_on();
             s.multi.as_mut().unwrap().conflict_ends = ends;
             let mut env = MultiEnv::new(Arc::new(s), 1);
@@ -673,7 +689,9 @@ mod tests {
         s.multi.as_mut().unwrap().jitter_m = 50.0;
         assert_eq!(s.validate().unwrap_err().field, "aircraft[1].start");
         let mut s = head_on();
-        s.aircraft.iter_mut().for_each(|a| a.control = Control::Orca);
+        s.aircraft
+            .iter_mut()
+            .for_each(|a| a.control = Control::Orca);
         let e = s.validate().unwrap_err();
         assert_eq!(e.field, "aircraft");
         assert!(e.message.contains("learner"), "{}", e.message);

@@ -796,7 +796,6 @@ impl UasEnv {
         }
         self.airspace
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
-
     }
 
     /// The rest of a step once every hazard has moved: the conflict and distances over the

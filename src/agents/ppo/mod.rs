@@ -7,6 +7,7 @@
 
 pub mod checkpoint;
 pub mod config;
+mod envs;
 pub mod fused;
 pub mod gae;
 pub mod gaussian;

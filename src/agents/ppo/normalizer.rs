@@ -95,6 +95,22 @@ impl ObsNormalizer {
         }
     }
 
+    /// [`ObsNormalizer::update_and_apply`] with the statistics taken over the rows marked
+    /// `live` only (a multi-agent rollout's aircraft still flying); every row is normalised.
+    pub fn update_and_apply_rows(&mut self, rows: &mut [f32], live: &[bool]) {
+        if self.enabled {
+            let d = self.stats.mean.len();
+            let kept: Vec<f32> = rows
+                .chunks_exact(d)
+                .zip(live)
+                .filter(|(_, l)| **l)
+                .flat_map(|(r, _)| r.iter().copied())
+                .collect();
+            self.stats.update(&kept);
+        }
+        self.apply(rows);
+    }
+
     /// Updates the statistics with raw `rows`, then normalises them in place.
     pub fn update_and_apply(&mut self, rows: &mut [f32]) {
         if self.enabled {
@@ -128,6 +144,44 @@ impl RewardScaler {
             gamma,
             stats: RunningMeanStd::new(1),
             returns: vec![0.0; num_envs],
+        }
+    }
+
+    /// [`RewardScaler::scale`] for the rows marked `acted` only (a multi-agent rollout's
+    /// aircraft that flew the step): the others' returns and rewards stay as they are and
+    /// take no part in the statistics.
+    pub fn scale_rows(
+        &mut self,
+        rewards: &mut [f32],
+        done: impl Fn(usize) -> bool,
+        acted: &[bool],
+    ) {
+        if !self.enabled {
+            return;
+        }
+        for ((ret, &r), &a) in self.returns.iter_mut().zip(rewards.iter()).zip(acted) {
+            if a {
+                *ret = *ret * self.gamma + r as f64;
+            }
+        }
+        let rets: Vec<f32> = self
+            .returns
+            .iter()
+            .zip(acted)
+            .filter(|(_, a)| **a)
+            .map(|(&x, _)| x as f32)
+            .collect();
+        self.stats.update(&rets);
+        let std = (self.stats.var[0] + 1e-8).sqrt();
+        let clip = self.clip as f32;
+        for (i, r) in rewards.iter_mut().enumerate() {
+            if !acted[i] {
+                continue;
+            }
+            *r = ((*r as f64 / std) as f32).clamp(-clip, clip);
+            if done(i) {
+                self.returns[i] = 0.0;
+            }
         }
     }
 

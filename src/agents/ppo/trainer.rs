@@ -19,6 +19,7 @@ use crate::agents::nn::adam::Adam;
 use crate::agents::nn::flat::{self, MlpParams};
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
 use crate::agents::ppo::config::PpoConfig;
+use crate::agents::ppo::envs::Envs;
 use crate::agents::ppo::gae::{GaeInput, gae};
 use crate::agents::ppo::gaussian;
 use crate::agents::ppo::lagrangian::{self, LagrangianConfig, Multiplier};
@@ -29,8 +30,7 @@ use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
 use crate::sim::scenario::Scenario;
-use crate::sim::vec_env::{EpisodeStats, VecEnv};
-use crate::sim::{MadeEnv, make_training_env};
+use crate::sim::vec_env::EpisodeStats;
 
 /// Where the time of training goes (for `workbench bench train`).
 #[derive(Debug, Clone, Copy, Default)]
@@ -64,7 +64,7 @@ pub struct PpoTrainer {
     model: ActorCritic,
     optim: Adam,
     plain: PlainActorCritic,
-    envs: VecEnv<MadeEnv>,
+    envs: Envs,
     /// Normalisers, generator and counters: what a checkpoint carries besides tensors.
     p: Progress,
     started: Instant,
@@ -210,15 +210,21 @@ impl PpoTrainer {
 
     /// Puts the environments back mid-episode as a checkpoint saw them.
     fn restore_rollout(&mut self, r: &RolloutState) -> std::result::Result<(), String> {
-        let (next_obs, recent) = r.restore(&mut self.envs)?;
+        let envs = self
+            .envs
+            .single_mut()
+            .ok_or("a multi-agent run's checkpoint carries no rollout")?;
+        let (next_obs, recent) = r.restore(envs)?;
         self.next_obs = next_obs;
         self.recent = recent;
         Ok(())
     }
 
     /// The rollout state a checkpoint carries ([`RolloutState`]).
-    fn rollout_state(&self) -> RolloutState {
-        RolloutState::capture(&self.envs, &self.next_obs, &self.recent)
+    /// `None` for a multi-agent run: its episodes start afresh on resuming.
+    fn rollout_state(&self) -> Option<RolloutState> {
+        let envs = self.envs.single()?;
+        Some(RolloutState::capture(envs, &self.next_obs, &self.recent))
     }
 
     fn assemble(
@@ -230,14 +236,15 @@ impl PpoTrainer {
     ) -> Self {
         let exp = setup.scenario.clone();
         let (cfg, lag) = setup.algorithm.ppo_schedule();
-        let envs = VecEnv::new(
+        let envs = Envs::new(
+            &exp,
+            &setup.baselines,
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
-            |s| make_training_env(&exp, s),
         );
         let plain = PlainActorCritic::from_module(&model);
         let mut t = PpoTrainer {
-            next_obs: envs.obs.clone(),
+            next_obs: envs.obs().to_vec(),
             exp,
             cfg,
             lag,
@@ -298,6 +305,12 @@ impl PpoTrainer {
         let mut terminated = Vec::with_capacity(total);
         let mut truncated = Vec::with_capacity(total);
         let mut final_values = vec![0.0f32; total];
+        // Multi-agent rows whose aircraft was flying at each step (the rest are dropped).
+        let mut mask: Vec<bool> = Vec::with_capacity(if self.envs.active().is_some() {
+            total
+        } else {
+            0
+        });
         let mut actions = vec![0.0f32; n * a];
         self.envs
             .set_training_progress(self.p.global_step as f64 / self.total_timesteps.max(1) as f64);
@@ -338,27 +351,42 @@ impl PpoTrainer {
                     .push(gaussian::log_prob(act, mean, &self.plain.log_std) as f32);
             }
             batch.actions.extend_from_slice(&actions);
+            let acted: Option<Vec<bool>> = self.envs.active().map(<[bool]>::to_vec);
             let t1 = Instant::now();
             self.envs.step(&actions);
             let t2 = Instant::now();
             if let Some(c) = &mut self.p.conflict_steps {
-                *c += self.envs.conflicts.iter().filter(|&&c| c).count() as u64;
+                *c += self.envs.conflicts().iter().filter(|&&c| c).count() as u64;
             }
             self.timings.env += t2 - t1;
 
-            let mut r = self.envs.rewards.clone();
-            let (term, trunc) = (&self.envs.terminated, &self.envs.truncated);
-            self.p.reward_scaler.scale(&mut r, |i| term[i] || trunc[i]);
+            let mut r = self.envs.rewards().to_vec();
+            let (term, trunc) = (self.envs.terminated(), self.envs.truncated());
+            match &acted {
+                None => self.p.reward_scaler.scale(&mut r, |i| term[i] || trunc[i]),
+                Some(m) => self
+                    .p
+                    .reward_scaler
+                    .scale_rows(&mut r, |i| term[i] || trunc[i], m),
+            }
             rewards.extend_from_slice(&r);
             terminated.extend_from_slice(term);
             truncated.extend_from_slice(trunc);
             if cost_critic.is_some() {
-                costs.extend(self.envs.conflicts.iter().map(|&c| f32::from(u8::from(c))));
+                costs.extend(
+                    self.envs
+                        .conflicts()
+                        .iter()
+                        .map(|&c| f32::from(u8::from(c))),
+                );
+            }
+            if let Some(m) = acted {
+                mask.extend(m);
             }
             // A truncated episode bootstraps from the value of its final observation.
             for i in 0..n {
-                if self.envs.truncated[i] && !self.envs.terminated[i] {
-                    let mut fo = self.envs.final_obs[i * d..(i + 1) * d].to_vec();
+                if self.envs.truncated()[i] && !self.envs.terminated()[i] {
+                    let mut fo = self.envs.final_obs()[i * d..(i + 1) * d].to_vec();
                     self.p.obs_norm.apply(&mut fo);
                     final_values[step * n + i] = self.plain.value(&fo);
                     if let Some(cc) = &cost_critic {
@@ -367,9 +395,12 @@ impl PpoTrainer {
                     }
                 }
             }
-            self.next_obs.copy_from_slice(&self.envs.obs);
+            self.next_obs.copy_from_slice(self.envs.obs());
             let mut obs = std::mem::take(&mut self.next_obs);
-            self.p.obs_norm.update_and_apply(&mut obs);
+            match self.envs.active() {
+                None => self.p.obs_norm.update_and_apply(&mut obs),
+                Some(live) => self.p.obs_norm.update_and_apply_rows(&mut obs, live),
+            }
             self.next_obs = obs;
             for e in self.envs.drain_finished() {
                 episode_costs.push(e.conflict_steps);
@@ -377,8 +408,14 @@ impl PpoTrainer {
             }
             self.timings.inference += (t1 - t0) + t2.elapsed();
         }
-        self.timings.decisions += total as u64;
-        self.p.global_step += total as u64;
+        // Decisions are the rows that flew: every row for the single ownship.
+        let decided = if mask.is_empty() {
+            total
+        } else {
+            mask.iter().filter(|&&m| m).count()
+        };
+        self.timings.decisions += decided as u64;
+        self.p.global_step += decided as u64;
         let last_values = flat::forward_rows(&critic, critic_act, &self.next_obs, n);
 
         // --- Advantages ---------------------------------------------------------------------
@@ -417,6 +454,11 @@ impl PpoTrainer {
             }
             _ => None,
         };
+        if !mask.is_empty() {
+            let mut cost = cost;
+            batch.keep_rows(&mask, cost.as_mut().map(|c| &mut c.advantages));
+            return (batch, cost);
+        }
         (batch, cost)
     }
 
@@ -425,8 +467,14 @@ impl PpoTrainer {
     fn learning_rate(&self) -> f64 {
         let cfg = &self.cfg;
         if cfg.anneal_lr {
-            let frac = 1.0
-                - self.p.iteration as f64 / cfg.num_iterations(self.total_timesteps).max(1) as f64;
+            let frac = if self.envs.active().is_some() {
+                // Multi-agent rollouts decide fewer steps than rows × steps (aircraft that
+                // left): the schedule follows the decisions.
+                1.0 - self.p.global_step as f64 / self.total_timesteps.max(1) as f64
+            } else {
+                1.0 - self.p.iteration as f64
+                    / cfg.num_iterations(self.total_timesteps).max(1) as f64
+            };
             cfg.learning_rate * frac.max(0.0)
         } else {
             cfg.learning_rate
@@ -545,7 +593,7 @@ impl PpoTrainer {
             obs_norm: self.p.obs_norm.clone(),
             reward_scaler: self.p.reward_scaler.clone(),
             rng: self.p.rng.clone(),
-            rollout: Some(self.rollout_state()),
+            rollout: self.rollout_state(),
         };
         checkpoint::save(path, &state, &self.model, &self.optim)
     }

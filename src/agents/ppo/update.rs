@@ -55,6 +55,37 @@ impl Batch {
     pub fn is_empty(&self) -> bool {
         self.log_probs.is_empty()
     }
+
+    /// Keeps the rows where `keep` is true, in order (a multi-agent rollout drops the rows of
+    /// aircraft that had left); `also` is a per-row vector compacted with them (the cost
+    /// advantages).
+    pub fn keep_rows(&mut self, keep: &[bool], also: Option<&mut Vec<f32>>) {
+        assert_eq!(keep.len(), self.len(), "one flag per row");
+        fn rows<T: Copy>(v: &mut Vec<T>, width: usize, keep: &[bool]) {
+            if v.is_empty() {
+                return;
+            }
+            let mut out = Vec::with_capacity(v.len());
+            for (chunk, &k) in v.chunks_exact(width).zip(keep) {
+                if k {
+                    out.extend_from_slice(chunk);
+                }
+            }
+            *v = out;
+        }
+        let (d, a) = (self.obs_dim, self.act_dim);
+        rows(&mut self.obs, d, keep);
+        rows(&mut self.actions, a, keep);
+        rows(&mut self.log_probs, 1, keep);
+        rows(&mut self.advantages, 1, keep);
+        rows(&mut self.returns, 1, keep);
+        rows(&mut self.values, 1, keep);
+        rows(&mut self.cost_returns, 1, keep);
+        rows(&mut self.cost_values, 1, keep);
+        if let Some(v) = also {
+            rows(v, 1, keep);
+        }
+    }
 }
 
 /// Means over the minibatches of the last epoch run.
@@ -252,7 +283,13 @@ fn update_with(
     timings: &mut UpdateTimings,
 ) -> Result<(ActorCritic, UpdateStats), NonFinite> {
     let n = batch.len();
-    let mb_size = cfg.minibatch_size().max(1);
+    // A full batch splits as configured; a multi-agent batch with rows dropped keeps the
+    // number of minibatches (each ⌈n / num_minibatches⌉ rows, the last one shorter).
+    let mb_size = if n == cfg.batch_size() {
+        cfg.minibatch_size().max(1)
+    } else {
+        n.div_ceil(cfg.num_minibatches.max(1)).max(1)
+    };
     let (d, a) = (batch.obs_dim, batch.act_dim);
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = UpdateStats::default();

@@ -26,7 +26,8 @@ pub enum Control {
 
 impl Control {
     /// The words of the file, for the reference.
-    pub const WORDS: &'static [&'static str] = &["learner", "straight", "velocity_obstacle", "orca"];
+    pub const WORDS: &'static [&'static str] =
+        &["learner", "straight", "velocity_obstacle", "orca"];
 
     /// The baseline's registry name (`None`: the learner).
     pub fn baseline(self) -> Option<&'static str> {
@@ -249,7 +250,9 @@ impl Scenario {
             if !inside([b.x_m[0], b.y_m[0]]) || !inside([b.x_m[1], b.y_m[1]]) {
                 return Err(fail(
                     format!("aircraft[{i}].start"),
-                    format!("the start region (± multi.jitter_m = {j} m) lies partly outside the map"),
+                    format!(
+                        "the start region (± multi.jitter_m = {j} m) lies partly outside the map"
+                    ),
                 ));
             }
             let g = self.aircraft_goal(i);

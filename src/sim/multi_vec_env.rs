@@ -1,0 +1,192 @@
+//! Multi-agent episodes stepped together for a shared policy: every learning aircraft of
+//! every episode is one row of flat buffers laid out like [`crate::sim::VecEnv`]'s, so one
+//! batched policy pass serves them all and the trainer's batch is rows × steps.
+//!
+//! An aircraft that has left (goal, conflict, truncation) keeps its row until its episode
+//! ends: the row is *inactive* ([`MultiVecEnv::active`] false) — its observation is stale,
+//! its reward 0 and it counts as terminated — and the trainer drops such rows from the batch
+//! (masked rows of a fixed rollout, compacted before the update). When no aircraft of an
+//! episode is flying, the episode resets and its rows are active again.
+
+use std::sync::Arc;
+
+use crate::sim::multi_env::MultiEnv;
+use crate::sim::scenario::Scenario;
+use crate::sim::vec_env::EpisodeStats;
+
+/// `episodes` multi-agent episodes, `learners` rows each.
+pub struct MultiVecEnv {
+    envs: Vec<MultiEnv>,
+    learners: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    /// Current observations, `rows × obs_dim` (after auto-reset for finished episodes).
+    pub obs: Vec<f32>,
+    /// Observation that ended the row's flight, valid where `terminated || truncated`.
+    pub final_obs: Vec<f32>,
+    /// Rewards of the last step (0 for a row that was inactive).
+    pub rewards: Vec<f32>,
+    /// The row's flight ended inside the MDP at the last step (also true for an inactive
+    /// row, so that nothing bootstraps across it).
+    pub terminated: Vec<bool>,
+    /// The row's flight was cut by the time limit at the last step.
+    pub truncated: Vec<bool>,
+    /// The last step was a conflict for the row's aircraft.
+    pub conflicts: Vec<bool>,
+    /// Whether each row's current observation belongs to an aircraft still flying: the
+    /// rows the next step's decisions count for.
+    pub active: Vec<bool>,
+    returns: Vec<f64>,
+    finished: Vec<EpisodeStats>,
+    actions: Vec<f32>,
+}
+
+impl MultiVecEnv {
+    /// `rows / learners` episodes of `scenario` (`rows` a multiple of its learning aircraft),
+    /// episode `i` seeded with `seed + i` (its aircraft `k` with `seed + i + k`).
+    pub fn new(rows: usize, seed: u64, scenario: &Arc<Scenario>) -> Self {
+        let learners = scenario.learner_count();
+        assert!(learners > 0 && rows % learners == 0, "rows per learner");
+        let episodes = rows / learners;
+        let envs: Vec<MultiEnv> = (0..episodes)
+            .map(|i| MultiEnv::new(scenario.clone(), seed.wrapping_add(i as u64)))
+            .collect();
+        let obs_dim = scenario.observation_dim();
+        let act_dim = scenario.action_dim();
+        let aircraft = scenario.aircraft.len();
+        let mut v = MultiVecEnv {
+            envs,
+            learners,
+            obs_dim,
+            act_dim,
+            obs: vec![0.0; rows * obs_dim],
+            final_obs: vec![0.0; rows * obs_dim],
+            rewards: vec![0.0; rows],
+            terminated: vec![false; rows],
+            truncated: vec![false; rows],
+            conflicts: vec![false; rows],
+            active: vec![true; rows],
+            returns: vec![0.0; rows],
+            finished: Vec::new(),
+            actions: vec![0.0; aircraft * act_dim],
+        };
+        v.reset(seed);
+        v
+    }
+
+    /// Rows (learning aircraft × episodes).
+    pub fn len(&self) -> usize {
+        self.envs.len() * self.learners
+    }
+    /// Never true.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    /// Length of one observation.
+    pub fn observation_dim(&self) -> usize {
+        self.obs_dim
+    }
+    /// Length of one action.
+    pub fn action_dim(&self) -> usize {
+        self.act_dim
+    }
+    /// Episode `i`.
+    pub fn env(&self, i: usize) -> &MultiEnv {
+        &self.envs[i]
+    }
+    /// Episodes in parallel.
+    pub fn episodes(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Reseeds and resets every episode (`seed + i` for episode `i`).
+    pub fn reset(&mut self, seed: u64) {
+        for i in 0..self.envs.len() {
+            self.envs[i].reset(Some(seed.wrapping_add(i as u64)));
+            self.copy_observations(i);
+        }
+        self.active.iter_mut().for_each(|a| *a = true);
+        self.returns.iter_mut().for_each(|r| *r = 0.0);
+        self.finished.clear();
+    }
+
+    fn copy_observations(&mut self, i: usize) {
+        let (d, l) = (self.obs_dim, self.learners);
+        for (slot, &k) in self.envs[i].learners().iter().enumerate() {
+            let row = i * l + slot;
+            self.obs[row * d..(row + 1) * d].copy_from_slice(self.envs[i].observation(k));
+        }
+    }
+
+    /// Steps every episode: each learning aircraft with its row of `actions` (`rows ×
+    /// act_dim`; inactive rows ignored), every other aircraft with `pilot(env, k, action)`.
+    /// Finished episodes reset at once.
+    pub fn step(
+        &mut self,
+        actions: &[f32],
+        pilot: &mut dyn FnMut(usize, &MultiEnv, usize, &mut [f32]),
+    ) {
+        let (d, a, l) = (self.obs_dim, self.act_dim, self.learners);
+        assert_eq!(actions.len(), self.len() * a, "actions buffer length");
+        for i in 0..self.envs.len() {
+            let env = &self.envs[i];
+            for k in 0..env.aircraft_count() {
+                let row = &mut self.actions[k * a..(k + 1) * a];
+                if env.flying(k) && env.control(k) != crate::sim::scenario::multi::Control::Learner
+                {
+                    pilot(i, env, k, row);
+                }
+            }
+            for (slot, &k) in env.learners().iter().enumerate() {
+                let r = i * l + slot;
+                self.actions[k * a..(k + 1) * a].copy_from_slice(&actions[r * a..(r + 1) * a]);
+            }
+            self.envs[i].step(&self.actions);
+            let env = &self.envs[i];
+            for (slot, &k) in env.learners().iter().enumerate() {
+                let r = i * l + slot;
+                match env.transition(k) {
+                    Some(t) if self.active[r] => {
+                        self.rewards[r] = t.reward;
+                        self.terminated[r] = t.terminated;
+                        self.truncated[r] = t.truncated;
+                        self.conflicts[r] = t.info.conflict;
+                        self.returns[r] += t.reward as f64;
+                        self.obs[r * d..(r + 1) * d].copy_from_slice(env.observation(k));
+                        if t.done() {
+                            self.final_obs[r * d..(r + 1) * d].copy_from_slice(env.observation(k));
+                            self.finished.push(EpisodeStats {
+                                return_: self.returns[r],
+                                length: t.info.steps,
+                                success: t.info.goal_reached && t.info.conflict_steps == 0,
+                                conflict_steps: t.info.conflict_steps,
+                            });
+                            self.returns[r] = 0.0;
+                            self.active[r] = false;
+                        }
+                    }
+                    _ => {
+                        self.rewards[r] = 0.0;
+                        self.terminated[r] = true;
+                        self.truncated[r] = false;
+                        self.conflicts[r] = false;
+                        self.active[r] = false;
+                    }
+                }
+            }
+            if self.envs[i].done() {
+                self.envs[i].reset(None);
+                self.copy_observations(i);
+                for slot in 0..l {
+                    self.active[i * l + slot] = true;
+                }
+            }
+        }
+    }
+
+    /// Takes the agent-episodes (one per learning aircraft's flight) finished since the
+    /// last call.
+    pub fn drain_finished(&mut self) -> Vec<EpisodeStats> {
+        std::mem::take(&mut self.finished)
+    }
+}

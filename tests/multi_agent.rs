@@ -1,0 +1,107 @@
+//! Several learning aircraft: shared-policy PPO learns the two-aircraft swap, a
+//! multi-agent evaluation writes its all-agents metrics, and what a multi-agent scenario
+//! cannot do is refused before any work.
+
+mod common;
+
+use workbench::agents::Trainer as _;
+use workbench::protocol::evaluate;
+
+/// Shared-policy PPO on `multi_swap_2` (two aircraft head-on, each to the other's start):
+/// 300,000 agent-steps (≈ 5 s here, the file's schedule: 16 episodes × 2 rows × 256 steps)
+/// from seed 1. Measured: 200 / 200 episodes with both aircraft at their goals without a
+/// conflict; `straight` flies all but 1 into a conflict (the jitter of ±100 m sometimes
+/// sets the two more than 150 m apart sideways).
+#[test]
+fn shared_ppo_learns_the_two_aircraft_swap() {
+    let exp = common::exp("multi_swap_2", &["run.total_timesteps=300000"]);
+    let mut trainer = workbench::agents::new_trainer(&exp.train_setup(), 1).unwrap();
+    while !trainer.done() {
+        trainer.iterate().unwrap();
+    }
+    let (ppo, _) = evaluate(&exp, &mut trainer.policy());
+    let (straight, _) = evaluate(&exp, &mut workbench::agents::Straight);
+    let all = |s: &workbench::protocol::Summary| s.multi.as_ref().unwrap().all_agents_successes;
+    eprintln!(
+        "ppo {} / 200 all-agents successes after 300,000 agent-steps, straight {}",
+        all(&ppo),
+        all(&straight)
+    );
+    assert!(all(&straight) <= 5, "straight {} / 200", all(&straight));
+    assert!(all(&ppo) >= 180, "ppo {} / 200", all(&ppo));
+    // Two agent rows per episode, each counted.
+    assert_eq!(ppo.episodes, 400);
+    assert_eq!(ppo.multi.as_ref().unwrap().agent_successes.len(), 2);
+}
+
+#[test]
+fn a_multi_agent_eval_writes_all_agents_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let o = common::workbench(&[
+        "-q",
+        "eval",
+        "multi_crossing_4",
+        "--policy",
+        "orca",
+        "--set",
+        "evaluation.protocol.episodes=20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let text = std::fs::read_to_string(out.join("eval_summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let m = &v["multi"];
+    assert_eq!(m["episodes"], 20);
+    assert_eq!(m["agents"], 4);
+    let per_agent: Vec<u64> = m["agent_successes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert_eq!(per_agent.len(), 4);
+    // The summary's successes are the agents': their sum.
+    assert_eq!(
+        v["successes"].as_u64().unwrap(),
+        per_agent.iter().sum::<u64>()
+    );
+    let all = m["all_agents_successes"].as_u64().unwrap();
+    assert!(all <= *per_agent.iter().min().unwrap());
+    // Six pairs, one closest approach each per episode; each row names its agent.
+    assert_eq!(m["pairs"].as_array().unwrap().len(), 6);
+    assert_eq!(
+        m["pairs"][0]["min_separation_m"].as_array().unwrap().len(),
+        20
+    );
+    assert_eq!(v["per_episode"].as_array().unwrap().len(), 80);
+    assert_eq!(v["per_episode"][3]["agent"], 3);
+}
+
+#[test]
+fn what_a_multi_agent_scenario_cannot_do_is_refused() {
+    for (set, field) in [
+        ("algorithm.kind=\"sac\"", "algorithm.kind"),
+        ("algorithm.ppo.num_envs=33", "algorithm.ppo.num_envs"),
+        (
+            "safety.conflict_terminates=true",
+            "safety.conflict_terminates",
+        ),
+        ("multi.jitter_m=300", "aircraft[0].start"),
+        ("multi.conflict_ends=\"sometimes\"", "multi.conflict_ends"),
+    ] {
+        let o = common::workbench(&[
+            "-q",
+            "eval",
+            "multi_crossing_4",
+            "--policy",
+            "straight",
+            "--set",
+            set,
+        ]);
+        assert!(!o.status.success(), "{set} accepted");
+        let e = common::stderr(&o);
+        assert!(e.contains(field), "{set}: {e}");
+    }
+}
