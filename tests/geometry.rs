@@ -56,6 +56,7 @@ fn static_observation_of_a_known_state() {
             goal: Vector::new(0.0, 1000.0),
             obstacle_centers: &centers,
             intruders: &[],
+            learner: None,
         },
         &mut obs,
     );
@@ -96,6 +97,7 @@ fn intruder_observation_of_a_known_state() {
             goal: Vector::new(1000.0, 2000.0),
             obstacle_centers: &[],
             intruders: &intruders,
+            learner: None,
         },
         &mut obs,
     );

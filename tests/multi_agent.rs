@@ -4,7 +4,6 @@
 
 mod common;
 
-use workbench::agents::Trainer as _;
 use workbench::protocol::evaluate;
 
 /// Shared-policy PPO on `multi_swap_2` (two aircraft head-on, each to the other's start):

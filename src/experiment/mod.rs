@@ -134,7 +134,7 @@ impl Experiment {
                 });
             }
             let learners = self.scenario.learner_count();
-            if self.algorithm.ppo.num_envs % learners != 0 {
+            if !self.algorithm.ppo.num_envs.is_multiple_of(learners) {
                 return Err(Violation {
                     field: "algorithm.ppo.num_envs".into(),
                     message: format!(

@@ -90,8 +90,8 @@ pub fn run_multi_episode(
         t.conflict.push(e.info().conflict);
         t.separation.push(e.info().separation_m);
     };
-    for k in 0..n {
-        record(env, k, &mut paths, &mut trajectories[k]);
+    for (k, t) in trajectories.iter_mut().enumerate() {
+        record(env, k, &mut paths, t);
     }
     while !env.done() {
         for k in 0..n {

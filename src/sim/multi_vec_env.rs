@@ -14,6 +14,9 @@ use crate::sim::multi_env::MultiEnv;
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::EpisodeStats;
 
+/// Flies aircraft `k` of episode `i` that is not a learner: `(i, env, k, action)`.
+pub type Pilot<'a> = dyn FnMut(usize, &MultiEnv, usize, &mut [f32]) + 'a;
+
 /// `episodes` multi-agent episodes, `learners` rows each.
 pub struct MultiVecEnv {
     envs: Vec<MultiEnv>,
@@ -46,7 +49,10 @@ impl MultiVecEnv {
     /// episode `i` seeded with `seed + i` (its aircraft `k` with `seed + i + k`).
     pub fn new(rows: usize, seed: u64, scenario: &Arc<Scenario>) -> Self {
         let learners = scenario.learner_count();
-        assert!(learners > 0 && rows % learners == 0, "rows per learner");
+        assert!(
+            learners > 0 && rows.is_multiple_of(learners),
+            "rows per learner"
+        );
         let episodes = rows / learners;
         let envs: Vec<MultiEnv> = (0..episodes)
             .map(|i| MultiEnv::new(scenario.clone(), seed.wrapping_add(i as u64)))
@@ -121,11 +127,7 @@ impl MultiVecEnv {
     /// Steps every episode: each learning aircraft with its row of `actions` (`rows ×
     /// act_dim`; inactive rows ignored), every other aircraft with `pilot(env, k, action)`.
     /// Finished episodes reset at once.
-    pub fn step(
-        &mut self,
-        actions: &[f32],
-        pilot: &mut dyn FnMut(usize, &MultiEnv, usize, &mut [f32]),
-    ) {
+    pub fn step(&mut self, actions: &[f32], pilot: &mut Pilot<'_>) {
         let (d, a, l) = (self.obs_dim, self.act_dim, self.learners);
         assert_eq!(actions.len(), self.len() * a, "actions buffer length");
         for i in 0..self.envs.len() {
