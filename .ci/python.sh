@@ -16,7 +16,8 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 # Versions the suite was written against (numpy-only loading: no torch).
 "$venv/bin/python" -m pip install -q --disable-pip-version-check \
-    "maturin==1.16.0" "gymnasium==1.4.0" "numpy==2.4.6" "pytest==9.2.0" "safetensors==0.8.0"
+    "maturin==1.16.0" "gymnasium==1.4.0" "numpy==2.4.6" "pytest==9.2.0" "safetensors==0.8.0" \
+    "pettingzoo==1.28.0"
 
 echo "== cargo build --release (the binary the tests compare with)"
 cargo build --release -q

@@ -110,11 +110,12 @@ impl PyEnv {
     /// full width until [`PyEnv::set_training_progress`] says otherwise.
     #[new]
     #[pyo3(signature = (experiment, seed, randomize = true))]
-    fn new(experiment: &PyExperiment, seed: u64, randomize: bool) -> Self {
+    fn new(experiment: &PyExperiment, seed: u64, randomize: bool) -> PyResult<Self> {
         let exp = &experiment.exp;
+        crate::single_ownship(exp)?;
         let mut env = make_env(&exp.scenario, seed);
         env.unwrapped_mut().randomize(randomize);
-        PyEnv {
+        Ok(PyEnv {
             env,
             obs: vec![0.0; exp.scenario.observation_dim()],
             action: vec![0.0; exp.scenario.action_dim()],
@@ -123,7 +124,7 @@ impl PyEnv {
             intruder_trails: Vec::new(),
             conflict: false,
             separation_m: f64::INFINITY,
-        }
+        })
     }
 
     /// The curriculum's width from the next reset on: `p` is training's progress in [0, 1]

@@ -29,10 +29,12 @@ use workbench::sim::scenario::ActionMode;
 use workbench::sim::{Env, MadeEnv, StepInfo, UasEnv, make_env};
 
 mod env;
+mod multi;
 mod policy;
 mod vec_env;
 
 use env::PyEnv;
+use multi::PyMultiEnv;
 use policy::{PyPolicy, evaluate, export_policy, load_policy};
 use vec_env::PyVecEnv;
 
@@ -45,6 +47,19 @@ fn to_py(e: Error) -> PyErr {
         Error::Runtime(_) => PyRuntimeError::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
     }
+}
+
+/// `Ok` for a single-ownship experiment; a multi-agent one (`[[aircraft]]`) is a
+/// `ValueError` pointing at the parallel environment.
+fn single_ownship(exp: &Experiment) -> PyResult<()> {
+    if exp.scenario.is_multi() {
+        return Err(PyValueError::new_err(format!(
+            "experiment `{}` lists [[aircraft]]: fly it with uas_workbench.parallel_env (PettingZoo) \
+             or uas_workbench.MultiEnv",
+            exp.scenario.name
+        )));
+    }
+    Ok(())
 }
 
 /// A buffer of `T` with exactly `n` items, or a `ValueError` naming `what`.
@@ -196,6 +211,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyExperiment>()?;
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyMultiEnv>()?;
     m.add_class::<PyPolicy>()?;
     m.add_function(wrap_pyfunction!(load_experiment, m)?)?;
     m.add_function(wrap_pyfunction!(experiment_from_toml, m)?)?;

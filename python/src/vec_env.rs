@@ -86,6 +86,7 @@ impl PyVecEnv {
             return Err(PyValueError::new_err("num_envs must be >= 1"));
         }
         let exp = &experiment.exp;
+        crate::single_ownship(exp)?;
         let (d, a) = (exp.scenario.observation_dim(), exp.scenario.action_dim());
         Ok(PyVecEnv {
             envs: (0..num_envs)

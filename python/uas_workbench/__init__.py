@@ -51,6 +51,7 @@ __all__ = [
     "load_policy",
     "make",
     "make_vec",
+    "parallel_env",
 ]
 
 Experiment = _native.Experiment
@@ -519,3 +520,11 @@ for _name in _native.builtin_experiments():
             vector_entry_point="uas_workbench:UasVectorEnv",
             kwargs={"experiment": _name},
         )
+
+
+def parallel_env(experiment="multi_circle_8", **kwargs):
+    """A multi-agent scenario (``[[aircraft]]``) as a PettingZoo ``ParallelEnv``
+    (:class:`uas_workbench.multi.UasParallelEnv`; needs ``pettingzoo``)."""
+    from .multi import parallel_env as make_parallel
+
+    return make_parallel(experiment, **kwargs)

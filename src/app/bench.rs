@@ -8,7 +8,7 @@ use crate::agents::{Policy, Straight};
 use crate::experiment::Experiment;
 use crate::sim::{Env, MadeEnv, UasEnv, make_env};
 
-/// Result of one environment benchmark.
+/// Result of one environment benchmark (a multi-agent scenario's per aircraft-step).
 #[derive(Debug, Clone)]
 pub struct EnvBench {
     /// Experiment name.
@@ -41,8 +41,55 @@ fn time_steps(
     t0.elapsed().as_secs_f64() * 1e9 / steps as f64
 }
 
-/// Times `steps` steps of `exp` with the straight policy and with a zero action.
+/// Times multi-agent steps until `aircraft_steps` aircraft-steps (one aircraft flying one
+/// step) are done, each flying aircraft choosing with `choose`; nanoseconds per
+/// aircraft-step.
+fn time_multi_steps(
+    env: &mut crate::sim::MultiEnv,
+    aircraft_steps: u64,
+    mut choose: impl FnMut(&UasEnv, &[f32], &mut [f32]),
+) -> f64 {
+    let a = env.action_dim();
+    let mut actions = vec![0.0f32; env.aircraft_count() * a];
+    env.reset(Some(0));
+    let mut done = 0u64;
+    let t0 = Instant::now();
+    while done < aircraft_steps {
+        for k in 0..env.aircraft_count() {
+            if env.flying(k) {
+                choose(
+                    env.aircraft(k),
+                    env.observation(k),
+                    &mut actions[k * a..(k + 1) * a],
+                );
+                done += 1;
+            }
+        }
+        env.step(&actions);
+        if env.done() {
+            env.reset(None);
+        }
+    }
+    std::hint::black_box(&actions);
+    t0.elapsed().as_secs_f64() * 1e9 / done as f64
+}
+
+/// Times `steps` steps of `exp` with the straight policy and with a zero action (for a
+/// multi-agent scenario, `steps` aircraft-steps, timed per aircraft-step).
 pub fn env(exp: &Arc<Experiment>, steps: u64) -> EnvBench {
+    if exp.scenario.is_multi() {
+        let mut env = crate::sim::MultiEnv::new(exp.scenario.clone(), 0);
+        time_multi_steps(&mut env, steps / 10 + 1, |_, _, a| a.fill(0.0));
+        let mut straight = Straight;
+        let ns_per_step = time_multi_steps(&mut env, steps, |e, o, a| straight.act(e, o, a));
+        let env_ns_per_step = time_multi_steps(&mut env, steps, |_, _, a| a.fill(0.0));
+        return EnvBench {
+            experiment: exp.scenario.name.clone(),
+            steps,
+            ns_per_step,
+            env_ns_per_step,
+        };
+    }
     let mut env = make_env(&exp.scenario, 0);
     // Warm-up.
     time_steps(&mut env, steps / 10 + 1, |_, _, a| a.fill(0.0));
