@@ -1,9 +1,10 @@
 //! The rapier2d world of one environment: static obstacles as fixed colliders (balls and
-//! cuboids), intruders as kinematic bodies carrying a ball collider whose radius is the
-//! separation standard (their protected zone). Conflicts and distances come from parry's
+//! cuboids), intruders as ball colliders whose radius is the separation standard (their
+//! protected zone), moved each step. (They were kinematic bodies carrying the ball; a body
+//! adds nothing to the queries and its pose update — mass properties, collider propagation —
+//! was a fifth of a multi-agent step.) Conflicts and distances come from parry's
 //! queries on these colliders, not from hand-written shape geometry.
 
-use rapier2d::dynamics::{RigidBodyBuilder, RigidBodyHandle, RigidBodySet};
 use rapier2d::geometry::{ColliderBuilder, ColliderHandle, ColliderSet};
 use rapier2d::math::{Pose, Vector};
 use rapier2d::parry::query::PointQuery;
@@ -12,10 +13,9 @@ use rapier2d::parry::shape::{Ball, Segment};
 
 use crate::sim::scenario::{Obstacle, Scenario};
 
-/// Obstacle colliders and intruder bodies of one environment instance.
+/// Obstacle colliders and intruder zones of one environment instance.
 #[derive(Clone)]
 pub struct Airspace {
-    bodies: RigidBodySet,
     colliders: ColliderSet,
     obstacles: Vec<ObstacleSlot>,
     intruders: Vec<IntruderSlot>,
@@ -32,7 +32,6 @@ struct ObstacleSlot {
 
 #[derive(Clone, Copy)]
 struct IntruderSlot {
-    body: RigidBodyHandle,
     zone: ColliderHandle,
 }
 
@@ -40,7 +39,6 @@ impl Airspace {
     /// Builds the colliders of an experiment. Intruders start at the origin until
     /// [`Airspace::set_intruder_positions`] places them.
     pub fn new(exp: &Scenario) -> Self {
-        let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let obstacles = exp
             .obstacles
@@ -64,17 +62,12 @@ impl Airspace {
             .intruders
             .iter()
             .map(|_| {
-                let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().build());
-                let zone = colliders.insert_with_parent(
-                    ColliderBuilder::ball(zone_radius).sensor(true),
-                    body,
-                    &mut bodies,
-                );
-                IntruderSlot { body, zone }
+                let zone =
+                    colliders.insert(ColliderBuilder::ball(zone_radius).sensor(true).build());
+                IntruderSlot { zone }
             })
             .collect();
         Airspace {
-            bodies,
             colliders,
             obstacles,
             intruders,
@@ -152,30 +145,23 @@ impl Airspace {
     /// multi-agent aircraft's traffic is the scripted intruders and the other aircraft.
     pub fn ensure_intruders(&mut self, n: usize) {
         while self.intruders.len() < n {
-            let body = self
-                .bodies
-                .insert(RigidBodyBuilder::kinematic_position_based().build());
-            let zone = self.colliders.insert_with_parent(
-                ColliderBuilder::ball(self.zone_radius).sensor(true),
-                body,
-                &mut self.bodies,
-            );
-            self.intruders.push(IntruderSlot { body, zone });
+            let zone = self
+                .colliders
+                .insert(ColliderBuilder::ball(self.zone_radius).sensor(true).build());
+            self.intruders.push(IntruderSlot { zone });
         }
     }
 
-    /// Moves the kinematic intruder bodies and their zone colliders.
+    /// Moves the intruders' zone colliders.
     pub fn set_intruder_positions(&mut self, positions: impl IntoIterator<Item = Vector>) {
         for (slot, p) in self.intruders.iter().zip(positions) {
-            if let Some(body) = self.bodies.get_mut(slot.body) {
-                body.set_translation(p, false);
+            if let Some(c) = self.colliders.get_mut(slot.zone) {
+                c.set_translation(p);
             }
         }
-        self.bodies
-            .propagate_modified_body_positions_to_colliders(&mut self.colliders);
     }
 
-    /// Position of intruder `j` (its body's translation).
+    /// Position of intruder `j` (its zone collider's translation).
     pub fn intruder_position(&self, j: usize) -> Vector {
         self.colliders[self.intruders[j].zone].translation()
     }

@@ -71,6 +71,8 @@ pub struct MultiEnv {
     // Scratch.
     flights: Vec<Option<Flight>>,
     positions_before: Vec<Vector>,
+    intruders_before: Vec<Vector>,
+    now: Vec<Intruder>,
     traffic: Vec<Intruder>,
     traffic_before: Vec<Vector>,
     traffic_control: Vec<Option<Control>>,
@@ -127,6 +129,8 @@ impl MultiEnv {
             last: vec![None; n],
             flights: vec![None; n],
             positions_before: vec![Vector::ZERO; n],
+            intruders_before: Vec::new(),
+            now: Vec::new(),
             traffic: Vec::new(),
             traffic_before: Vec::new(),
             traffic_control: Vec::new(),
@@ -337,7 +341,9 @@ impl MultiEnv {
         let wind = self.base.dynamics.wind_mps;
         let calm = wind == [0.0, 0.0];
         let drift = Vector::new(wind[0] as f32, wind[1] as f32) * dt;
-        let intruders_before: Vec<Vector> = self.intruders.iter().map(|i| i.position).collect();
+        let mut intruders_before = std::mem::take(&mut self.intruders_before);
+        intruders_before.clear();
+        intruders_before.extend(self.intruders.iter().map(|i| i.position));
         for i in &mut self.intruders {
             i.position += i.velocity * dt;
             if !calm {
@@ -345,31 +351,30 @@ impl MultiEnv {
             }
         }
         // 3. Each is assessed against where everything else went.
-        let now: Vec<Intruder> = self
-            .aircraft
-            .iter()
-            .map(|e| Intruder {
-                position: e.position(),
-                velocity: e.velocity(),
-            })
-            .collect();
+        let mut now = std::mem::take(&mut self.now);
+        now.clear();
+        now.extend(self.aircraft.iter().map(|e| Intruder {
+            position: e.position(),
+            velocity: e.velocity(),
+        }));
         self.steps += 1;
+        let before = std::mem::take(&mut self.positions_before);
         for k in 0..n {
             let Some(flight) = self.flights[k] else {
                 self.last[k] = None;
                 continue;
             };
-            let before = std::mem::take(&mut self.positions_before);
             self.traffic_of(k, &now, &before, &intruders_before);
-            self.positions_before = before;
             let d = self.obs_dim;
             let env = &mut self.aircraft[k];
             env.set_traffic(&self.traffic_before, &self.traffic, &self.traffic_control);
             let t = env.land(flight, &mut self.obs[k * d..(k + 1) * d]);
             self.last[k] = Some(t);
         }
-        let before = self.positions_before.clone();
         self.record_pairs(&before);
+        self.positions_before = before;
+        self.now = now;
+        self.intruders_before = intruders_before;
         self.settle();
     }
 

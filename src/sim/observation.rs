@@ -168,13 +168,13 @@ fn nearest(
 ) -> impl Iterator<Item = Option<usize>> {
     let mut order: Vec<usize> = (0..n).collect();
     if n > k {
-        order.sort_by(|&a, &b| {
-            let (da, db) = (
-                (at(a) - from).length_squared(),
-                (at(b) - from).length_squared(),
-            );
-            da.total_cmp(&db).then(a.cmp(&b))
-        });
+        // The k smallest by (distance, index): a total order, so the selection is the
+        // sorted prefix exactly.
+        let d: Vec<f32> = (0..n).map(|i| (at(i) - from).length_squared()).collect();
+        let key = |&a: &usize, &b: &usize| d[a].total_cmp(&d[b]).then(a.cmp(&b));
+        if k > 0 {
+            order.select_nth_unstable_by(k - 1, key);
+        }
         order.truncate(k);
         order.sort_unstable();
     }

@@ -566,14 +566,24 @@ impl UasEnv {
         }
         self.intruder_distances.clear();
         let zone = self.airspace.zone_radius();
+        // The relative segment's distance to the origin is at least its end's distance less
+        // its length: when that clears both the zone and the minimum so far (with a metre to
+        // spare for rounding), the exact query could change neither.
+        let min_so_far = self.info.min_separation_m.min(path_min);
         for (j, &was) in intruders_before.iter().enumerate() {
-            let d = (self.airspace.intruder_position(j) - p).length();
+            let now = self.airspace.intruder_position(j);
+            let d = (now - p).length();
             nearest_now = nearest_now.min(d);
             self.intruder_distances.push(d as f64);
-            let closest = self
-                .airspace
-                .intruder_path_distance(j, before, flown, was)
-                .min(d);
+            let (end, start) = (flown - now, before - was);
+            let lower = end.length() - (end - start).length();
+            let closest = if lower > zone.max(min_so_far) + 1.0 {
+                d
+            } else {
+                self.airspace
+                    .intruder_path_distance(j, before, flown, was)
+                    .min(d)
+            };
             path_min = path_min.min(closest);
             // A conflict step ends inside the zone, or passes through it between the samples
             // (entering and leaving within the step). A step that starts inside and ends
