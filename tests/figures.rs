@@ -218,3 +218,59 @@ fn a_new_scenario_is_one_toml_file() {
     let b = blue_share(&figs.join("my_case_env.png"));
     assert!((0.03..0.12).contains(&b), "obstacle blue share {b}");
 }
+
+/// Counts pixels within 30 of `c` on every channel.
+fn near(path: &Path, c: [u8; 3]) -> usize {
+    let img = image::open(path).unwrap().to_rgb8();
+    img.pixels()
+        .filter(|p| {
+            p.0.iter()
+                .zip(c)
+                .all(|(&a, b)| (a as i32 - b as i32).abs() < 30)
+        })
+        .count()
+}
+
+#[test]
+fn figures_of_a_multi_agent_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = workbench(&[
+        "-q",
+        "run",
+        "multi_swap_2",
+        "--out",
+        run.to_str().unwrap(),
+        "--steps",
+        "100000",
+        "--set",
+        "evaluation.protocol.episodes=20",
+        "--set",
+        "run.eval_episodes=10",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let figs = dir.path().join("figs");
+    let o = workbench(&[
+        "figures",
+        "--experiment",
+        "multi_swap_2",
+        "--runs",
+        run.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let episode = figs.join("multi_swap_2_episode.png");
+    check_png(&episode, Some((1010, 1020)));
+    // Both aircraft in their colours (the palette's first two: blue, orange).
+    assert!(near(&episode, [31, 119, 180]) > 500, "aircraft 0's blue");
+    assert!(near(&episode, [255, 127, 14]) > 500, "aircraft 1's orange");
+    let pairs = figs.join("multi_swap_2_pair_separation.png");
+    check_png(&pairs, Some((1200, 620)));
+    // The separation line is red across the plot; one pair's column of 20 points.
+    assert!(near(&pairs, [215, 40, 40]) > 2000, "separation line");
+    assert!(near(&pairs, [31, 119, 180]) > 100, "the pair's points");
+    check_png(&figs.join("multi_swap_2_env.png"), Some((910, 920)));
+    // One ownship's animation and failure map are not drawn for several aircraft.
+    assert!(!figs.join("anim_multi_swap_2.gif").exists());
+}

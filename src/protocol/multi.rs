@@ -23,6 +23,8 @@ pub struct MultiEpisode {
     /// Every aircraft's path (x, y, heading, speed per state while it flew), learners and
     /// others, in list order.
     pub aircraft: Vec<Vec<[f32; 4]>>,
+    /// Every scripted intruder's path (x, y per state of the episode).
+    pub intruders: Vec<Vec<[f32; 2]>>,
     /// Every pair of aircraft.
     pub pairs: Vec<PairStats>,
 }
@@ -93,6 +95,13 @@ pub fn run_multi_episode(
     for (k, t) in trajectories.iter_mut().enumerate() {
         record(env, k, &mut paths, t);
     }
+    let mut intruder_paths: Vec<Vec<[f32; 2]>> = vec![Vec::new(); env.intruders().len()];
+    let record_intruders = |env: &MultiEnv, out: &mut Vec<Vec<[f32; 2]>>| {
+        for (path, i) in out.iter_mut().zip(env.intruders()) {
+            path.push([i.position.x, i.position.y]);
+        }
+    };
+    record_intruders(env, &mut intruder_paths);
     while !env.done() {
         for k in 0..n {
             if !env.flying(k) {
@@ -106,6 +115,7 @@ pub fn run_multi_episode(
             }
         }
         env.step(&actions);
+        record_intruders(env, &mut intruder_paths);
         for k in 0..n {
             if let Some(t) = env.transition(k) {
                 returns[k] += t.reward as f64;
@@ -152,6 +162,7 @@ pub fn run_multi_episode(
     MultiEpisode {
         agents,
         aircraft: paths,
+        intruders: intruder_paths,
         pairs: env.pairs().to_vec(),
     }
 }

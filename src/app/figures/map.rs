@@ -158,6 +158,10 @@ pub fn draw_world<'a, 'b: 'a>(
             }
         }
     }
+    if exp.scenario.is_multi() {
+        // Several aircraft: each has its own start and goal ([`super::multi::layout`]).
+        return super::multi::layout(chart, exp);
+    }
     let g = exp.scenario.goal.position_m;
     chart
         .draw_series(std::iter::once(PathElement::new(

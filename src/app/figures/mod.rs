@@ -9,6 +9,7 @@ pub(crate) mod curves;
 pub mod frame;
 pub(crate) mod gif;
 pub(crate) mod map;
+pub(crate) mod multi;
 pub mod registry;
 
 use std::collections::BTreeMap;
@@ -128,18 +129,39 @@ struct Evaluated {
     episodes: Vec<Episode>,
     /// The protocol's first scenario flown with the mean action (demo and animation).
     demo: Episode,
+    /// A multi-agent scenario's first test episode, every aircraft.
+    multi_demo: Option<protocol::multi::MultiEpisode>,
 }
 
 fn evaluate_policy(exp: &Arc<Experiment>, ckpt: &Path) -> Result<Evaluated> {
     let (mut policy, _, _) = crate::agents::load_policy(ckpt, &exp.scenario)?;
     let (summary, episodes) = protocol::evaluate(exp, policy.as_mut());
     let spec: EpisodeSpec = protocol::episodes(&exp.scenario)[0];
+    if exp.scenario.is_multi() {
+        let mut env = crate::sim::MultiEnv::new(exp.scenario.clone(), 0);
+        let mut pilots = protocol::multi::pilots(exp);
+        let multi_demo = protocol::multi::run_multi_episode(
+            &mut env,
+            policy.as_mut(),
+            &mut pilots,
+            &spec,
+            ActionMode::Mean,
+        );
+        let demo = multi_demo.agents[0].clone();
+        return Ok(Evaluated {
+            summary,
+            episodes,
+            demo,
+            multi_demo: Some(multi_demo),
+        });
+    }
     let mut env = make_env(&exp.scenario, 0);
     let demo = protocol::run_episode(&mut env, policy.as_mut(), &spec, ActionMode::Mean);
     Ok(Evaluated {
         summary,
         episodes,
         demo,
+        multi_demo: None,
     })
 }
 
@@ -219,7 +241,14 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
         Kind::EnvMap => {
             let b = map::view_bounds(exp, &[]);
             let (w, h) = map::map_size(b, 800);
-            let caption = format!("{} — obstacles (blue), goal (+)", exp.scenario.name);
+            let caption = if exp.scenario.is_multi() {
+                format!(
+                    "{} — each aircraft's start box (± jitter) and goal region",
+                    exp.scenario.name
+                )
+            } else {
+                format!("{} — obstacles (blue), goal (+)", exp.scenario.name)
+            };
             save_png(path, w, h, |root| {
                 let mut chart = map::map_chart(root, &caption, b)?;
                 map::draw_world(&mut chart, exp, false)?;
@@ -334,6 +363,44 @@ fn draw(fig: &Figure, ctx: &Context<'_>, path: &Path) -> Result<std::result::Res
             let caption = format!("Minimum distance per test episode — {}", exp.scenario.name);
             save_png(path, 1000, 620, |root| {
                 curves::min_distance_scatter(root, &caption, &d, yardstick, hazard)
+            })?;
+        }
+        Kind::MultiEpisode { every } => {
+            let Some(ep) = ctx.ev.and_then(|e| e.multi_demo.as_ref()) else {
+                return Ok(Err(no_policy()));
+            };
+            let b = map::view_bounds(exp, &[]);
+            let (w, h) = map::map_size(b, 900);
+            let all = if ep.all_succeeded() {
+                "every agent"
+            } else {
+                "not every agent"
+            };
+            let closest = ep
+                .pairs
+                .iter()
+                .map(|p| p.min_separation_m)
+                .fold(f32::INFINITY, f32::min);
+            let caption = format!(
+                "{} — test episode 0: {all} at its goal, closest pair {closest:.0} m",
+                exp.scenario.name
+            );
+            save_png(path, w, h, |root| {
+                let mut chart = map::map_chart(root, &caption, b)?;
+                multi::episode(&mut chart, exp, ep, every)?;
+                legend(&mut chart)
+            })?;
+        }
+        Kind::PairSeparation => {
+            let Some(m) = ctx.ev.and_then(|e| e.summary.multi.as_ref()) else {
+                return Ok(Err(no_policy()));
+            };
+            let caption = format!(
+                "Closest approach of every aircraft pair per test episode — {}",
+                exp.scenario.name
+            );
+            save_png(path, 1200, 620, |root| {
+                multi::pair_scatter(root, &caption, &m.pairs, exp.scenario.safety.separation_m)
             })?;
         }
         Kind::Animation => {

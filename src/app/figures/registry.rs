@@ -35,6 +35,15 @@ pub enum Kind {
     MinDistance,
     /// An animated GIF of the protocol's first scenario.
     Animation,
+    /// A multi-agent scenario's first test episode: every aircraft's track in its colour,
+    /// rings of half the separation every `every` steps.
+    MultiEpisode {
+        /// Steps between rings.
+        every: usize,
+    },
+    /// A multi-agent protocol's closest approach per aircraft pair and episode against the
+    /// separation standard.
+    PairSeparation,
     /// Every failed test episode of every seed run's final policy, flown again from the
     /// indices its `eval_summary.json` records: where and how the runs fall short.
     Failures,
@@ -186,6 +195,11 @@ pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
         (format!("{n}_env"), Kind::EnvMap),
         (format!("{n}_reward"), Kind::RewardCurves),
     ];
+    if exp.scenario.is_multi() {
+        out.push((format!("{n}_episode"), Kind::MultiEpisode { every: 10 }));
+        out.push((format!("{n}_pair_separation"), Kind::PairSeparation));
+        return out;
+    }
     if exp.scenario.intruders.is_empty() {
         out.push((format!("{n}_heading"), Kind::HeadingField { every: 15 }));
     } else {
@@ -203,8 +217,9 @@ pub fn generic(exp: &Experiment) -> Vec<(String, Kind)> {
     out
 }
 
-/// Every figure of `exp`: the paper's if it has any, else the generic set; plus the
-/// animation `anim_<experiment>`, the failed test episodes `failures_<experiment>` and,
+/// Every figure of `exp`: the paper's if it has any, else the generic set; plus (one
+/// ownship) the animation `anim_<experiment>`, the failed test episodes
+/// `failures_<experiment>` and,
 /// where runs of more than one algorithm are given (`algorithms`: how many), the algorithm
 /// study `algorithms_<experiment>`.
 pub fn figures_of(exp: &Experiment, algorithms: usize) -> Vec<Figure> {
@@ -218,8 +233,11 @@ pub fn figures_of(exp: &Experiment, algorithms: usize) -> Vec<Figure> {
     } else {
         paper
     };
-    list.push((format!("anim_{}", exp.scenario.name), Kind::Animation));
-    list.push((format!("failures_{}", exp.scenario.name), Kind::Failures));
+    // The animation and the failure map fly one ownship: not drawn for several aircraft.
+    if !exp.scenario.is_multi() {
+        list.push((format!("anim_{}", exp.scenario.name), Kind::Animation));
+        list.push((format!("failures_{}", exp.scenario.name), Kind::Failures));
+    }
     if algorithms > 1 {
         list.push((
             format!("algorithms_{}", exp.scenario.name),
