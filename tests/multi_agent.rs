@@ -104,3 +104,34 @@ fn what_a_multi_agent_scenario_cannot_do_is_refused() {
         assert!(e.contains(field), "{set}: {e}");
     }
 }
+
+#[test]
+fn the_assessment_refuses_a_multi_agent_scenario() {
+    let o = common::workbench(&["-q", "assess", "multi_crossing_4", "--encounters", "10"]);
+    assert!(!o.status.success());
+    assert!(
+        common::stderr(&o).contains("[[aircraft]]"),
+        "{}",
+        common::stderr(&o)
+    );
+}
+
+/// A multi-agent run resumes from its checkpoint: model, optimiser, normalisers and counters
+/// continue (its episodes start afresh: the checkpoint carries no multi-agent episode state).
+#[test]
+fn a_multi_agent_run_resumes_its_counts() {
+    let exp = common::exp("multi_swap_2", &["algorithm.ppo.num_steps=64"]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("checkpoint.ckpt");
+    let mut t = workbench::agents::new_trainer(&exp.train_setup(), 4).unwrap();
+    t.iterate().unwrap();
+    t.iterate().unwrap();
+    let step = t.global_step();
+    // 32 rows × 64 steps, fewer where aircraft had left: decisions, not slots.
+    assert!(step > 0 && step <= 2 * 32 * 64, "{step}");
+    t.save(&path).unwrap();
+    let mut r = workbench::agents::resume_trainer(&exp.train_setup(), &path).unwrap();
+    assert_eq!((r.global_step(), r.iteration()), (step, 2));
+    let row = r.iterate().unwrap();
+    assert!(row.step > step && r.iteration() == 3);
+}

@@ -69,6 +69,7 @@ fn tables() -> Tables {
         full: "| a |\n".into(),
         summary: "| s |\n".into(),
         algorithms: "| g |\n".into(),
+        multi: "| m |\n".into(),
     }
 }
 
@@ -112,10 +113,16 @@ fn slow_the_results_tables_are_what_workbench_results_prints_now() {
     let robust_tables =
         workbench::app::results::markdown(&robust, &root.join("experiments/trained"))
             .expect("shipped robust runs read");
-    let pages = DEFAULT_FILES
+    let multi: Vec<_> = workbench::app::results::MULTI_EXPERIMENTS
         .iter()
-        .map(|f| (*f, &tables))
-        .chain([(workbench::app::results::ROBUST_PAGE, &robust_tables)]);
+        .map(|(name, _)| common::exp(name, &[]))
+        .collect();
+    let multi_tables = workbench::app::results::markdown(&multi, &root.join("experiments/trained"))
+        .expect("shipped multi-agent runs read");
+    let pages = DEFAULT_FILES.iter().map(|f| (*f, &tables)).chain([
+        (workbench::app::results::ROBUST_PAGE, &robust_tables),
+        (workbench::app::results::MULTI_PAGE, &multi_tables),
+    ]);
     for (file, tables) in pages {
         let text = std::fs::read_to_string(root.join(file)).unwrap();
         let now = update(&text, tables).expect("the file has the results markers");

@@ -244,7 +244,8 @@ pub(crate) struct ResultsArgs {
     /// Instead of printing the table, replace the tables between the results markers of these
     /// Markdown files (without a file: the book's results page `docs/src/results.md`, with the
     /// full table, and the README, with the summary; and, without `--experiment`, the robust
-    /// policies' page `docs/src/results-robust.md` with the robust experiments' tables).
+    /// policies' page `docs/src/results-robust.md` with the robust experiments' tables and
+    /// the multi-agent page `docs/src/results-multi.md` with the multi-agent scenarios').
     #[arg(long, value_name = "FILE", num_args = 0..)]
     pub(crate) update: Option<Vec<PathBuf>>,
 }

@@ -48,6 +48,13 @@ fn default_policies(exp: &Experiment) -> Vec<String> {
 
 pub(crate) fn cmd_assess(cli: &Cli, args: &AssessArgs) -> Result<i32> {
     let exp = load(&cli.experiments_dir, &args.exp)?;
+    if exp.scenario.is_multi() {
+        return Err(Error::Usage(format!(
+            "`{}` lists [[aircraft]]: the assessment flies one ownship's encounters; evaluate a \
+             multi-agent scenario with `workbench eval`",
+            exp.scenario.name
+        )));
+    }
     if args.encounters == 0 || args.encounters > MAX_ENCOUNTERS {
         return Err(Error::Usage(format!(
             "--encounters {}: must be within [1, {MAX_ENCOUNTERS}]",

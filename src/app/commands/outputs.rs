@@ -81,6 +81,13 @@ pub(crate) fn cmd_results(cli: &Cli, args: &ResultsArgs) -> Result<i32> {
                         .map(|n| n.to_string())
                         .collect(),
                 ),
+                (
+                    vec![results::MULTI_PAGE.into()],
+                    results::MULTI_EXPERIMENTS
+                        .iter()
+                        .map(|(n, _)| n.to_string())
+                        .collect(),
+                ),
             ],
             (Some(f), _) if f.is_empty() => vec![(
                 results::DEFAULT_FILES.iter().map(Into::into).collect(),
@@ -130,18 +137,21 @@ fn marked_text(f: &std::path::Path) -> Result<String> {
         full: String::new(),
         summary: String::new(),
         algorithms: String::new(),
+        multi: String::new(),
     };
     let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
     if results::update(&text, &empty).is_none() {
         return Err(Error::Usage(format!(
-            "{} lacks the results markers (`{}` … `{}`, `{}` … `{}`, or `{}` … `{}`)",
+            "{} lacks the results markers (`{}` … `{}`, `{}` … `{}`, `{}` … `{}`, or `{}` … `{}`)",
             f.display(),
             results::MARKERS[0],
             results::MARKERS[1],
             results::SUMMARY_MARKERS[0],
             results::SUMMARY_MARKERS[1],
             results::ALGORITHM_MARKERS[0],
-            results::ALGORITHM_MARKERS[1]
+            results::ALGORITHM_MARKERS[1],
+            results::MULTI_MARKERS[0],
+            results::MULTI_MARKERS[1]
         )));
     }
     Ok(text)
