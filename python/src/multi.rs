@@ -16,6 +16,9 @@ type StepLists = (
     Vec<Option<bool>>,
 );
 
+/// Each agent's first observation and info of an episode.
+type ResetLists<'py> = (Vec<Vec<f32>>, Vec<Bound<'py, PyDict>>);
+
 /// One multi-agent episode at a time.
 #[pyclass(name = "MultiEnv", module = "uas_workbench._native")]
 pub(crate) struct PyMultiEnv {
@@ -74,11 +77,7 @@ impl PyMultiEnv {
     /// Starts an episode (`seed`: reseed, else continue the streams); each agent's
     /// observation and info.
     #[pyo3(signature = (seed = None))]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<(Vec<Vec<f32>>, Vec<Bound<'py, PyDict>>)> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<ResetLists<'py>> {
         let infos = self.env.reset(seed);
         let learners = self.env.learners().to_vec();
         let obs = learners
