@@ -315,3 +315,37 @@ fn an_evaluation_can_record_chosen_episodes_only() {
         assert!(EpisodeSelection::parse(bad, 500).is_err(), "{bad}");
     }
 }
+
+/// A multi-agent evaluation is recorded step by step once per episode, from its first
+/// learning aircraft: the other aircraft are its intruder entities after the scripted ones
+/// (bodies and separation rings), every aircraft's goal is on the map.
+#[test]
+fn a_multi_agent_recording_shows_each_episode_from_its_first_aircraft() {
+    let exp = common::exp("multi_crossing_4", &["evaluation.protocol.episodes=2"]);
+    let mut policy = baseline("orca", &exp.scenario, &exp.baselines).unwrap();
+    let (summary, episodes) = evaluate(&exp, policy.as_mut());
+    assert_eq!(episodes.len(), 8, "two episodes × four agents");
+    let first: usize = episodes
+        .iter()
+        .filter(|e| e.metrics.agent == Some(0))
+        .map(|e| e.trajectory.ownship.len())
+        .sum();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("eval.rrd");
+    let mut rec = Recorder::create(&path, &exp, false, &Default::default()).unwrap();
+    rec.log_episodes(&exp, &episodes).unwrap();
+    rec.finish().unwrap();
+    let e = decode(&path);
+    assert_eq!(
+        e["/map/ownship"].temporal_rows, first,
+        "agent 0's states only"
+    );
+    // Three other aircraft, each moving with a body and a ring.
+    for j in 1..=3 {
+        let p = format!("/map/intruders/{j}");
+        assert_eq!(e[&p].temporal_rows, first, "{p}");
+        assert!(e.contains_key(&format!("{p}/body")) && e.contains_key(&format!("{p}/zone")));
+    }
+    assert!(!e.contains_key("/map/intruders/4"));
+    assert_eq!(summary.multi.as_ref().unwrap().episodes, 2);
+}

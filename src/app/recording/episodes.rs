@@ -72,6 +72,30 @@ impl EpisodeColumns {
     }
 }
 
+/// The `[[aircraft]]` index of learning aircraft `agent` (the agents in list order).
+fn multi_learner(exp: &Experiment, agent: usize) -> Option<usize> {
+    exp.scenario
+        .aircraft
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| a.control.baseline().is_none())
+        .nth(agent)
+        .map(|(k, _)| k)
+}
+
+/// Aircraft `k`'s colour in a recording (the figures' palette, the ownship's blue left out).
+fn aircraft_colour(k: usize) -> [u8; 4] {
+    const COLOURS: [[u8; 4]; 6] = [
+        [255, 127, 14, 255],
+        [44, 160, 44, 255],
+        [148, 103, 189, 255],
+        [140, 86, 75, 255],
+        [227, 119, 194, 255],
+        [23, 190, 207, 255],
+    ];
+    COLOURS[k % COLOURS.len()]
+}
+
 impl Recorder {
     /// What an episode logs once: at its first step its paths and the aircraft's shapes, at
     /// its last its outcome.
@@ -124,14 +148,42 @@ impl Recorder {
             )?;
         }
         let sep = exp.scenario.safety.separation_m;
-        for (j, spec) in exp.scenario.intruders.iter().enumerate().take(n_int) {
+        // A multi-agent episode's hazards: the scripted intruders, then every other aircraft
+        // (list order, the recorded agent's own left out), each in its aircraft colour.
+        let scripted = exp.scenario.intruders.len();
+        let own = ep
+            .metrics
+            .agent
+            .and_then(|a| multi_learner(exp, a))
+            .unwrap_or(usize::MAX);
+        let others: Vec<usize> = (0..exp.scenario.aircraft.len())
+            .filter(|&k| k != own)
+            .collect();
+        for j in 0..n_int {
+            let (radius, colour, label) = match exp.scenario.intruders.get(j) {
+                Some(spec) => (spec.speed_mps as f32, rgba(BLACK), format!("{}", j + 1)),
+                None => {
+                    let k = others.get(j - scripted).copied().unwrap_or(j - scripted);
+                    let who = match exp
+                        .scenario
+                        .aircraft
+                        .get(k)
+                        .and_then(|a| a.control.baseline())
+                    {
+                        Some(name) => format!("aircraft {k} ({name})"),
+                        None => format!("aircraft {k}"),
+                    };
+                    let initial = exp.scenario.dynamics.initial_speed_mps as f32;
+                    (initial, rgba(aircraft_colour(k)), who)
+                }
+            };
             self.check(
                 self.rec.log(
                     format!("map/intruders/{}/body", j + 1),
                     &Points2D::new([[0.0f32, 0.0]])
-                        .with_radii([(spec.speed_mps as f32).max(4.0)])
-                        .with_colors([rgba(BLACK)])
-                        .with_labels([format!("{}", j + 1)]),
+                        .with_radii([radius.max(4.0)])
+                        .with_colors([colour])
+                        .with_labels([label]),
                 ),
             )?;
             if sep > 0.0 {

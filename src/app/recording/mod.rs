@@ -197,7 +197,13 @@ impl Recorder {
         selected: &EpisodeSelection,
     ) -> Result<()> {
         self.log_overview(exp, episodes)?;
-        let chosen: Vec<&Episode> = episodes.iter().filter(|e| selected.keeps(e)).collect();
+        // A multi-agent protocol's episode is recorded once, from its first learning
+        // aircraft (the other aircraft among its intruders, with their rings): the agents'
+        // rows share the episode's timeline.
+        let chosen: Vec<&Episode> = episodes
+            .iter()
+            .filter(|e| selected.keeps(e) && e.metrics.agent.is_none_or(|a| a == 0))
+            .collect();
         let mut cols = episodes::EpisodeColumns::default();
         for ep in &chosen {
             self.log_episode_rows(exp, ep)?;

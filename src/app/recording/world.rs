@@ -84,25 +84,35 @@ impl Recorder {
                 ),
             )?;
         }
+        // Every aircraft's goal (its centre before the jitter) in a multi-agent scenario; the
+        // one goal otherwise.
+        let goals: Vec<[f64; 2]> = if exp.scenario.is_multi() {
+            (0..exp.scenario.aircraft.len())
+                .map(|k| exp.scenario.aircraft_goal(k))
+                .collect()
+        } else {
+            vec![exp.scenario.goal.position_m]
+        };
+        let labels: Vec<String> = if exp.scenario.is_multi() {
+            (0..goals.len()).map(|k| format!("goal {k}")).collect()
+        } else {
+            vec!["goal".into()]
+        };
         self.check(
             rec.log_static(
                 "map/goal/region",
-                &LineStrips2D::new([ring(
-                    exp.scenario.goal.position_m,
-                    exp.scenario.goal.radius_m,
-                )])
-                .with_colors([rgba(GREEN)])
-                .with_radii([ui(1.0)]),
+                &LineStrips2D::new(goals.iter().map(|&g| ring(g, exp.scenario.goal.radius_m)))
+                    .with_colors([rgba(GREEN)])
+                    .with_radii([ui(1.0)]),
             ),
         )?;
-        let g = exp.scenario.goal.position_m;
         self.check(
             rec.log_static(
                 "map/goal/point",
-                &Points2D::new([[g[0] as f32, g[1] as f32]])
+                &Points2D::new(goals.iter().map(|g| [g[0] as f32, g[1] as f32]))
                     .with_radii([15.0])
                     .with_colors([rgba(GREEN)])
-                    .with_labels(["goal"]),
+                    .with_labels(labels),
             ),
         )?;
         Ok(())
