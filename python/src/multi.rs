@@ -40,19 +40,7 @@ impl PyMultiEnv {
                 exp.scenario.name
             )));
         }
-        let pilots = exp
-            .scenario
-            .aircraft
-            .iter()
-            .map(|a| {
-                a.control.baseline().map(|name| {
-                    agents::baseline(name, &exp.scenario, &exp.baselines)
-                        .ok()
-                        .and_then(|p| p.fork())
-                        .expect("every controller word names a baseline that forks")
-                })
-            })
-            .collect();
+        let pilots = agents::aircraft_pilots(&exp.scenario, &exp.baselines);
         let env = MultiEnv::new(exp.scenario.clone(), seed);
         let actions = vec![0.0; env.aircraft_count() * env.action_dim()];
         Ok(PyMultiEnv {

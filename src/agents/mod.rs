@@ -169,6 +169,25 @@ pub const BASELINES: &[Baseline] = &[
     },
 ];
 
+/// The controllers of a multi-agent scenario's aircraft that are not learners, in
+/// `[[aircraft]]` order (`None` for a learner), built from the registry with `tuning`.
+pub fn aircraft_pilots(
+    scenario: &Scenario,
+    tuning: &Baselines,
+) -> Vec<Option<Box<dyn Policy + Send>>> {
+    scenario
+        .aircraft
+        .iter()
+        .map(|a| {
+            a.control.baseline().map(|name| {
+                find_baseline(name)
+                    .and_then(|b| (b.make)(scenario, tuning).fork())
+                    .expect("every controller word names a registered baseline that forks")
+            })
+        })
+        .collect()
+}
+
 /// Names of the baselines, comma-separated (for messages).
 pub fn baseline_names() -> String {
     BASELINES

@@ -201,12 +201,24 @@ pub fn fly_episode<E: Env>(
             break t;
         }
     };
-    let exp = env.unwrapped().scenario();
-    let start = env.unwrapped().start();
+    episode_metrics(spec, env.unwrapped(), last.truncated, return_, None)
+}
+
+/// The protocol's metrics of the episode `env` has just flown (its step info, start and
+/// goal): `truncated` by the time limit, `return_` its summed reward, `agent` the learning
+/// aircraft of a multi-agent episode.
+pub(crate) fn episode_metrics(
+    spec: &EpisodeSpec,
+    env: &crate::sim::UasEnv,
+    truncated: bool,
+    return_: f64,
+    agent: Option<usize>,
+) -> EpisodeMetrics {
+    let exp = env.scenario();
+    let start = env.start();
     let dt = exp.dynamics.dt_s as f32;
-    let straight_line =
-        ((env.unwrapped().goal() - start).length() - exp.goal.radius_m as f32).max(1.0);
-    let info = last.info;
+    let straight_line = ((env.goal() - start).length() - exp.goal.radius_m as f32).max(1.0);
+    let info = *env.info();
     let success = info.goal_reached && info.conflict_steps == 0;
     EpisodeMetrics {
         index: spec.index,
@@ -221,8 +233,8 @@ pub fn fly_episode<E: Env>(
         path_ratio: info.path_length_m / straight_line,
         time_to_goal_s: success.then_some(info.steps as f32 * dt),
         steps: info.steps,
-        truncated: last.truncated,
+        truncated,
         return_,
-        agent: None,
+        agent,
     }
 }

@@ -7,10 +7,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
-use crate::experiment::Experiment;
-use crate::protocol::episodes::{Episode, EpisodeSpec, Trajectory};
+use crate::protocol::episodes::{Episode, EpisodeSpec, Trajectory, episode_metrics};
 use crate::protocol::stats::wilson_interval;
-use crate::protocol::summary::{EpisodeMetrics, Spread};
+use crate::protocol::summary::Spread;
 use crate::sim::multi_env::{MultiEnv, Outcome, PairStats};
 use crate::sim::scenario::ActionMode;
 
@@ -36,27 +35,12 @@ impl MultiEpisode {
     }
 }
 
-/// The controllers of the aircraft that are not learners (`None` for a learner), from the
-/// registry with the experiment's `[baselines]` tuning.
-pub fn pilots(exp: &Experiment) -> Vec<Option<Box<dyn Policy>>> {
-    exp.scenario
-        .aircraft
-        .iter()
-        .map(|a| {
-            a.control.baseline().map(|name| {
-                crate::agents::baseline(name, &exp.scenario, &exp.baselines)
-                    .expect("every controller word names a registered baseline")
-            })
-        })
-        .collect()
-}
-
 /// Flies one episode of `spec`: `policy` on every learning aircraft, `pilots[k]` on the
 /// others.
 pub fn run_multi_episode(
     env: &mut MultiEnv,
     policy: &mut dyn Policy,
-    pilots: &mut [Option<Box<dyn Policy>>],
+    pilots: &mut [Option<Box<dyn Policy + Send>>],
     spec: &EpisodeSpec,
     mode: ActionMode,
 ) -> MultiEpisode {
@@ -71,7 +55,6 @@ pub fn run_multi_episode(
     let mut paths: Vec<Vec<[f32; 4]>> = vec![Vec::new(); n];
     let mut trajectories: Vec<Trajectory> = vec![Trajectory::default(); n];
     let mut returns = vec![0.0f64; n];
-    let mut last = vec![None; n];
     let record = |env: &MultiEnv, k: usize, paths: &mut Vec<Vec<[f32; 4]>>, t: &mut Trajectory| {
         let e = env.aircraft(k);
         let p = e.position();
@@ -119,40 +102,18 @@ pub fn run_multi_episode(
         for k in 0..n {
             if let Some(t) = env.transition(k) {
                 returns[k] += t.reward as f64;
-                last[k] = Some(*t);
                 record(env, k, &mut paths, &mut trajectories[k]);
             }
         }
     }
-    let dt = env.scenario().dynamics.dt_s as f32;
-    let radius = env.scenario().goal.radius_m as f32;
     let agents = env
         .learners()
         .iter()
         .enumerate()
         .map(|(agent, &k)| {
-            let e = env.aircraft(k);
-            let info = *e.info();
-            let start = e.start();
-            let straight_line = ((e.goal() - start).length() - radius).max(1.0);
-            let success = info.goal_reached && info.conflict_steps == 0;
-            let metrics = EpisodeMetrics {
-                index: spec.index,
-                seed: spec.seed,
-                start_m: [start.x, start.y],
-                success,
-                goal_reached: info.goal_reached,
-                conflict_steps: info.conflict_steps,
-                min_separation_m: info.min_separation_m,
-                path_length_m: info.path_length_m,
-                straight_line_m: straight_line,
-                path_ratio: info.path_length_m / straight_line,
-                time_to_goal_s: success.then_some(info.steps as f32 * dt),
-                steps: info.steps,
-                truncated: env.outcome(k) == Outcome::Truncated,
-                return_: returns[k],
-                agent: Some(agent),
-            };
+            let truncated = env.outcome(k) == Outcome::Truncated;
+            let metrics =
+                episode_metrics(spec, env.aircraft(k), truncated, returns[k], Some(agent));
             Episode {
                 metrics,
                 trajectory: std::mem::take(&mut trajectories[k]),

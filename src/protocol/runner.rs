@@ -7,7 +7,7 @@ use std::sync::Arc;
 use crate::agents::Policy;
 use crate::experiment::Experiment;
 use crate::protocol::episodes::{Episode, EpisodeSpec, episodes, run_episode};
-use crate::protocol::multi::{MultiEpisode, MultiSummary, pilots, run_multi_episode};
+use crate::protocol::multi::{MultiEpisode, MultiSummary, run_multi_episode};
 use crate::protocol::stats::wilson_interval;
 use crate::protocol::summary::{EpisodeMetrics, SPREADS, Smoothness, Spread, Summary};
 use crate::sim::scenario::{ActionMode, Protocol};
@@ -92,7 +92,10 @@ fn fly_multi(
     let mode = exp.scenario.evaluation.actions;
     let make = || {
         let env = crate::sim::MultiEnv::new(exp.scenario.clone(), exp.scenario.evaluation.seed);
-        (env, pilots(exp))
+        (
+            env,
+            crate::agents::aircraft_pilots(&exp.scenario, &exp.baselines),
+        )
     };
     share_out(
         exp,

@@ -4,6 +4,7 @@
 use rapier2d::math::Vector;
 
 use crate::sim::scenario::Observation;
+use crate::sim::scenario::multi::Control;
 
 /// The robot-centric frame: unit vectors `ex` (toward the goal) and `ey` (ex turned +90°).
 #[derive(Debug, Clone, Copy)]
@@ -59,9 +60,9 @@ pub struct ObservationInput<'a> {
     pub obstacle_centers: &'a [Vector],
     /// (position, velocity) of every intruder.
     pub intruders: &'a [(Vector, Vector)],
-    /// Whether each intruder is a learning aircraft: `Some` adds the learner feature to
-    /// every slot (a multi-agent scenario's `multi.learner_feature`).
-    pub learner: Option<&'a [bool]>,
+    /// Who flies each intruder (`None`: scripted): `Some` adds the learner feature to every
+    /// slot, 1 for a learning aircraft (a multi-agent scenario's `multi.learner_feature`).
+    pub learner: Option<&'a [Option<Control>]>,
 }
 
 impl Observation {
@@ -133,7 +134,8 @@ impl Observation {
                 push(f32::from(u8::from(learner)));
             }
         };
-        let is_learner = |i: usize| flags.is_some_and(|f| f.get(i).copied().unwrap_or(false));
+        let is_learner =
+            |i: usize| flags.is_some_and(|f| f.get(i).copied().flatten() == Some(Control::Learner));
         let all = x.intruders;
         let slots = self.nearest_intruders.map_or(all.len(), |k| k as usize);
         if slots == all.len() {

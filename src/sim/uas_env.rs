@@ -96,8 +96,6 @@ pub struct UasEnv {
     /// For each intruder, who flies it: `None` scripted, else the aircraft's controller (a
     /// multi-agent scenario's traffic, [`UasEnv::set_traffic`]; empty: scripted only).
     traffic_control: Vec<Option<Control>>,
-    /// Whether each intruder is a learning aircraft (the observation's learner feature).
-    traffic_learner: Vec<bool>,
     /// Who flies this aircraft (`None`: the single ownship of a paper scenario).
     own_control: Option<Control>,
     /// Whether the observation carries the learner feature (`multi.learner_feature`).
@@ -239,7 +237,6 @@ impl UasEnv {
             forced_headings: Vec::new(),
             drawn: Vec::new(),
             traffic_control: Vec::new(),
-            traffic_learner: Vec::new(),
             own_control: None,
             learner_feature: exp.is_multi() && exp.multi_settings().learner_feature,
             intruder_pairs: Vec::with_capacity(n),
@@ -512,9 +509,6 @@ impl UasEnv {
         self.intruders.extend_from_slice(traffic);
         self.traffic_control.clear();
         self.traffic_control.extend_from_slice(control);
-        self.traffic_learner.clear();
-        self.traffic_learner
-            .extend(control.iter().map(|c| *c == Some(Control::Learner)));
         self.airspace.ensure_intruders(traffic.len());
         self.airspace
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
@@ -660,7 +654,7 @@ impl UasEnv {
             goal: self.goal,
             obstacle_centers: &self.obstacle_centers,
             intruders: &self.intruder_pairs,
-            learner: self.learner_feature.then_some(&self.traffic_learner[..]),
+            learner: self.learner_feature.then_some(&self.traffic_control[..]),
         };
         self.exp.observation.write(&input, obs);
     }

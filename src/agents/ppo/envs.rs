@@ -35,20 +35,7 @@ impl Envs {
         }
         let envs = MultiVecEnv::new(rows, seed, scenario);
         let pilots = (0..envs.episodes())
-            .map(|_| {
-                scenario
-                    .aircraft
-                    .iter()
-                    .map(|a| {
-                        a.control.baseline().map(|name| {
-                            crate::agents::baseline(name, scenario, baselines)
-                                .ok()
-                                .and_then(|p| p.fork())
-                                .expect("every controller word names a baseline that forks")
-                        })
-                    })
-                    .collect()
-            })
+            .map(|_| crate::agents::aircraft_pilots(scenario, baselines))
             .collect();
         Envs::Multi { envs, pilots }
     }

@@ -139,7 +139,7 @@ fn evaluate_policy(exp: &Arc<Experiment>, ckpt: &Path) -> Result<Evaluated> {
     let spec: EpisodeSpec = protocol::episodes(&exp.scenario)[0];
     if exp.scenario.is_multi() {
         let mut env = crate::sim::MultiEnv::new(exp.scenario.clone(), 0);
-        let mut pilots = protocol::multi::pilots(exp);
+        let mut pilots = crate::agents::aircraft_pilots(&exp.scenario, &exp.baselines);
         let multi_demo = protocol::multi::run_multi_episode(
             &mut env,
             policy.as_mut(),

@@ -241,12 +241,6 @@ impl Scenario {
             })
             .collect();
         for (i, b) in boxes.iter().enumerate() {
-            if b.x_m[0] > b.x_m[1] || b.y_m[0] > b.y_m[1] {
-                return Err(fail(
-                    format!("aircraft[{i}].start"),
-                    "an empty box: need lower <= upper",
-                ));
-            }
             if !inside([b.x_m[0], b.y_m[0]]) || !inside([b.x_m[1], b.y_m[1]]) {
                 return Err(fail(
                     format!("aircraft[{i}].start"),
