@@ -1,4 +1,4 @@
-//! Several learning aircraft: shared-policy PPO learns the two-aircraft swap, a
+//! Several learning aircraft: shared-policy PPO and MAPPO learn the two-aircraft swap, a
 //! multi-agent evaluation writes its all-agents metrics, and what a multi-agent scenario
 //! cannot do is refused before any work.
 
@@ -31,6 +31,98 @@ fn shared_ppo_learns_the_two_aircraft_swap() {
     // Two agent rows per episode, each counted.
     assert_eq!(ppo.episodes, 400);
     assert_eq!(ppo.multi.as_ref().unwrap().agent_successes.len(), 2);
+}
+
+/// MAPPO (the shared policy with a centralised critic on the agent-specific global state)
+/// on the same swap and budget, from seed 1 (≈ 3 s here). Measured: 200 / 200. Its
+/// checkpoint's critic reads the observation then the global state, and the checkpoint
+/// flies as a PPO policy does (the actor alone) — the same as the trainer's own policy.
+#[test]
+fn mappo_learns_the_two_aircraft_swap() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = common::workbench(&[
+        "-q",
+        "run",
+        "multi_swap_2",
+        "--seed",
+        "1",
+        "--set",
+        "algorithm.kind=\"mappo\"",
+        "--steps",
+        "300000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval_summary.json")).unwrap())
+            .unwrap();
+    let all = summary["multi"]["all_agents_successes"].as_u64().unwrap();
+    eprintln!("mappo {all} / 200 all-agents successes after 300,000 agent-steps");
+    assert!(all >= 180, "mappo {all} / 200");
+    // The checkpoint: MAPPO's, its critic 15 + 14 wide (two aircraft × 7, no intruders).
+    let exp = common::exp("multi_swap_2", &["algorithm.kind=\"mappo\""]);
+    let ckpt = out.join("checkpoint.ckpt");
+    let ck = workbench::agents::ppo::checkpoint::load(
+        &ckpt,
+        &exp.scenario,
+        &burn::prelude::Device::flex(),
+    )
+    .unwrap();
+    let d = exp.scenario.observation_dim();
+    assert_eq!(ck.state.algorithm, "mappo");
+    assert_eq!(ck.state.critic_dim, Some(d + 14));
+    assert_eq!(ck.model.critic.d_in(), d + 14);
+    assert_eq!(ck.model.actor.d_in(), d);
+    let (mut policy, header, _) = workbench::agents::load_policy(&ckpt, &exp.scenario).unwrap();
+    assert_eq!(header.algorithm, "mappo");
+    let (again, _) = evaluate(&exp, policy.as_mut());
+    assert_eq!(
+        again.multi.as_ref().unwrap().all_agents_successes as u64,
+        all
+    );
+    // The global critic input is narrower; a checkpoint of the other is refused on resume.
+    let global = common::exp(
+        "multi_swap_2",
+        &[
+            "algorithm.kind=\"mappo\"",
+            "algorithm.mappo.critic_input=\"global\"",
+        ],
+    );
+    let err = workbench::agents::resume_trainer(&global.train_setup(), &ckpt)
+        .err()
+        .expect("a critic of another width is refused");
+    assert!(err.to_string().contains("critic reads"), "{err}");
+    // And a PPO experiment does not resume MAPPO's run.
+    let ppo = common::exp("multi_swap_2", &[]);
+    let err = workbench::agents::resume_trainer(&ppo.train_setup(), &ckpt)
+        .err()
+        .expect("another algorithm's checkpoint is refused");
+    assert!(err.to_string().contains("mappo"), "{err}");
+}
+
+/// A MAPPO run resumes from its checkpoint, critic input width and counts kept.
+#[test]
+fn a_mappo_run_resumes() {
+    let exp = common::exp(
+        "multi_crossing_4",
+        &[
+            "algorithm.kind=\"mappo\"",
+            "algorithm.mappo.num_steps=32",
+            "algorithm.mappo.num_minibatches=4",
+        ],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("checkpoint.ckpt");
+    let mut t = workbench::agents::new_trainer(&exp.train_setup(), 2).unwrap();
+    t.iterate().unwrap();
+    let step = t.global_step();
+    t.save(&path).unwrap();
+    let mut r = workbench::agents::resume_trainer(&exp.train_setup(), &path).unwrap();
+    assert_eq!((r.global_step(), r.iteration()), (step, 1));
+    let row = r.iterate().unwrap();
+    assert!(row.step > step && r.iteration() == 2);
 }
 
 #[test]
@@ -83,6 +175,12 @@ fn what_a_multi_agent_scenario_cannot_do_is_refused() {
     for (set, field) in [
         ("algorithm.kind=\"sac\"", "algorithm.kind"),
         ("algorithm.ppo.num_envs=33", "algorithm.ppo.num_envs"),
+        ("algorithm.mappo.num_envs=33", "algorithm.mappo.num_envs"),
+        (
+            "algorithm.mappo.critic_input=\"everything\"",
+            "algorithm.mappo.critic_input",
+        ),
+        ("algorithm.mappo.num_stepz=3", "algorithm.mappo.num_stepz"),
         (
             "safety.conflict_terminates=true",
             "safety.conflict_terminates",
@@ -103,6 +201,25 @@ fn what_a_multi_agent_scenario_cannot_do_is_refused() {
         let e = common::stderr(&o);
         assert!(e.contains(field), "{set}: {e}");
     }
+}
+
+#[test]
+fn mappo_is_refused_for_a_single_ownship() {
+    let o = common::workbench(&[
+        "-q",
+        "run",
+        "moving_stochastic",
+        "--set",
+        "algorithm.kind=\"mappo\"",
+        "--steps",
+        "1000",
+    ]);
+    assert!(!o.status.success());
+    let e = common::stderr(&o);
+    assert!(
+        e.contains("algorithm.kind") && e.contains("multi-agent"),
+        "{e}"
+    );
 }
 
 #[test]

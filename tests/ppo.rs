@@ -177,6 +177,7 @@ fn clipped_objective_on_crafted_ratios() {
     let t1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [5]), &device);
     let mb = Minibatch {
         obs: Tensor::<2>::from_data(TensorData::new(obs, [5, 3]), &device),
+        critic_obs: None,
         actions: Tensor::<2>::from_data(TensorData::new(actions, [5, 1]), &device),
         old_log_probs: t1(old),
         advantages: t1(advs.to_vec()),
@@ -290,6 +291,7 @@ fn minibatch<'a>(
         obs_dim,
         act_dim,
         obs,
+        critic_obs: None,
         actions,
         old_log_probs: old_lp,
         advantages,
@@ -304,6 +306,16 @@ fn minibatch<'a>(
 }
 
 fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
+    random_minibatch_with_critic_input(model, m, seed).0
+}
+
+/// [`random_minibatch`] and, where the critic reads more than the observation (MAPPO), its
+/// input rows: each row's observation then random values (empty otherwise).
+fn random_minibatch_with_critic_input(
+    model: &ActorCritic,
+    m: usize,
+    seed: u64,
+) -> (Rows, Vec<f32>) {
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, StandardNormal};
     const EPS: f32 = 0.2;
@@ -313,6 +325,18 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
     let obs: Vec<f32> = (0..m * d)
         .map(|_| StandardNormal.sample(&mut rng))
         .collect();
+    let dc = plain.critic_dim();
+    let critic_obs: Vec<f32> = if dc == d {
+        Vec::new()
+    } else {
+        (0..m)
+            .flat_map(|i| {
+                let mut row = obs[i * d..(i + 1) * d].to_vec();
+                row.extend((d..dc).map(|k| ((i * 31 + k * 7) as f32 * 0.37).sin()));
+                row
+            })
+            .collect()
+    };
     let mut actions = vec![0.0f32; m * a];
     let mut old_lp = Vec::new();
     let mut old_v = Vec::new();
@@ -334,7 +358,11 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
             }
         };
         old_lp.push(lp as f32 + u);
-        let v = plain.value(&obs[i * d..(i + 1) * d]);
+        let v = if critic_obs.is_empty() {
+            plain.value(&obs[i * d..(i + 1) * d])
+        } else {
+            plain.value(&critic_obs[i * dc..(i + 1) * dc])
+        };
         let dv = loop {
             let dv: f32 = rng.random_range(-0.5..0.5);
             if (dv.abs() - EPS).abs() > 0.01 {
@@ -357,7 +385,7 @@ fn random_minibatch(model: &ActorCritic, m: usize, seed: u64) -> Rows {
             2.0 * x + 0.3
         })
         .collect();
-    (obs, actions, old_lp, adv, ret, old_v)
+    ((obs, actions, old_lp, adv, ret, old_v), critic_obs)
 }
 
 #[test]
@@ -365,16 +393,19 @@ fn hand_derived_gradient_matches_burn_autodiff() {
     use workbench::agents::nn::flat::MlpParams;
     use workbench::agents::ppo::fused;
     use workbench::agents::ppo::update::normalize_advantages;
-    // The last case has PPO-Lagrangian's cost critic, trained by the same value loss.
-    for (obs_dim, act_dim, clip_vloss, norm_adv, seed, with_cost) in [
-        (26, 1, true, true, 1u64, false),
-        (26, 2, true, true, 2, false),
-        (11, 2, false, false, 3, false),
-        (26, 1, true, true, 4, true),
+    // The fourth case has PPO-Lagrangian's cost critic, trained by the same value loss; the
+    // last MAPPO's centralised critic, reading the observation and 23 more values.
+    for (obs_dim, act_dim, clip_vloss, norm_adv, seed, with_cost, critic_extra) in [
+        (26, 1, true, true, 1u64, false, 0),
+        (26, 2, true, true, 2, false, 0),
+        (11, 2, false, false, 3, false, 0),
+        (26, 1, true, true, 4, true, 0),
+        (15, 1, true, true, 5, false, 23),
     ] {
         let device = Device::flex().autodiff();
-        let model = ActorCritic::new_with(
+        let model = ActorCritic::with_critic_input(
             obs_dim,
+            obs_dim + critic_extra,
             act_dim,
             &ActorCritic::two_tanh(64),
             -0.3,
@@ -383,7 +414,8 @@ fn hand_derived_gradient_matches_burn_autodiff() {
             &device,
         );
         let m = 200;
-        let rows = random_minibatch(&model, m, seed + 10);
+        let (rows, critic_obs) = random_minibatch_with_critic_input(&model, m, seed + 10);
+        assert_eq!(critic_obs.is_empty(), critic_extra == 0);
         let (obs, actions, old_lp, adv, ret, old_v) = rows.clone();
         // Cost targets away from the clipped value loss's branch points: every old value 0.5
         // from the value (the clamp saturates), each return off the two branches' tie.
@@ -424,6 +456,12 @@ fn hand_derived_gradient_matches_burn_autodiff() {
         let t1 = |v: &Vec<f32>| Tensor::<1>::from_data(TensorData::new(v.clone(), [m]), &device);
         let mb = Minibatch {
             obs: Tensor::<2>::from_data(TensorData::new(obs.clone(), [m, obs_dim]), &device),
+            critic_obs: (critic_extra > 0).then(|| {
+                Tensor::<2>::from_data(
+                    TensorData::new(critic_obs.clone(), [m, obs_dim + critic_extra]),
+                    &device,
+                )
+            }),
             actions: Tensor::<2>::from_data(
                 TensorData::new(actions.clone(), [m, act_dim]),
                 &device,
@@ -447,6 +485,8 @@ fn hand_derived_gradient_matches_burn_autodiff() {
         }
         let log_std: Vec<f32> = model.log_std.val().into_data().try_into_vec().unwrap();
         let mut data = minibatch(&rows, &adv_n, (obs_dim, act_dim), clip_vloss, 0.01);
+        data.critic_obs =
+            (critic_extra > 0).then_some((critic_obs.as_slice(), obs_dim + critic_extra));
         data.cost = with_cost.then_some(fused::CostTargets {
             returns: &cost_ret,
             old_values: &cost_old_v,

@@ -13,6 +13,7 @@ use crate::agents::log::Metric;
 use crate::agents::network::{Activation, MlpSpec, Networks};
 use crate::agents::ppo::PpoConfig;
 use crate::agents::ppo::lagrangian::LagrangianConfig;
+use crate::agents::ppo::mappo::MappoConfig;
 use crate::agents::sac::SacConfig;
 use crate::agents::{Policy, Trainer};
 use crate::error::{Error, Result};
@@ -32,6 +33,8 @@ pub enum AlgorithmKind {
     Sac,
     /// PPO with a cost critic and a Lagrange multiplier on the conflict cost.
     PpoLagrangian,
+    /// Multi-agent PPO: the shared policy with a centralised critic on the global state.
+    Mappo,
 }
 
 /// The `[algorithm]` table.
@@ -50,6 +53,10 @@ pub struct AlgorithmConfig {
     /// fields it overrides (present whenever `kind = "ppo_lagrangian"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ppo_lagrangian: Option<LagrangianConfig>,
+    /// `[algorithm.mappo]`: MAPPO's own field and the `[algorithm.ppo]` fields it overrides
+    /// (present whenever `kind = "mappo"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mappo: Option<MappoConfig>,
 }
 
 impl AlgorithmConfig {
@@ -67,11 +74,20 @@ impl AlgorithmConfig {
         if self.kind == AlgorithmKind::PpoLagrangian && self.ppo_lagrangian.is_none() {
             self.ppo_lagrangian = Some(LagrangianConfig::default());
         }
+        if self.kind == AlgorithmKind::Mappo && self.mappo.is_none() {
+            self.mappo = Some(MappoConfig::default());
+        }
         self
     }
 
+    /// MAPPO's own table when it trains (`None` for any other algorithm).
+    pub fn mappo(&self) -> Option<MappoConfig> {
+        (self.kind == AlgorithmKind::Mappo).then(|| self.mappo.clone().unwrap_or_default())
+    }
+
     /// PPO's schedule and, for PPO-Lagrangian, its own fields: `[algorithm.ppo]` with the
-    /// PPO fields `[algorithm.ppo_lagrangian]` overrides (validated with the experiment).
+    /// PPO fields `[algorithm.ppo_lagrangian]` (or `[algorithm.mappo]`) overrides
+    /// (validated with the experiment).
     pub fn ppo_schedule(&self) -> (PpoConfig, Option<LagrangianConfig>) {
         match self.kind {
             AlgorithmKind::PpoLagrangian => {
@@ -80,6 +96,15 @@ impl AlgorithmConfig {
                     .schedule(&self.ppo)
                     .expect("a validated experiment's PPO-Lagrangian schedule");
                 (cfg, Some(lag))
+            }
+            AlgorithmKind::Mappo => {
+                let cfg = self
+                    .mappo
+                    .clone()
+                    .unwrap_or_default()
+                    .schedule(&self.ppo)
+                    .expect("a validated experiment's MAPPO schedule");
+                (cfg, None)
             }
             _ => (self.ppo.clone(), None),
         }
@@ -160,6 +185,26 @@ pub const ALGORITHMS: &[Algorithm] = &[
         // The paper's: two tanh layers of 64 in each network.
         default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
         metrics: crate::agents::ppo::lagrangian::metrics,
+        checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
+        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
+        resume: |setup, path| {
+            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
+                setup, path,
+            )?))
+        },
+        load_policy: |path, scenario| {
+            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
+                path, scenario,
+            )?))
+        },
+    },
+    Algorithm {
+        kind: AlgorithmKind::Mappo,
+        name: "mappo",
+        about: "MAPPO (Yu et al. 2022): the shared multi-agent policy with a centralised critic on the global state (multi-agent scenarios only)",
+        // The paper's: two tanh layers of 64 in each network.
+        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
+        metrics: || crate::agents::ppo::log::METRICS,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
         train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
         resume: |setup, path| {
@@ -268,7 +313,7 @@ pub struct TrainSetup {
 pub const FIELDS: &[Field] = &[Field::new(
     "kind",
     "-",
-    Limit::Choice(&["ppo", "sac", "ppo_lagrangian"]),
+    Limit::Choice(&["ppo", "sac", "ppo_lagrangian", "mappo"]),
     "the algorithm a run trains with (every sub-table present is validated)",
 )];
 

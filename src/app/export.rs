@@ -46,7 +46,7 @@ pub struct PolicyDescription {
     pub format: &'static str,
     /// Bumped when the layout changes.
     pub format_version: u32,
-    /// The algorithm that trained it (`ppo`, `sac`, `ppo_lagrangian`).
+    /// The algorithm that trained it (`ppo`, `sac`, `ppo_lagrangian`, `mappo`).
     pub algorithm: String,
     /// The experiment the policy was trained on.
     pub experiment: String,
@@ -325,7 +325,13 @@ fn ppo_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
     let mut critics = vec![(
         "critic",
         net.critic.clone(),
-        "the state value (of the normalised observation, in scaled-reward units)",
+        if ck.state.critic_dim.is_some() {
+            "MAPPO's centralised state value (of the normalised observation then the global \
+             state, or the global state alone, as [algorithm.mappo] critic_input says; in \
+             scaled-reward units): used in training only"
+        } else {
+            "the state value (of the normalised observation, in scaled-reward units)"
+        },
     )];
     if let Some(cc) = &ck.model.cost_critic {
         critics.push((

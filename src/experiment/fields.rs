@@ -70,6 +70,18 @@ pub const SECTIONS: &[Section] = &[
         defaults: None,
     },
     Section {
+        prefix: "algorithm.mappo",
+        about: "MAPPO's own field (multi-agent scenarios only; default: the agent-specific global state, Yu et al.'s)",
+        fields: agents::ppo::mappo::FIELDS,
+        defaults: Some(|| toml_of(agents::ppo::mappo::MappoConfig::default())),
+    },
+    Section {
+        prefix: "algorithm.mappo",
+        about: "any field of [algorithm.ppo], overriding the file's PPO schedule for MAPPO (absent: [algorithm.ppo]'s value)",
+        fields: agents::ppo::config::FIELDS,
+        defaults: None,
+    },
+    Section {
         prefix: "network",
         about: "the networks' shapes (absent: the algorithm's default)",
         fields: agents::network::FIELDS,

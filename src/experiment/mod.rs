@@ -124,6 +124,22 @@ impl Experiment {
             };
             lag.check(max_cost).map_err(|v| within(at, v))?;
         }
+        if let Some(mappo) = &self.algorithm.mappo {
+            let at = "algorithm.mappo";
+            mappo
+                .schedule(&self.algorithm.ppo)
+                .map_err(|v| within(at, v))?
+                .check_consistency(self.scenario.observation_dim())
+                .map_err(|v| within(at, v))?;
+        }
+        if self.algorithm.kind == AlgorithmKind::Mappo && !self.scenario.is_multi() {
+            return Err(Violation {
+                field: "algorithm.kind".into(),
+                message: "mappo trains multi-agent scenarios ([[aircraft]]) only: its critic \
+                          reads the global state of several aircraft (use ppo for one ownship)"
+                    .into(),
+            });
+        }
         if self.scenario.is_multi() {
             if self.algorithm.kind == AlgorithmKind::Sac {
                 return Err(Violation {
@@ -134,15 +150,35 @@ impl Experiment {
                 });
             }
             let learners = self.scenario.learner_count();
-            if !self.algorithm.ppo.num_envs.is_multiple_of(learners) {
-                return Err(Violation {
-                    field: "algorithm.ppo.num_envs".into(),
-                    message: format!(
-                        "{} rows do not split into episodes of {learners} learning aircraft: \
-                         with [[aircraft]] num_envs counts rows, a multiple of the learners",
-                        self.algorithm.ppo.num_envs
-                    ),
-                });
+            // Every PPO schedule present (PPO's, and those PPO-Lagrangian's and MAPPO's
+            // tables make), whichever trains.
+            let mut schedules = vec![("algorithm.ppo", self.algorithm.ppo.clone())];
+            if let Some(lag) = &self.algorithm.ppo_lagrangian {
+                let at = "algorithm.ppo_lagrangian";
+                let cfg = lag
+                    .schedule(&self.algorithm.ppo)
+                    .map_err(|v| within(at, v))?;
+                schedules.push((at, cfg));
+            }
+            if let Some(mappo) = &self.algorithm.mappo {
+                let at = "algorithm.mappo";
+                let cfg = mappo
+                    .schedule(&self.algorithm.ppo)
+                    .map_err(|v| within(at, v))?;
+                schedules.push((at, cfg));
+            }
+            for (at, cfg) in schedules {
+                if !cfg.num_envs.is_multiple_of(learners) {
+                    return Err(Violation {
+                        field: format!("{at}.num_envs"),
+                        message: format!(
+                            "{} rows do not split into episodes of {learners} learning \
+                             aircraft: with [[aircraft]] num_envs counts rows, a multiple of \
+                             the learners",
+                            cfg.num_envs
+                        ),
+                    });
+                }
             }
         }
         if let Some(sac) = &self.algorithm.sac {

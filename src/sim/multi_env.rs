@@ -199,6 +199,66 @@ impl MultiEnv {
         &self.pairs
     }
 
+    /// MAPPO's global state (Yu et al. 2022, the environment-provided state; a critic's
+    /// input, never a policy's) into `out` ([`Scenario::global_state_dim`] values): per
+    /// aircraft in list order its position, velocity and goal, then 1 while it flies and 0
+    /// once it has left (its velocity then 0, its position where it left); then per
+    /// scripted intruder its position and velocity. Positions and goals are relative to the
+    /// map's centre over its half extents (−1 … 1 inside the airspace), velocities over the
+    /// fastest speed the scenario allows (the top of `dynamics.speed_range_mps`, or the
+    /// initial speed when faster).
+    pub fn global_state(&self, out: &mut [f32]) {
+        use crate::sim::scenario::multi::{STATE_PER_AIRCRAFT, STATE_PER_INTRUDER};
+        assert_eq!(
+            out.len(),
+            self.base.global_state_dim(),
+            "global state length"
+        );
+        let map = &self.base.map;
+        let centre = [
+            0.5 * (map.x_m[0] + map.x_m[1]),
+            0.5 * (map.y_m[0] + map.y_m[1]),
+        ];
+        let half = [
+            (0.5 * (map.x_m[1] - map.x_m[0])).max(1e-9),
+            (0.5 * (map.y_m[1] - map.y_m[0])).max(1e-9),
+        ];
+        let dynamics = &self.base.dynamics;
+        let v_max = dynamics.speed_range_mps[1]
+            .max(dynamics.initial_speed_mps)
+            .max(1e-9);
+        let pos = |p: Vector| {
+            [
+                ((p.x as f64 - centre[0]) / half[0]) as f32,
+                ((p.y as f64 - centre[1]) / half[1]) as f32,
+            ]
+        };
+        let vel = |v: Vector| [(v.x as f64 / v_max) as f32, (v.y as f64 / v_max) as f32];
+        let (aircraft, intruders) = out.split_at_mut(STATE_PER_AIRCRAFT * self.aircraft.len());
+        for (k, row) in aircraft.chunks_exact_mut(STATE_PER_AIRCRAFT).enumerate() {
+            let e = &self.aircraft[k];
+            let flying = self.flying(k);
+            let v = if flying {
+                vel(e.velocity())
+            } else {
+                [0.0, 0.0]
+            };
+            let [px, py] = pos(e.position());
+            let [gx, gy] = pos(e.goal());
+            row.copy_from_slice(&[px, py, v[0], v[1], gx, gy, f32::from(u8::from(flying))]);
+        }
+        for (i, row) in intruders.chunks_exact_mut(STATE_PER_INTRUDER).enumerate() {
+            // (An intruder the spawn rule could not place reads as zeros.)
+            let Some(it) = self.intruders.get(i) else {
+                row.fill(0.0);
+                continue;
+            };
+            let [px, py] = pos(it.position);
+            let [vx, vy] = vel(it.velocity);
+            row.copy_from_slice(&[px, py, vx, vy]);
+        }
+    }
+
     /// Starts an episode: `Some(seed)` reseeds every aircraft's generator (`seed + k`),
     /// `None` continues their streams. Returns each aircraft's step info.
     pub fn reset(&mut self, seed: Option<u64>) -> Vec<StepInfo> {
@@ -605,6 +665,75 @@ mod tests {
         assert_eq!(env.outcome(0), Outcome::Arrived);
         assert_eq!(env.outcome(1), Outcome::Arrived);
         assert_eq!(env.steps(), 90);
+    }
+
+    #[test]
+    fn the_global_state_by_hand() {
+        let mut s = head_on();
+        // The second aircraft flies to a goal 300 m ahead of it: it arrives after 5 s.
+        s.aircraft[1].goal_m = Some([2700.0, 2000.0]);
+        let s = Arc::new(s);
+        assert_eq!(s.global_state_dim(), 14);
+        let mut env = MultiEnv::new(s.clone(), 1);
+        env.reset(Some(1));
+        env.step(&[0.0, 0.0]);
+        let mut state = vec![f32::NAN; 14];
+        env.global_state(&mut state);
+        // The map's centre (2,000, 2,000) m, half extents 2,000 m; speeds over 40 m/s (the
+        // top of the speed range). After 1 s: at 1,020 m and 2,980 m, 20 m/s each way.
+        let want = [
+            -0.49, 0.0, 0.5, 0.0, 0.5, 0.0, 1.0, // aircraft 0, to (3,000, 2,000)
+            0.49, 0.0, -0.5, 0.0, 0.35, 0.0, 1.0, // aircraft 1, to (2,700, 2,000)
+        ];
+        for (i, (&got, &w)) in state.iter().zip(&want).enumerate() {
+            assert!((got - w).abs() < 1e-5, "state[{i}]: {got} vs {w}");
+        }
+        // Aircraft 1 arrives at 2,900 m (its goal region's edge) and leaves: at rest, 0.
+        for _ in 1..5 {
+            env.step(&[0.0, 0.0]);
+        }
+        assert_eq!(env.outcome(1), Outcome::Arrived);
+        env.global_state(&mut state);
+        let want = [
+            -0.45, 0.0, 0.5, 0.0, 0.5, 0.0, 1.0, 0.45, 0.0, 0.0, 0.0, 0.35, 0.0, 0.0,
+        ];
+        for (i, (&got, &w)) in state.iter().zip(&want).enumerate() {
+            assert!(
+                (got - w).abs() < 1e-5,
+                "state[{i}] after arrival: {got} vs {w}"
+            );
+        }
+        // Scripted intruders follow the aircraft: position and velocity, scaled alike.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+        let s = crate::experiment::load("multi_moving_mixed", &dir, &[])
+            .unwrap()
+            .scenario
+            .clone();
+        let mut env = MultiEnv::new(s.clone(), 2);
+        env.reset(Some(2));
+        env.step(&vec![0.0; s.aircraft.len() * s.action_dim()]);
+        let mut state = vec![f32::NAN; s.global_state_dim()];
+        env.global_state(&mut state);
+        let (half_x, half_y) = (
+            0.5 * (s.map.x_m[1] - s.map.x_m[0]),
+            0.5 * (s.map.y_m[1] - s.map.y_m[0]),
+        );
+        let (cx, cy) = (s.map.x_m[0] + half_x, s.map.y_m[0] + half_y);
+        let v_max = s.dynamics.speed_range_mps[1].max(s.dynamics.initial_speed_mps);
+        let first = 7 * s.aircraft.len();
+        assert_eq!(state.len(), first + 4 * s.intruders.len());
+        for (i, it) in env.intruders().iter().enumerate() {
+            let want = [
+                (it.position.x as f64 - cx) / half_x,
+                (it.position.y as f64 - cy) / half_y,
+                it.velocity.x as f64 / v_max,
+                it.velocity.y as f64 / v_max,
+            ];
+            for (j, w) in want.iter().enumerate() {
+                let got = state[first + 4 * i + j] as f64;
+                assert!((got - w).abs() < 1e-5, "intruder {i}[{j}]: {got} vs {w}");
+            }
+        }
     }
 
     #[test]

@@ -39,6 +39,13 @@ pub struct MultiVecEnv {
     /// Whether each row's current observation belongs to an aircraft still flying: the
     /// rows the next step's decisions count for.
     pub active: Vec<bool>,
+    /// MAPPO's global state of each episode, `episodes × state_dim` (empty unless
+    /// [`MultiVecEnv::track_global_state`]).
+    pub states: Vec<f32>,
+    /// The global state when the row's flight ended, `rows × state_dim`, valid where
+    /// `terminated || truncated` (empty unless tracked).
+    pub final_states: Vec<f32>,
+    state_dim: usize,
     returns: Vec<f64>,
     finished: Vec<EpisodeStats>,
     actions: Vec<f32>,
@@ -72,6 +79,9 @@ impl MultiVecEnv {
             truncated: vec![false; rows],
             conflicts: vec![false; rows],
             active: vec![true; rows],
+            states: Vec::new(),
+            final_states: Vec::new(),
+            state_dim: 0,
             returns: vec![0.0; rows],
             finished: Vec::new(),
             actions: vec![0.0; aircraft * act_dim],
@@ -96,6 +106,47 @@ impl MultiVecEnv {
     pub fn action_dim(&self) -> usize {
         self.act_dim
     }
+    /// Keeps every episode's global state ([`MultiEnv::global_state`]) in
+    /// [`MultiVecEnv::states`] from now on, and each row's at the end of its flight in
+    /// [`MultiVecEnv::final_states`] (MAPPO's critic reads them).
+    pub fn track_global_state(&mut self) {
+        let sd = self
+            .envs
+            .first()
+            .map_or(0, |e| e.scenario().global_state_dim());
+        self.state_dim = sd;
+        self.states = vec![0.0; self.envs.len() * sd];
+        self.final_states = vec![0.0; self.len() * sd];
+        for i in 0..self.envs.len() {
+            self.copy_state(i);
+        }
+    }
+
+    /// Length of one global state (0 unless tracked).
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// The global state row `r`'s aircraft sees now (its episode's; tracked only).
+    pub fn state_of_row(&self, r: usize) -> &[f32] {
+        let (sd, i) = (self.state_dim, r / self.learners);
+        &self.states[i * sd..(i + 1) * sd]
+    }
+
+    /// The global state when row `r`'s flight ended (tracked only).
+    pub fn final_state_of_row(&self, r: usize) -> &[f32] {
+        let sd = self.state_dim;
+        &self.final_states[r * sd..(r + 1) * sd]
+    }
+
+    /// Episode `i`'s global state, when tracked.
+    fn copy_state(&mut self, i: usize) {
+        let sd = self.state_dim;
+        if sd > 0 {
+            self.envs[i].global_state(&mut self.states[i * sd..(i + 1) * sd]);
+        }
+    }
+
     /// Episode `i`.
     pub fn env(&self, i: usize) -> &MultiEnv {
         &self.envs[i]
@@ -110,6 +161,7 @@ impl MultiVecEnv {
         for i in 0..self.envs.len() {
             self.envs[i].reset(Some(seed.wrapping_add(i as u64)));
             self.copy_observations(i);
+            self.copy_state(i);
         }
         self.active.iter_mut().for_each(|a| *a = true);
         self.returns.iter_mut().for_each(|r| *r = 0.0);
@@ -128,7 +180,7 @@ impl MultiVecEnv {
     /// act_dim`; inactive rows ignored), every other aircraft with `pilot(env, k, action)`.
     /// Finished episodes reset at once.
     pub fn step(&mut self, actions: &[f32], pilot: &mut Pilot<'_>) {
-        let (d, a, l) = (self.obs_dim, self.act_dim, self.learners);
+        let (d, a, l, sd) = (self.obs_dim, self.act_dim, self.learners, self.state_dim);
         assert_eq!(actions.len(), self.len() * a, "actions buffer length");
         for i in 0..self.envs.len() {
             let env = &self.envs[i];
@@ -144,6 +196,7 @@ impl MultiVecEnv {
                 self.actions[k * a..(k + 1) * a].copy_from_slice(&actions[r * a..(r + 1) * a]);
             }
             self.envs[i].step(&self.actions);
+            self.copy_state(i);
             let env = &self.envs[i];
             for (slot, &k) in env.learners().iter().enumerate() {
                 let r = i * l + slot;
@@ -157,6 +210,10 @@ impl MultiVecEnv {
                         self.obs[r * d..(r + 1) * d].copy_from_slice(env.observation(k));
                         if t.done() {
                             self.final_obs[r * d..(r + 1) * d].copy_from_slice(env.observation(k));
+                            if sd > 0 {
+                                self.final_states[r * sd..(r + 1) * sd]
+                                    .copy_from_slice(&self.states[i * sd..(i + 1) * sd]);
+                            }
                             self.finished.push(EpisodeStats {
                                 return_: self.returns[r],
                                 length: t.info.steps,
@@ -179,6 +236,7 @@ impl MultiVecEnv {
             if self.envs[i].done() {
                 self.envs[i].reset(None);
                 self.copy_observations(i);
+                self.copy_state(i);
                 for slot in 0..l {
                     self.active[i * l + slot] = true;
                 }

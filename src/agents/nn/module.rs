@@ -163,6 +163,11 @@ impl Mlp {
         h
     }
 
+    /// Width of its input.
+    pub fn d_in(&self) -> usize {
+        self.layers[0].weight.val().dims()[0]
+    }
+
     /// Its shape: hidden widths and activation.
     pub fn spec(&self) -> MlpSpec {
         MlpSpec {

@@ -36,7 +36,7 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("state", "the trainer's state as JSON (below)"),
     (
         "model",
-        "the actor, the critic (and PPO-Lagrangian's cost critic) and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
+        "the actor, the critic (MAPPO's reading `critic_dim` values; PPO-Lagrangian's cost critic beside it) and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
     ),
     (
         "optimizer",
@@ -59,8 +59,8 @@ const OLDEST_READABLE: u32 = 1;
 pub struct TrainerState {
     /// Layout version of this file ([`FORMAT_VERSION`] when written).
     pub format_version: u32,
-    /// The algorithm that wrote it (`ppo` or `ppo_lagrangian`; files before it was named
-    /// are PPO's).
+    /// The algorithm that wrote it (`ppo`, `ppo_lagrangian` or `mappo`; files before it was
+    /// named are PPO's).
     #[serde(default = "ppo_name")]
     pub algorithm: String,
     /// Name of the experiment (scenario) trained.
@@ -72,6 +72,10 @@ pub struct TrainerState {
     /// Hidden units of each of the two tanh layers (formats 1–4; 0 from format 5).
     #[serde(default)]
     pub hidden_units: usize,
+    /// Width of the critic's input where it is not the observation's (MAPPO's centralised
+    /// critic: the observation then the global state, or the state alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_dim: Option<usize>,
     /// The networks' shapes (format 5 on).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(with = "Option<serde_json::Value>")]
@@ -191,10 +195,21 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
         )));
     }
     let lagrangian = match state.algorithm.as_str() {
-        "ppo" => false,
+        "ppo" | "mappo" => false,
         "ppo_lagrangian" => true,
         other => return Err(fail(format!("written by `{other}`, not by PPO"))),
     };
+    if (state.algorithm == "mappo") != state.critic_dim.is_some() {
+        return Err(fail(format!(
+            "a `{}` checkpoint {} the width of a centralised critic's input (critic_dim)",
+            state.algorithm,
+            if state.critic_dim.is_none() {
+                "without"
+            } else {
+                "with"
+            }
+        )));
+    }
     if lagrangian != state.multiplier.is_some() {
         return Err(fail(format!(
             "a `{}` checkpoint {} a Lagrange multiplier",
@@ -211,8 +226,9 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
         .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;
     let model = match &state.networks {
-        Some(shapes) => ActorCritic::new_with(
+        Some(shapes) => ActorCritic::with_critic_input(
             state.obs_dim,
+            state.critic_dim.unwrap_or(state.obs_dim),
             state.act_dim,
             shapes,
             0.0,

@@ -101,6 +101,39 @@ impl PpoConfig {
         (total_timesteps as usize).div_ceil(self.batch_size().max(1))
     }
 
+    /// This schedule with the PPO fields of `table` over it (an algorithm's sub-table that
+    /// overrides `[algorithm.ppo]`, as PPO-Lagrangian's and MAPPO's do). An unknown field
+    /// or a bad value is an error naming it (relative to that sub-table).
+    pub fn overridden(&self, table: &toml::Table) -> Result<PpoConfig, Violation> {
+        let mut merged = match toml::Value::try_from(self) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => unreachable!("PpoConfig serialises to a table"),
+        };
+        for (k, v) in table {
+            merged.insert(k.clone(), v.clone());
+        }
+        toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let message = e.message().trim().to_string();
+                // "unknown field `x`, expected one of `a`, …" names x first.
+                let unknown = message
+                    .strip_prefix("unknown field `")
+                    .and_then(|rest| rest.split('`').next())
+                    .filter(|k| table.contains_key(*k));
+                let field = unknown
+                    .or_else(|| {
+                        table
+                            .keys()
+                            .map(String::as_str)
+                            .find(|k| message.contains(&format!("`{k}`")))
+                    })
+                    .unwrap_or_default()
+                    .to_string();
+                Violation { field, message }
+            })
+    }
+
     /// The consistency between fields, once each is within its limit ([`FIELDS`]): the
     /// batch splits into minibatches of 2 or more, and one rollout's observations fit
     /// [`MAX_BATCH_FLOATS`] for an observation of `obs_dim` values. Field names are relative

@@ -129,6 +129,26 @@ impl Envs {
             Envs::Multi { envs, .. } => envs.drain_finished(),
         }
     }
+    /// MAPPO: keeps every episode's global state from now on (multi-agent rows only).
+    pub(crate) fn track_global_state(&mut self) {
+        if let Envs::Multi { envs, .. } = self {
+            envs.track_global_state();
+        }
+    }
+    /// The global state row `r` sees now, and the one its flight ended in (empty for the
+    /// single ownship, or when not tracked).
+    pub(crate) fn global_state(&self, r: usize, at_end: bool) -> &[f32] {
+        match self {
+            Envs::Multi { envs, .. } if envs.state_dim() > 0 => {
+                if at_end {
+                    envs.final_state_of_row(r)
+                } else {
+                    envs.state_of_row(r)
+                }
+            }
+            _ => &[],
+        }
+    }
     pub(crate) fn set_training_progress(&mut self, p: f64) {
         if let Envs::Single(v) = self {
             v.set_training_progress(p);

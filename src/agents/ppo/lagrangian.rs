@@ -64,25 +64,7 @@ impl LagrangianConfig {
     /// table's PPO fields over it. An unknown field or a bad value is an error naming it
     /// (relative to `[algorithm.ppo_lagrangian]`).
     pub fn schedule(&self, base: &PpoConfig) -> Result<PpoConfig, Violation> {
-        let mut table = match toml::Value::try_from(base) {
-            Ok(toml::Value::Table(t)) => t,
-            _ => unreachable!("PpoConfig serialises to a table"),
-        };
-        for (k, v) in &self.ppo {
-            table.insert(k.clone(), v.clone());
-        }
-        toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| {
-                let message = e.message().trim().to_string();
-                let field = self
-                    .ppo
-                    .keys()
-                    .find(|k| message.contains(&format!("`{k}`")))
-                    .cloned()
-                    .unwrap_or_default();
-                Violation { field, message }
-            })
+        base.overridden(&self.ppo)
     }
 
     /// The cost limit against the most an episode can cost: 1 where a conflict ends the

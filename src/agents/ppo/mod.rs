@@ -13,6 +13,7 @@ pub mod gae;
 pub mod gaussian;
 pub mod lagrangian;
 pub mod log;
+pub mod mappo;
 pub mod network;
 pub mod normalizer;
 pub mod policy;

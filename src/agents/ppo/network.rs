@@ -87,15 +87,40 @@ impl ActorCritic {
         cost_critic: bool,
         device: &Device,
     ) -> Self {
+        Self::with_critic_input(
+            obs_dim,
+            obs_dim,
+            act_dim,
+            shapes,
+            log_std_init,
+            seed,
+            cost_critic,
+            device,
+        )
+    }
+
+    /// [`ActorCritic::new_with`] with a critic (and cost critic) reading `critic_dim`
+    /// values instead of the observation (MAPPO's centralised critic).
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_critic_input(
+        obs_dim: usize,
+        critic_dim: usize,
+        act_dim: usize,
+        shapes: &Networks,
+        log_std_init: f64,
+        seed: u64,
+        cost_critic: bool,
+        device: &Device,
+    ) -> Self {
         let mut rng = Pcg64Mcg::seed_from_u64(seed);
         let actor = Mlp::new(obs_dim, &shapes.actor, act_dim, 0.01, &mut rng, device);
-        let critic = Mlp::new(obs_dim, &shapes.critic, 1, 1.0, &mut rng, device);
+        let critic = Mlp::new(critic_dim, &shapes.critic, 1, 1.0, &mut rng, device);
         ActorCritic {
             actor,
             critic,
             log_std: Param::from_tensor(Tensor::full([act_dim], log_std_init, device)),
             cost_critic: cost_critic
-                .then(|| Mlp::new(obs_dim, &shapes.critic, 1, 1.0, &mut rng, device)),
+                .then(|| Mlp::new(critic_dim, &shapes.critic, 1, 1.0, &mut rng, device)),
         }
     }
 
@@ -224,7 +249,12 @@ impl PlainActorCritic {
         self.actor.forward(obs, &mut self.scratch, out);
     }
 
-    /// Value of one (normalised) observation.
+    /// Width of the critic's input (the observation's, or MAPPO's critic input).
+    pub fn critic_dim(&self) -> usize {
+        self.critic.d_in()
+    }
+
+    /// Value of one critic input (the normalised observation, or MAPPO's row).
     pub fn value(&mut self, obs: &[f32]) -> f32 {
         let mut v = [0.0f32];
         self.critic.forward(obs, &mut self.scratch, &mut v);

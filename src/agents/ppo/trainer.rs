@@ -24,6 +24,7 @@ use crate::agents::ppo::gae::{GaeInput, gae};
 use crate::agents::ppo::gaussian;
 use crate::agents::ppo::lagrangian::{self, LagrangianConfig, Multiplier};
 use crate::agents::ppo::log::{METRICS, PpoMetrics};
+use crate::agents::ppo::mappo::CriticInput;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
 use crate::agents::ppo::update::{self, Batch, UpdateTimings};
@@ -55,6 +56,10 @@ pub struct PpoTrainer {
     cfg: PpoConfig,
     /// PPO-Lagrangian's own schedule (`None`: plain PPO).
     lag: Option<LagrangianConfig>,
+    /// MAPPO: what the centralised critic reads (`None`: the critic reads the observation).
+    mappo: Option<CriticInput>,
+    /// The registry name of the algorithm (`ppo`, `ppo_lagrangian`, `mappo`).
+    algorithm: &'static str,
     /// Environment steps of the whole run.
     total_timesteps: u64,
     /// Threads of the update.
@@ -104,6 +109,16 @@ fn new_optimizer(cfg: &PpoConfig) -> Adam {
     Adam::new(cfg.adam_eps as f32)
 }
 
+/// Width of the critic's input: the observation's, or for MAPPO its own
+/// ([`CriticInput::width`] over the scenario's global state).
+fn critic_dim(setup: &TrainSetup) -> usize {
+    let d = setup.scenario.observation_dim();
+    match setup.algorithm.mappo() {
+        Some(m) => m.critic_input.width(d, setup.scenario.global_state_dim()),
+        None => d,
+    }
+}
+
 /// The environments' seed for iteration `it` (a resumed run's environments are then put
 /// back mid-episode from a format-4 checkpoint, or start fresh episodes from an older one).
 fn env_seed(seed: u64, iteration: usize) -> u64 {
@@ -119,8 +134,9 @@ impl PpoTrainer {
         let exp = setup.scenario.clone();
         let (d, a) = (exp.observation_dim(), exp.action_dim());
         // The networks' init has its own stream, apart from action sampling and shuffling.
-        let model = ActorCritic::new_with(
+        let model = ActorCritic::with_critic_input(
             d,
+            critic_dim(setup),
             a,
             &setup.networks,
             cfg.log_std_init,
@@ -160,6 +176,17 @@ impl PpoTrainer {
         let device = Device::flex().autodiff();
         let ck = checkpoint::load(path, &setup.scenario, &device)?;
         let trained = ck.model.shapes();
+        let (have, want) = (ck.model.critic.d_in(), critic_dim(setup));
+        if have != want {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "its critic reads {have} values, this experiment's {} critic {want} \
+                     (algorithm.kind, or the number of aircraft and intruders)",
+                    setup.algorithm.kind.name()
+                ),
+            });
+        }
         if trained != setup.networks {
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
@@ -242,12 +269,19 @@ impl PpoTrainer {
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
         );
+        let mut envs = envs;
+        let mappo = setup.algorithm.mappo().map(|m| m.critic_input);
+        if mappo.is_some() {
+            envs.track_global_state();
+        }
         let plain = PlainActorCritic::from_module(&model);
         let mut t = PpoTrainer {
             next_obs: envs.obs().to_vec(),
             exp,
             cfg,
             lag,
+            mappo,
+            algorithm: setup.algorithm.kind.name(),
             total_timesteps: setup.total_timesteps,
             threads: setup.threads,
             networks: setup.networks.clone(),
@@ -266,6 +300,30 @@ impl PpoTrainer {
             t.next_obs = obs;
         }
         t
+    }
+
+    /// The critic's input for the normalised observations `obs` of rows `rows`: `obs`
+    /// itself, or MAPPO's rows — each row's observation then the global state it sees (or
+    /// that state alone); with `at_end` the state its flight ended in.
+    fn critic_input<'a>(
+        &self,
+        obs: &'a [f32],
+        rows: std::ops::Range<usize>,
+        at_end: bool,
+    ) -> std::borrow::Cow<'a, [f32]> {
+        let Some(input) = self.mappo else {
+            return std::borrow::Cow::Borrowed(obs);
+        };
+        let d = self.envs.observation_dim();
+        let mut out = Vec::with_capacity(rows.len() * self.plain.critic_dim());
+        for (j, r) in rows.enumerate() {
+            input.push_row(
+                &obs[j * d..(j + 1) * d],
+                self.envs.global_state(r, at_end),
+                &mut out,
+            );
+        }
+        std::borrow::Cow::Owned(out)
     }
 
     /// The PPO schedule.
@@ -300,6 +358,12 @@ impl PpoTrainer {
             values: Vec::with_capacity(total),
             cost_returns: Vec::new(),
             cost_values: Vec::new(),
+            critic_dim: if self.mappo.is_some() {
+                self.plain.critic_dim()
+            } else {
+                0
+            },
+            critic_obs: Vec::new(),
         };
         let mut rewards = Vec::with_capacity(total);
         let mut terminated = Vec::with_capacity(total);
@@ -331,13 +395,19 @@ impl PpoTrainer {
             // One batched policy and value pass over the environments.
             let means =
                 flat::forward_rows(&actor, self.networks.actor.activation, &self.next_obs, n);
-            batch
-                .values
-                .extend(flat::forward_rows(&critic, critic_act, &self.next_obs, n));
-            if let Some(cc) = &cost_critic {
+            {
+                let cin = self.critic_input(&self.next_obs, 0..n, false);
                 batch
-                    .cost_values
-                    .extend(flat::forward_rows(cc, critic_act, &self.next_obs, n));
+                    .values
+                    .extend(flat::forward_rows(&critic, critic_act, &cin, n));
+                if let Some(cc) = &cost_critic {
+                    batch
+                        .cost_values
+                        .extend(flat::forward_rows(cc, critic_act, &cin, n));
+                }
+                if self.mappo.is_some() {
+                    batch.critic_obs.extend_from_slice(&cin);
+                }
             }
             for i in 0..n {
                 let mean = &means[i * a..(i + 1) * a];
@@ -388,10 +458,11 @@ impl PpoTrainer {
                 if self.envs.truncated()[i] && !self.envs.terminated()[i] {
                     let mut fo = self.envs.final_obs()[i * d..(i + 1) * d].to_vec();
                     self.p.obs_norm.apply(&mut fo);
-                    final_values[step * n + i] = self.plain.value(&fo);
+                    let cin = self.critic_input(&fo, i..i + 1, true).into_owned();
+                    final_values[step * n + i] = self.plain.value(&cin);
                     if let Some(cc) = &cost_critic {
                         final_cost_values[step * n + i] =
-                            flat::forward_rows(cc, critic_act, &fo, 1)[0];
+                            flat::forward_rows(cc, critic_act, &cin, 1)[0];
                     }
                 }
             }
@@ -416,7 +487,8 @@ impl PpoTrainer {
         };
         self.timings.decisions += decided as u64;
         self.p.global_step += decided as u64;
-        let last_values = flat::forward_rows(&critic, critic_act, &self.next_obs, n);
+        let last_input = self.critic_input(&self.next_obs, 0..n, false).into_owned();
+        let last_values = flat::forward_rows(&critic, critic_act, &last_input, n);
 
         // --- Advantages ---------------------------------------------------------------------
         let (adv, ret) = gae(&GaeInput {
@@ -434,7 +506,7 @@ impl PpoTrainer {
         batch.returns = ret;
         let cost = match (&cost_critic, &self.lag) {
             (Some(cc), Some(lag)) => {
-                let last = flat::forward_rows(cc, critic_act, &self.next_obs, n);
+                let last = flat::forward_rows(cc, critic_act, &last_input, n);
                 let (advantages, returns) = gae(&GaeInput {
                     num_envs: n,
                     rewards: &costs,
@@ -573,12 +645,8 @@ impl PpoTrainer {
     fn write_checkpoint(&self, path: &Path) -> Result<()> {
         let state = TrainerState {
             format_version: FORMAT_VERSION,
-            algorithm: if self.lag.is_some() {
-                "ppo_lagrangian"
-            } else {
-                "ppo"
-            }
-            .into(),
+            algorithm: self.algorithm.into(),
+            critic_dim: self.mappo.map(|_| self.plain.critic_dim()),
             multiplier: self.p.multiplier.clone(),
             conflict_steps: self.p.conflict_steps,
             experiment: self.exp.name.clone(),

@@ -44,6 +44,10 @@ pub struct Batch {
     pub cost_returns: Vec<f32>,
     /// Cost values under the rollout's cost critic (PPO-Lagrangian; empty otherwise).
     pub cost_values: Vec<f32>,
+    /// Width of the critic's own input rows (MAPPO; 0: the critic reads `obs`).
+    pub critic_dim: usize,
+    /// The critic's input rows, `len × critic_dim` (MAPPO; empty otherwise).
+    pub critic_obs: Vec<f32>,
 }
 
 impl Batch {
@@ -75,6 +79,9 @@ impl Batch {
         }
         let (d, a) = (self.obs_dim, self.act_dim);
         rows(&mut self.obs, d, keep);
+        if self.critic_dim > 0 {
+            rows(&mut self.critic_obs, self.critic_dim, keep);
+        }
         rows(&mut self.actions, a, keep);
         rows(&mut self.log_probs, 1, keep);
         rows(&mut self.advantages, 1, keep);
@@ -140,6 +147,8 @@ pub struct Losses {
 pub struct Minibatch {
     /// Normalised observations.
     pub obs: Tensor<2>,
+    /// The critic's own input (MAPPO; `None`: the critic reads `obs`).
+    pub critic_obs: Option<Tensor<2>>,
     /// Raw sampled actions.
     pub actions: Tensor<2>,
     /// Log-probabilities under the rollout policy.
@@ -201,14 +210,15 @@ pub fn losses(model: &ActorCritic, mb: &Minibatch, cfg: &PpoConfig) -> Losses {
             (value - returns.clone()).square().mean().mul_scalar(0.5)
         }
     };
-    let value = model.critic.forward(mb.obs.clone()).reshape([m]);
+    let critic_in = mb.critic_obs.clone().unwrap_or_else(|| mb.obs.clone());
+    let value = model.critic.forward(critic_in.clone()).reshape([m]);
     let value_loss = value_term(value, &mb.returns, &mb.old_values);
 
     let mut total = policy.clone() - entropy.clone().mul_scalar(cfg.ent_coef as f32)
         + value_loss.clone().mul_scalar(cfg.vf_coef as f32);
     let cost_value = match (&model.cost_critic, &mb.cost) {
         (Some(cc), Some((returns, old))) => {
-            let v = value_term(cc.forward(mb.obs.clone()).reshape([m]), returns, old);
+            let v = value_term(cc.forward(critic_in).reshape([m]), returns, old);
             total = total + v.clone().mul_scalar(cfg.vf_coef as f32);
             Some(v)
         }
@@ -301,6 +311,8 @@ fn update_with(
     timings.gather += t_read.elapsed();
     // Minibatch buffers, reused.
     let mut obs = Vec::with_capacity(mb_size * d);
+    let dc = batch.critic_dim;
+    let mut critic_obs = Vec::with_capacity(mb_size * dc);
     let mut actions = Vec::with_capacity(mb_size * a);
     let (mut old_lp, mut adv, mut ret, mut old_v) = (
         Vec::with_capacity(mb_size),
@@ -317,6 +329,7 @@ fn update_with(
         for (k, idx) in order.chunks(mb_size).enumerate() {
             let t0 = Instant::now();
             obs.clear();
+            critic_obs.clear();
             actions.clear();
             old_lp.clear();
             adv.clear();
@@ -326,6 +339,9 @@ fn update_with(
             cost_v.clear();
             for &i in idx {
                 obs.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
+                if dc > 0 {
+                    critic_obs.extend_from_slice(&batch.critic_obs[i * dc..(i + 1) * dc]);
+                }
                 actions.extend_from_slice(&batch.actions[i * a..(i + 1) * a]);
                 old_lp.push(batch.log_probs[i]);
                 adv.push(batch.advantages[i]);
@@ -343,6 +359,7 @@ fn update_with(
                 obs_dim: d,
                 act_dim: a,
                 obs: &obs,
+                critic_obs: (dc > 0).then_some((critic_obs.as_slice(), dc)),
                 actions: &actions,
                 old_log_probs: &old_lp,
                 advantages: &adv,
@@ -434,6 +451,9 @@ pub fn autodiff_loss_and_grads(model: &ActorCritic, mb: &MinibatchData) -> LossG
     let t1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [m]), &device);
     let batch = Minibatch {
         obs: Tensor::<2>::from_data(TensorData::new(mb.obs.to_vec(), [m, mb.obs_dim]), &device),
+        critic_obs: mb
+            .critic_obs
+            .map(|(c, w)| Tensor::<2>::from_data(TensorData::new(c.to_vec(), [m, w]), &device)),
         actions: Tensor::<2>::from_data(
             TensorData::new(mb.actions.to_vec(), [m, mb.act_dim]),
             &device,

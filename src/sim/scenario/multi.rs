@@ -128,6 +128,11 @@ fn fail(field: impl Into<String>, message: impl Into<String>) -> Violation {
     }
 }
 
+/// Values of the global state per aircraft: position (2), velocity (2), goal (2), flying.
+pub const STATE_PER_AIRCRAFT: usize = 7;
+/// Values of the global state per scripted intruder: position (2), velocity (2).
+pub const STATE_PER_INTRUDER: usize = 4;
+
 impl Scenario {
     /// Whether this is a multi-agent scenario (it lists `[[aircraft]]`).
     pub fn is_multi(&self) -> bool {
@@ -145,6 +150,13 @@ impl Scenario {
             .iter()
             .filter(|a| a.control == Control::Learner)
             .count()
+    }
+
+    /// Length of MAPPO's global state ([`crate::sim::MultiEnv::global_state`]):
+    /// [`STATE_PER_AIRCRAFT`] values per aircraft, [`STATE_PER_INTRUDER`] per scripted
+    /// intruder.
+    pub fn global_state_dim(&self) -> usize {
+        STATE_PER_AIRCRAFT * self.aircraft.len() + STATE_PER_INTRUDER * self.intruders.len()
     }
 
     /// Aircraft `i`'s start box before jitter.

@@ -99,8 +99,13 @@ fn chunk(
     let (d, a) = (mb.obs_dim, mb.act_dim);
     let rows = r1 - r0;
     let x = &mb.obs[r0 * d..r1 * d];
+    // The critic's rows: the observations, or MAPPO's own input.
+    let xc = match mb.critic_obs {
+        Some((c, w)) => &c[r0 * w..r1 * w],
+        None => x,
+    };
     let act_a = flat::forward_trace(actor, Activation::Tanh, x, rows);
-    let act_c = flat::forward_trace(critic, Activation::Tanh, x, rows);
+    let act_c = flat::forward_trace(critic, Activation::Tanh, xc, rows);
     let inv_m = 1.0 / m as f32;
     let eps = mb.clip_coef;
     let sigma: Vec<f32> = log_std.iter().map(|l| l.exp()).collect();
@@ -139,7 +144,7 @@ fn chunk(
     }
     // The cost critic (PPO-Lagrangian): the same value loss on the cost returns.
     let mut cost_value_sum = 0.0f64;
-    let cost_trace = cost_critic.map(|cc| flat::forward_trace(cc, Activation::Tanh, x, rows));
+    let cost_trace = cost_critic.map(|cc| flat::forward_trace(cc, Activation::Tanh, xc, rows));
     let mut g_c = vec![0.0f32; rows];
     if let (Some(t), Some(tr)) = (&mb.cost, &cost_trace) {
         for (i, gc) in g_c.iter_mut().enumerate() {
@@ -151,10 +156,10 @@ fn chunk(
     }
     let t1 = Instant::now();
     let actor_g = param_grads(actor, x, rows, &act_a, &g_mu);
-    let critic_g = param_grads(critic, x, rows, &act_c, &g_v);
+    let critic_g = param_grads(critic, xc, rows, &act_c, &g_v);
     let cost_g = cost_critic
         .zip(cost_trace.as_ref())
-        .map(|(cc, tr)| param_grads(cc, x, rows, tr, &g_c));
+        .map(|(cc, tr)| param_grads(cc, xc, rows, tr, &g_c));
     ChunkOut {
         policy_sum,
         value_sum,

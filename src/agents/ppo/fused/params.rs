@@ -89,6 +89,9 @@ pub struct MinibatchData<'a> {
     pub act_dim: usize,
     /// Normalised observations, `m × obs_dim`.
     pub obs: &'a [f32],
+    /// The critic's own input rows and their width (MAPPO's centralised critic; `None`: the
+    /// critic reads `obs`).
+    pub critic_obs: Option<(&'a [f32], usize)>,
     /// Raw sampled actions, `m × act_dim`.
     pub actions: &'a [f32],
     /// Log-probabilities under the rollout policy.
