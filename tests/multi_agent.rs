@@ -61,7 +61,8 @@ fn mappo_learns_the_two_aircraft_swap() {
     let all = summary["multi"]["all_agents_successes"].as_u64().unwrap();
     eprintln!("mappo {all} / 200 all-agents successes after 300,000 agent-steps");
     assert!(all >= 180, "mappo {all} / 200");
-    // The checkpoint: MAPPO's, its critic 15 + 14 wide (two aircraft × 7, no intruders).
+    // The checkpoint: MAPPO's, its critic the observation and 14 values wider (two aircraft
+    // × 7, no intruders).
     let exp = common::exp("multi_swap_2", &["algorithm.kind=\"mappo\""]);
     let ckpt = out.join("checkpoint.ckpt");
     let ck = workbench::agents::ppo::checkpoint::load(

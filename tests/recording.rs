@@ -316,36 +316,61 @@ fn an_evaluation_can_record_chosen_episodes_only() {
     }
 }
 
-/// A multi-agent evaluation is recorded step by step once per episode, from its first
-/// learning aircraft: the other aircraft are its intruder entities after the scripted ones
-/// (bodies and separation rings), every aircraft's goal is on the map.
+/// A multi-agent evaluation is recorded step by step once per episode, every aircraft its
+/// own entity tree from the episode's first step to its last: an aircraft moves while it
+/// flies and is cleared at the step after it left; scripted intruders move through the
+/// whole episode; each aircraft's separation is its own series.
 #[test]
-fn a_multi_agent_recording_shows_each_episode_from_its_first_aircraft() {
-    let exp = common::exp("multi_crossing_4", &["evaluation.protocol.episodes=2"]);
+fn a_multi_agent_recording_shows_every_aircraft_as_its_own_entity() {
+    let exp = common::exp("multi_moving_mixed", &["evaluation.protocol.episodes=2"]);
     let mut policy = baseline("orca", &exp.scenario, &exp.baselines).unwrap();
     let (summary, episodes) = evaluate(&exp, policy.as_mut());
-    assert_eq!(episodes.len(), 8, "two episodes × four agents");
-    let first: usize = episodes
+    assert_eq!(episodes.len(), 6, "two episodes × three agents");
+    let flights: Vec<_> = episodes
         .iter()
         .filter(|e| e.metrics.agent == Some(0))
-        .map(|e| e.trajectory.ownship.len())
-        .sum();
+        .map(|e| {
+            e.flights
+                .clone()
+                .expect("a multi-agent row carries the flights")
+        })
+        .collect();
+    let rows: usize = flights.iter().map(|f| f.len()).sum();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("eval.rrd");
     let mut rec = Recorder::create(&path, &exp, false, &Default::default()).unwrap();
     rec.log_episodes(&exp, &episodes).unwrap();
     rec.finish().unwrap();
     let e = decode(&path);
-    assert_eq!(
-        e["/map/ownship"].temporal_rows, first,
-        "agent 0's states only"
-    );
-    // Three other aircraft, each moving with a body and a ring.
+    assert!(!e.contains_key("/map/ownship"), "no single ownship");
+    let mut cleared = 0;
+    for k in 0..3 {
+        let states: usize = flights.iter().map(|f| f.aircraft[k].states.len()).sum();
+        // One Clear per episode it left before the episode's end.
+        let clears = flights
+            .iter()
+            .filter(|f| f.aircraft[k].states.len() < f.len())
+            .count();
+        cleared += clears;
+        let p = format!("/map/aircraft/{k}");
+        assert_eq!(e[&p].temporal_rows, states + clears, "{p}");
+        for part in ["body", "heading", "zone"] {
+            assert!(e.contains_key(&format!("{p}/{part}")), "{p}/{part}");
+        }
+        assert!(e.contains_key(&format!("/map/paths/aircraft/{k}")));
+        let s = format!("/eval/aircraft/{k}/separation");
+        assert_eq!(e[&s].temporal_rows, states + clears, "{s}");
+    }
+    assert!(cleared > 0, "some aircraft left before their episode ended");
+    assert!(!e.contains_key("/map/aircraft/3"));
+    // The scripted intruders move through every step of every episode.
     for j in 1..=3 {
         let p = format!("/map/intruders/{j}");
-        assert_eq!(e[&p].temporal_rows, first, "{p}");
-        assert!(e.contains_key(&format!("{p}/body")) && e.contains_key(&format!("{p}/zone")));
+        assert_eq!(e[&p].temporal_rows, rows, "{p}");
     }
-    assert!(!e.contains_key("/map/intruders/4"));
+    assert!(
+        !e.contains_key("/map/intruders/4"),
+        "aircraft are not intruders"
+    );
     assert_eq!(summary.multi.as_ref().unwrap().episodes, 2);
 }

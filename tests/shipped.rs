@@ -142,7 +142,7 @@ fn the_first_iterations_of_every_shipped_run_retrain_bit_for_bit() {
     for (name, kind, r) in all_runs() {
         let iterations = match kind {
             AlgorithmKind::Sac => 1,
-            AlgorithmKind::Ppo | AlgorithmKind::PpoLagrangian => 4,
+            AlgorithmKind::Ppo | AlgorithmKind::PpoLagrangian | AlgorithmKind::Mappo => 4,
         };
         let exp = current(&name, kind);
         let seed = r.read_summary().unwrap().seed;

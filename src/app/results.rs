@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use crate::agents::BASELINES;
+use crate::agents::{AlgorithmKind, BASELINES};
 use crate::app::eval_log::EvalRow;
 use crate::app::run_dir::{RunDir, RunSummary, shipped_runs, shipped_runs_of};
 use crate::error::Result;
@@ -270,7 +270,8 @@ fn algorithm_table(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
         "training s",
     ]);
     let mut any = false;
-    for exp in exps {
+    // (A multi-agent scenario's algorithms are compared on its own page, [`multi_table`].)
+    for exp in exps.iter().filter(|e| !e.scenario.is_multi()) {
         let name = &exp.scenario.name;
         let kinds: Vec<_> = crate::agents::ALGORITHMS
             .iter()
@@ -562,35 +563,41 @@ fn multi_table(exps: &[Arc<Experiment>], root: &Path) -> Result<String> {
                     .map_or("n/a".into(), |d| format!("{:.3}", d.mean)),
             ]
         };
-        let mut all = Vec::new();
-        for (i, d) in shipped_runs(root, from).iter().enumerate() {
-            let (mut policy, _, _) =
-                crate::agents::load_policy(&d.file(RunDir::CHECKPOINT), &exp.scenario)?;
-            let (s, _) = protocol::evaluate(exp, policy.as_mut());
-            all.push(s.multi.as_ref().map_or(0, |m| m.all_agents_successes));
-            let label = if i > 0 {
-                String::new()
-            } else if from == name {
-                "shared PPO".into()
-            } else {
-                format!("shared PPO of `{from}`")
-            };
-            let seed = d.read_summary()?.seed.to_string();
-            table.row(row(label, seed, &s));
-        }
-        if !all.is_empty() {
-            let xs: Vec<f64> = all.iter().map(|&k| k as f64).collect();
-            let (m, sd) = mean_sd(&xs);
-            table.row(vec![
-                String::new(),
-                String::new(),
-                format!("**{} seeds**", all.len()),
-                format!(
-                    "{m:.1} ± {sd:.1} ({}–{})",
-                    all.iter().min().unwrap_or(&0),
-                    all.iter().max().unwrap_or(&0)
-                ),
-            ]);
+        // The learned policies: shared-policy PPO's seeds, then MAPPO's where shipped.
+        for (kind, what) in [
+            (AlgorithmKind::Ppo, "shared PPO"),
+            (AlgorithmKind::Mappo, "MAPPO"),
+        ] {
+            let mut all = Vec::new();
+            for (i, d) in shipped_runs_of(root, from, kind).iter().enumerate() {
+                let (mut policy, _, _) =
+                    crate::agents::load_policy(&d.file(RunDir::CHECKPOINT), &exp.scenario)?;
+                let (s, _) = protocol::evaluate(exp, policy.as_mut());
+                all.push(s.multi.as_ref().map_or(0, |m| m.all_agents_successes));
+                let label = if i > 0 {
+                    String::new()
+                } else if from == name {
+                    what.into()
+                } else {
+                    format!("{what} of `{from}`")
+                };
+                let seed = d.read_summary()?.seed.to_string();
+                table.row(row(label, seed, &s));
+            }
+            if !all.is_empty() {
+                let xs: Vec<f64> = all.iter().map(|&k| k as f64).collect();
+                let (m, sd) = mean_sd(&xs);
+                table.row(vec![
+                    String::new(),
+                    String::new(),
+                    format!("**{} seeds**", all.len()),
+                    format!(
+                        "{m:.1} ± {sd:.1} ({}–{})",
+                        all.iter().min().unwrap_or(&0),
+                        all.iter().max().unwrap_or(&0)
+                    ),
+                ]);
+            }
         }
         for b in BASELINES {
             let (s, _) = protocol::evaluate(exp, (b.make)(&exp.scenario, &exp.baselines).as_mut());

@@ -153,6 +153,9 @@ pub struct Episode {
     pub metrics: EpisodeMetrics,
     /// What was flown.
     pub trajectory: Trajectory,
+    /// A multi-agent episode's every aircraft and scripted intruder, start to end (shared by
+    /// its agents' rows); `None` for the single ownship.
+    pub flights: Option<std::sync::Arc<crate::protocol::multi::Flights>>,
 }
 
 /// Runs one episode of `spec` with `policy`.
@@ -170,6 +173,7 @@ pub fn run_episode<E: Env>(
     Episode {
         metrics,
         trajectory,
+        flights: None,
     }
 }
 

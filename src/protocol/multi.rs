@@ -4,6 +4,8 @@
 //! all-agents success, conflict pairs, the closest approach of every pair, the worst agent's
 //! path ratio ([`MultiSummary`]).
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::agents::Policy;
@@ -13,17 +15,51 @@ use crate::protocol::summary::Spread;
 use crate::sim::multi_env::{MultiEnv, Outcome, PairStats};
 use crate::sim::scenario::ActionMode;
 
-/// One multi-agent episode: each learning aircraft's metrics and trajectory, every pair's
-/// closest approach.
-#[derive(Debug, Clone)]
-pub struct MultiEpisode {
-    /// One per learning aircraft, in list order.
-    pub agents: Vec<Episode>,
-    /// Every aircraft's path (x, y, heading, speed per state while it flew), learners and
-    /// others, in list order.
-    pub aircraft: Vec<Vec<[f32; 4]>>,
+/// One aircraft's flight over a multi-agent episode: a row per state while it flew (the
+/// initial one included), so row `t` is step `t` of the episode.
+#[derive(Debug, Clone, Default)]
+pub struct AircraftFlight {
+    /// x, y (m), heading (rad), speed (m/s).
+    pub states: Vec<[f32; 4]>,
+    /// Whether the state was in conflict (within the separation of any hazard).
+    pub conflict: Vec<bool>,
+    /// Distance to its nearest hazard (m; infinite without one).
+    pub separation: Vec<f32>,
+}
+
+/// Everything that flew in one multi-agent episode, from its start to its end: what a
+/// recording replays.
+#[derive(Debug, Clone, Default)]
+pub struct Flights {
+    /// Every aircraft, learners and others, in list order.
+    pub aircraft: Vec<AircraftFlight>,
     /// Every scripted intruder's path (x, y per state of the episode).
     pub intruders: Vec<Vec<[f32; 2]>>,
+}
+
+impl Flights {
+    /// States of the episode (its longest flight).
+    pub fn len(&self) -> usize {
+        self.aircraft
+            .iter()
+            .map(|a| a.states.len())
+            .max()
+            .unwrap_or(0)
+    }
+    /// No state recorded.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// One multi-agent episode: each learning aircraft's metrics and trajectory, every aircraft's
+/// flight, every pair's closest approach.
+#[derive(Debug, Clone)]
+pub struct MultiEpisode {
+    /// One per learning aircraft, in list order (each carries [`MultiEpisode::flights`]).
+    pub agents: Vec<Episode>,
+    /// Every aircraft's and scripted intruder's flight.
+    pub flights: Arc<Flights>,
     /// Every pair of aircraft.
     pub pairs: Vec<PairStats>,
 }
@@ -52,14 +88,20 @@ pub fn run_multi_episode(
         p.begin_episode(spec.seed, mode);
     }
     let mut actions = vec![0.0f32; n * a];
-    let mut paths: Vec<Vec<[f32; 4]>> = vec![Vec::new(); n];
+    let mut flights = Flights {
+        aircraft: vec![AircraftFlight::default(); n],
+        intruders: Vec::new(),
+    };
     let mut trajectories: Vec<Trajectory> = vec![Trajectory::default(); n];
     let mut returns = vec![0.0f64; n];
-    let record = |env: &MultiEnv, k: usize, paths: &mut Vec<Vec<[f32; 4]>>, t: &mut Trajectory| {
+    let record = |env: &MultiEnv, k: usize, flights: &mut Flights, t: &mut Trajectory| {
         let e = env.aircraft(k);
         let p = e.position();
         let row = [p.x, p.y, e.heading(), e.speed()];
-        paths[k].push(row);
+        let f = &mut flights.aircraft[k];
+        f.states.push(row);
+        f.conflict.push(e.info().conflict);
+        f.separation.push(e.info().separation_m);
         t.ownship.push(row);
         // Its hazards as a fixed list: the scripted intruders, then every other aircraft
         // (where it is, or where it left the airspace).
@@ -76,7 +118,7 @@ pub fn run_multi_episode(
         t.separation.push(e.info().separation_m);
     };
     for (k, t) in trajectories.iter_mut().enumerate() {
-        record(env, k, &mut paths, t);
+        record(env, k, &mut flights, t);
     }
     let mut intruder_paths: Vec<Vec<[f32; 2]>> = vec![Vec::new(); env.intruders().len()];
     let record_intruders = |env: &MultiEnv, out: &mut Vec<Vec<[f32; 2]>>| {
@@ -102,10 +144,12 @@ pub fn run_multi_episode(
         for k in 0..n {
             if let Some(t) = env.transition(k) {
                 returns[k] += t.reward as f64;
-                record(env, k, &mut paths, &mut trajectories[k]);
+                record(env, k, &mut flights, &mut trajectories[k]);
             }
         }
     }
+    flights.intruders = intruder_paths;
+    let flights = Arc::new(flights);
     let agents = env
         .learners()
         .iter()
@@ -117,13 +161,13 @@ pub fn run_multi_episode(
             Episode {
                 metrics,
                 trajectory: std::mem::take(&mut trajectories[k]),
+                flights: Some(flights.clone()),
             }
         })
         .collect();
     MultiEpisode {
         agents,
-        aircraft: paths,
-        intruders: intruder_paths,
+        flights,
         pairs: env.pairs().to_vec(),
     }
 }

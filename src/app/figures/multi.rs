@@ -6,14 +6,32 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::canvas::{FONT, circle_points, draw_err, text};
-use super::curves::{PALETTE, legend};
+use super::curves::legend;
 use super::map::{GOAL_GREEN, MapChart, SEP_RED, plus};
 use crate::experiment::Experiment;
 use crate::protocol::multi::{MultiEpisode, PairSummary};
 
+/// Aircraft `k`'s colour in figures and recordings alike: matplotlib's tab10 without its red,
+/// which marks conflicts (nine colours, so eight aircraft never share one).
+pub fn aircraft_rgb(k: usize) -> [u8; 3] {
+    const COLOURS: [[u8; 3]; 9] = [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+    ];
+    COLOURS[k % COLOURS.len()]
+}
+
 /// Aircraft `k`'s colour.
 fn colour(k: usize) -> RGBColor {
-    PALETTE[k % PALETTE.len()]
+    let [r, g, b] = aircraft_rgb(k);
+    RGBColor(r, g, b)
 }
 
 /// Every aircraft's start region (its box widened by `multi.jitter_m`) and goal region (the
@@ -72,9 +90,13 @@ pub fn episode<'a, 'b: 'a>(
         .iter()
         .map(|a| a.control.baseline().is_none())
         .collect();
-    for (k, path) in ep.aircraft.iter().enumerate() {
+    for (k, flight) in ep.flights.aircraft.iter().enumerate() {
         let c = colour(k);
-        let pts: Vec<(f64, f64)> = path.iter().map(|p| (p[0] as f64, p[1] as f64)).collect();
+        let pts: Vec<(f64, f64)> = flight
+            .states
+            .iter()
+            .map(|p| (p[0] as f64, p[1] as f64))
+            .collect();
         let who = match exp.scenario.aircraft[k].control.baseline() {
             None => "learner".to_string(),
             Some(name) => name.to_string(),
@@ -101,7 +123,7 @@ pub fn episode<'a, 'b: 'a>(
     }
     // Goal regions: the aircraft's goal is where its track ends up heading; the episode's
     // own (jittered) goals are in the per-agent rows, the file's centres drawn here.
-    for k in 0..ep.aircraft.len() {
+    for k in 0..ep.flights.aircraft.len() {
         let g = exp.scenario.aircraft_goal(k);
         chart
             .draw_series(std::iter::once(PathElement::new(
@@ -110,7 +132,7 @@ pub fn episode<'a, 'b: 'a>(
             )))
             .map_err(draw_err)?;
     }
-    for path in &ep.intruders {
+    for path in &ep.flights.intruders {
         let pts: Vec<(f64, f64)> = path.iter().map(|p| (p[0] as f64, p[1] as f64)).collect();
         chart
             .draw_series(std::iter::once(PathElement::new(
@@ -119,7 +141,7 @@ pub fn episode<'a, 'b: 'a>(
             )))
             .map_err(draw_err)?;
     }
-    if !ep.intruders.is_empty() {
+    if !ep.flights.intruders.is_empty() {
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(0.0, 0.0); 0],

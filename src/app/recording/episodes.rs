@@ -10,28 +10,66 @@ const CHUNK_ROWS: usize = 8192;
 /// The three evaluation timelines of one recorded step.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct StepTime {
-    episode: i64,
-    sim_time_s: f64,
-    eval_step: i64,
+    pub(super) episode: i64,
+    pub(super) sim_time_s: f64,
+    pub(super) eval_step: i64,
 }
 
 /// The per-step data of the recorded episodes, column by column; components that rarely
 /// change hold `(row, value)` only where the value changes (and at each episode's start).
 #[derive(Debug, Default)]
 pub(super) struct EpisodeColumns {
-    time: Vec<StepTime>,
+    pub(super) time: Vec<StepTime>,
+    /// The single ownship at every row (empty for multi-agent episodes).
     ownship: Vec<[f32; 3]>,
     heading: Vec<[f32; 2]>,
     /// Per intruder, its position at every row.
-    intruders: Vec<Vec<[f32; 3]>>,
+    pub(super) intruders: Vec<Vec<[f32; 3]>>,
     radius: Vec<(usize, f32)>,
     conflict: Vec<(usize, bool)>,
-    /// Per intruder, whether the ownship is inside its separation ring.
-    zones: Vec<Vec<(usize, bool)>>,
+    /// Per intruder, whether the ownship (any aircraft, multi-agent) is inside its
+    /// separation ring.
+    pub(super) zones: Vec<Vec<(usize, bool)>>,
     separation: Vec<(usize, f64)>,
+    /// A multi-agent scenario's aircraft, each its own entity tree.
+    pub(super) aircraft: Vec<super::aircraft::AircraftColumns>,
+}
+
+/// Sends one entity's columns: its rows, and the columns of a range of them.
+pub(super) type Send<'a> = dyn Fn(
+        &str,
+        &[usize],
+        &dyn Fn(std::ops::Range<usize>) -> rerun::SerializationResult<Cols>,
+    ) -> Result<()>
+    + 'a;
+
+/// Columns of one chunk.
+pub(super) type Cols = Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>;
+
+/// The columns of a serialisation, boxed.
+pub(super) fn boxed<I: Iterator<Item = rerun::SerializedComponentColumn> + 'static>(
+    r: rerun::SerializationResult<I>,
+) -> rerun::SerializationResult<Cols> {
+    r.map(|i| Box::new(i) as Cols)
 }
 
 impl EpisodeColumns {
+    /// A new row: state `t` of episode `episode`, at `first_eval_step + t`.
+    pub(super) fn push_time(
+        &mut self,
+        exp: &Experiment,
+        episode: usize,
+        t: usize,
+        first_eval_step: i64,
+    ) -> usize {
+        self.time.push(StepTime {
+            episode: episode as i64,
+            sim_time_s: t as f64 * exp.scenario.dynamics.dt_s,
+            eval_step: first_eval_step + t as i64,
+        });
+        self.time.len() - 1
+    }
+
     pub(super) fn push(&mut self, exp: &Experiment, ep: &Episode, first_eval_step: i64) {
         let tr = &ep.trajectory;
         let n_int = tr.intruder_count;
@@ -46,12 +84,7 @@ impl EpisodeColumns {
             }
         }
         for (t, own) in tr.ownship.iter().enumerate() {
-            let row = self.time.len();
-            self.time.push(StepTime {
-                episode: ep.metrics.index as i64,
-                sim_time_s: t as f64 * exp.scenario.dynamics.dt_s,
-                eval_step: first_eval_step + t as i64,
-            });
+            let row = self.push_time(exp, ep.metrics.index, t, first_eval_step);
             self.ownship.push([own[0], own[1], 0.0]);
             self.heading
                 .push([own[2].cos() * 120.0, own[2].sin() * 120.0]);
@@ -72,31 +105,17 @@ impl EpisodeColumns {
     }
 }
 
-/// The `[[aircraft]]` index of learning aircraft `agent` (the agents in list order).
-fn multi_learner(exp: &Experiment, agent: usize) -> Option<usize> {
-    exp.scenario
-        .aircraft
-        .iter()
-        .enumerate()
-        .filter(|(_, a)| a.control.baseline().is_none())
-        .nth(agent)
-        .map(|(k, _)| k)
-}
-
-/// Aircraft `k`'s colour in a recording (the figures' palette, the ownship's blue left out).
-fn aircraft_colour(k: usize) -> [u8; 4] {
-    const COLOURS: [[u8; 4]; 6] = [
-        [255, 127, 14, 255],
-        [44, 160, 44, 255],
-        [148, 103, 189, 255],
-        [140, 86, 75, 255],
-        [227, 119, 194, 255],
-        [23, 190, 207, 255],
-    ];
-    COLOURS[k % COLOURS.len()]
-}
-
 impl Recorder {
+    /// Sets the evaluation timelines to state `t` of episode `episode`.
+    pub(super) fn at(&self, exp: &Experiment, episode: usize, t: usize) {
+        self.rec.reset_time();
+        self.rec.set_time_sequence("episode", episode as i64);
+        self.rec
+            .set_duration_secs("sim_time", t as f64 * exp.scenario.dynamics.dt_s);
+        self.rec
+            .set_time_sequence("eval_step", self.eval_step + t as i64);
+    }
+
     /// What an episode logs once: at its first step its paths and the aircraft's shapes, at
     /// its last its outcome.
     pub(super) fn log_episode_rows(&self, exp: &Experiment, ep: &Episode) -> Result<()> {
@@ -106,15 +125,7 @@ impl Recorder {
             return Ok(());
         }
         let n_int = tr.intruder_count;
-        let at = |t: usize| {
-            self.rec.reset_time();
-            self.rec
-                .set_time_sequence("episode", ep.metrics.index as i64);
-            self.rec
-                .set_duration_secs("sim_time", t as f64 * exp.scenario.dynamics.dt_s);
-            self.rec
-                .set_time_sequence("eval_step", self.eval_step + t as i64);
-        };
+        let at = |t: usize| self.at(exp, ep.metrics.index, t);
         at(0);
         let path: Vec<[f32; 2]> = tr.ownship.iter().map(|o| [o[0], o[1]]).collect();
         self.check(
@@ -148,35 +159,16 @@ impl Recorder {
             )?;
         }
         let sep = exp.scenario.safety.separation_m;
-        // A multi-agent episode's hazards: the scripted intruders, then every other aircraft
-        // (list order, the recorded agent's own left out), each in its aircraft colour.
-        let scripted = exp.scenario.intruders.len();
-        let own = ep
-            .metrics
-            .agent
-            .and_then(|a| multi_learner(exp, a))
-            .unwrap_or(usize::MAX);
-        let others: Vec<usize> = (0..exp.scenario.aircraft.len())
-            .filter(|&k| k != own)
-            .collect();
         for j in 0..n_int {
-            let (radius, colour, label) = match exp.scenario.intruders.get(j) {
-                Some(spec) => (spec.speed_mps as f32, rgba(BLACK), format!("{}", j + 1)),
-                None => {
-                    let k = others.get(j - scripted).copied().unwrap_or(j - scripted);
-                    let who = match exp
-                        .scenario
-                        .aircraft
-                        .get(k)
-                        .and_then(|a| a.control.baseline())
-                    {
-                        Some(name) => format!("aircraft {k} ({name})"),
-                        None => format!("aircraft {k}"),
-                    };
-                    let initial = exp.scenario.dynamics.initial_speed_mps as f32;
-                    (initial, rgba(aircraft_colour(k)), who)
-                }
-            };
+            // (Intruders beyond the file's list — a randomised count — are drawn as its last.)
+            let radius = exp
+                .scenario
+                .intruders
+                .get(j)
+                .or(exp.scenario.intruders.last())
+                .map_or(exp.scenario.dynamics.initial_speed_mps, |s| s.speed_mps)
+                as f32;
+            let (colour, label) = (rgba(BLACK), format!("{}", j + 1));
             self.check(
                 self.rec.log(
                     format!("map/intruders/{}/body", j + 1),
@@ -211,7 +203,6 @@ impl Recorder {
     /// Sends the per-step data of every recorded episode column-wise (`send_columns`), in
     /// chunks of at most [`CHUNK_ROWS`] rows per entity.
     pub(super) fn send_episode_columns(&self, c: &EpisodeColumns) -> Result<()> {
-        type Cols = Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>;
         let send = |entity: &str,
                     rows: &[usize],
                     make: &dyn Fn(std::ops::Range<usize>) -> rerun::SerializationResult<Cols>|
@@ -238,24 +229,21 @@ impl Recorder {
             }
             Ok(())
         };
-        fn boxed<I: Iterator<Item = rerun::SerializedComponentColumn> + 'static>(
-            r: rerun::SerializationResult<I>,
-        ) -> rerun::SerializationResult<Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>>
-        {
-            r.map(|i| Box::new(i) as Box<dyn Iterator<Item = _>>)
-        }
         let every: Vec<usize> = (0..c.time.len()).collect();
+        // The single ownship's rows (none in a multi-agent recording).
+        let own: Vec<usize> = (0..c.ownship.len()).collect();
         let color = |red: bool| rgba(if red { RED } else { BLUE });
+        self.send_aircraft_columns(c, &send)?;
 
         // Every step: where the aircraft are and where the ownship heads.
-        send("map/ownship", &every, &|r| {
+        send("map/ownship", &own, &|r| {
             boxed(
                 Transform3D::update_fields()
                     .with_many_translation(c.ownship[r].iter().copied())
                     .columns_of_unit_batches(),
             )
         })?;
-        send("map/ownship/heading", &every, &|r| {
+        send("map/ownship/heading", &own, &|r| {
             boxed(
                 Arrows2D::update_fields()
                     .with_vectors(c.heading[r].iter().copied())

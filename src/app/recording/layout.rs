@@ -4,8 +4,8 @@ use super::*;
 
 /// The layout: the airspace over the minimum-separation figure and the how-to text (tabs),
 /// beside the time series — training metrics and validation for `run.rrd`, the per-step
-/// separation for `eval.rrd`.
-pub(super) fn layout(training: Option<&[&Metric]>) -> Node {
+/// separation for `eval.rrd` (of each aircraft, in its colour, for a `multi` scenario).
+pub(super) fn layout(training: Option<&[&Metric]>, multi: bool) -> Node {
     let q = |s: &str| vec![s.to_string()];
     let mut series: Vec<Node> = Vec::new();
     if let Some(metrics) = training {
@@ -29,6 +29,16 @@ pub(super) fn layout(training: Option<&[&Metric]>) -> Node {
             &[
                 "+ /validation/success_rate".into(),
                 "+ /test/success_rate".into(),
+            ],
+        ));
+    } else if multi {
+        // Each aircraft's distance to its nearest hazard, one line per aircraft.
+        series.push(Node::view(
+            "TimeSeries",
+            "Separation per aircraft (evaluation)",
+            &[
+                "+ /eval/aircraft/**".into(),
+                "+ /eval/min_separation".into(),
             ],
         ));
     } else {

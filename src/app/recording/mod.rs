@@ -16,6 +16,12 @@
 //!   `map/intruders/<j>/body` (radius = speed, label j), `map/intruders/<j>/zone` (the
 //!   separation ring; turns red while the ownship is inside); at its last step:
 //!   `eval/min_separation`, `eval/success`;
+//! - a multi-agent scenario's episodes have no `map/ownship`: every aircraft `k` is its own
+//!   tree in its figure colour — per step `map/aircraft/<k>` (translation),
+//!   `map/aircraft/<k>/heading`, `map/aircraft/<k>/body` (radius = speed, label
+//!   `aircraft <k>`), `map/aircraft/<k>/zone` (half the separation: two rings touching are
+//!   at the standard; red while it is in conflict), `eval/aircraft/<k>/separation`; per
+//!   episode `map/paths/aircraft/<k>`; cleared (`Clear`) at the step after it left;
 //! - per training iteration: `train/<metric>` for every plotted column of
 //!   `agents::log::CORE` and the algorithm's metrics (the metric's `plot` names its view and colour);
 //!   per validation: `validation/<column>`, `test/success_rate`;
@@ -24,6 +30,7 @@
 //!   minimum separation `min_separation/{above,below,axes}` (own y-up 2-D view), and the
 //!   text `about` (how to replay one episode).
 
+mod aircraft;
 pub(crate) mod blueprint;
 mod episodes;
 mod layout;
@@ -150,8 +157,14 @@ impl Recorder {
         let metrics: Vec<&'static Metric> =
             CORE.iter().chain((exp.kind().entry().metrics)()).collect();
         let training = with_training.then_some(metrics.as_slice());
-        blueprint::send(&rec, APPLICATION, &layout::layout(training), &opening)
-            .map_err(|e| rr_err(path, e))?;
+        let multi = exp.scenario.is_multi();
+        blueprint::send(
+            &rec,
+            APPLICATION,
+            &layout::layout(training, multi),
+            &opening,
+        )
+        .map_err(|e| rr_err(path, e))?;
         let r = Recorder {
             rec,
             path: path.to_path_buf(),
@@ -172,6 +185,14 @@ impl Recorder {
                 ),
                 ("eval/min_separation", "episode minimum (m)", [214, 39, 40]),
             ])?;
+        }
+        if multi {
+            let styles = aircraft::series_styles(exp);
+            let styles: Vec<(&str, &str, [u8; 3])> = styles
+                .iter()
+                .map(|(e, n, c)| (e.as_str(), n.as_str(), *c))
+                .collect();
+            r.log_styles(&styles)?;
         }
         Ok(r)
     }
@@ -197,18 +218,27 @@ impl Recorder {
         selected: &EpisodeSelection,
     ) -> Result<()> {
         self.log_overview(exp, episodes)?;
-        // A multi-agent protocol's episode is recorded once, from its first learning
-        // aircraft (the other aircraft among its intruders, with their rings): the agents'
-        // rows share the episode's timeline.
+        // A multi-agent protocol's episode is recorded once (its first agent's row carries
+        // every aircraft's flight): the agents' rows share the episode's timeline.
         let chosen: Vec<&Episode> = episodes
             .iter()
             .filter(|e| selected.keeps(e) && e.metrics.agent.is_none_or(|a| a == 0))
             .collect();
         let mut cols = episodes::EpisodeColumns::default();
         for ep in &chosen {
-            self.log_episode_rows(exp, ep)?;
-            cols.push(exp, ep, self.eval_step);
-            self.eval_step += ep.trajectory.ownship.len() as i64;
+            match &ep.flights {
+                // Every aircraft of a multi-agent episode, start to end.
+                Some(f) => {
+                    self.log_flights_rows(exp, ep.metrics.index, f)?;
+                    cols.push_flights(exp, ep.metrics.index, f, self.eval_step);
+                    self.eval_step += f.len() as i64;
+                }
+                None => {
+                    self.log_episode_rows(exp, ep)?;
+                    cols.push(exp, ep, self.eval_step);
+                    self.eval_step += ep.trajectory.ownship.len() as i64;
+                }
+            }
         }
         self.send_episode_columns(&cols)
     }

@@ -109,9 +109,20 @@ impl Recorder {
              separation against {yard:.0} m (the paper's minimum-distance figure).\n\n\
              **Replay one episode step by step:** in the time panel at the bottom, switch the \
              timeline from `step` to `eval_step` (all episodes in order) or to `episode` (pick \
-             the episode number, then scrub `sim_time`). The ownship is the blue disc (radius = \
-             speed, red while in conflict), intruders are black with their separation rings.\n\n\
+             the episode number, then scrub `sim_time`). {who}\n\n\
              The training curves live on the `step` timeline.",
+            who = if exp.scenario.is_multi() {
+                "Every aircraft is a disc in its own colour (radius = speed, labelled \
+                 `aircraft <k>`, its controller named where it is not a learner) with a ring of \
+                 half the separation standard — two rings touching are at the standard — that \
+                 turns red while the aircraft is in conflict; an aircraft leaves the map when it \
+                 leaves the airspace. Scripted intruders are black with their separation rings. \
+                 The time series plot each aircraft's distance to its nearest hazard. The map's \
+                 trajectories are every learning aircraft's (one per agent and episode)."
+            } else {
+                "The ownship is the blue disc (radius = speed, red while in conflict), \
+                 intruders are black with their separation rings."
+            },
             name = exp.scenario.name,
             k = ok.len(),
             total = episodes.len(),
