@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The recordings as a user sees them: a tiny training's run.rrd, an evaluation's eval.rrd and
-# a tiny comparison's comparison.rrd are checked with `rerun rrd verify`, rendered in the real
+# The recordings as a user sees them: a tiny training's run.rrd, an evaluation's eval.rrd, a
+# multi-agent evaluation's eval.rrd and a tiny comparison's comparison.rrd are checked with `rerun rrd verify`, rendered in the real
 # rerun web viewer (rerun-sdk 0.36.3, the SDK version the workbench writes) by headless
 # Chromium, and their views checked pixel by pixel (.ci/viewer_check.py).
 #
@@ -36,15 +36,18 @@ echo "== recordings"
   --set run.eval_every=16384 --set run.eval_episodes=20 >/dev/null
 # An evaluation of the shipped moving_stochastic policy (its 500 episodes).
 "$bin" -q eval moving_stochastic --out "$work/eval" >/dev/null
+# A multi-agent evaluation: the shipped multi_circle_8 policy, three episodes.
+"$bin" -q eval multi_circle_8 --set evaluation.protocol.episodes=3 --out "$work/multi" >/dev/null
 # A comparison of two variants, one seed each.
 "$bin" -q compare static_circle --variant paper --variant strong_goal:reward.c_g=0.014 \
   --seeds 1 --steps 32768 --out "$work/compare" >/dev/null
 
 status=0
-for kind in run eval compare; do
+for kind in run eval multi compare; do
   case $kind in
     run) rrd=$work/run/run.rrd ;;
     eval) rrd=$work/eval/eval.rrd ;;
+    multi) rrd=$work/multi/eval.rrd ;;
     compare) rrd=$work/compare/comparison.rrd ;;
   esac
   echo "== rerun rrd verify $kind ($(du -h "$rrd" | cut -f1))"

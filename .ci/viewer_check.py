@@ -229,6 +229,19 @@ CHECKS = {
         ("min separation: yardstick line", MIN_SEP, near(YARDSTICK), 50, 0.45),
         ("plot: separation per step", SERIES, near(EVAL_SEPARATION), 40, 0.6),
     ],
+    # A multi-agent evaluation: every aircraft in its own colour (src/app/figures/multi.rs
+    # `aircraft_rgb`: 1 orange, 2 green, 3 purple), on the map and as its own series.
+    "multi": [
+        ("airspace: goal region", AIRSPACE, near(GOAL), 30, 0.0),
+        ("min separation: yardstick line", MIN_SEP, near(YARDSTICK), 50, 0.45),
+    ] + [
+        (f"{where}: aircraft {k}", box, near(c, 30), n, span)
+        for k, c in ((1, (255, 127, 14)), (2, (44, 160, 44)), (3, (148, 103, 189)))
+        for where, box, n, span in (("airspace", AIRSPACE, 100, 0.05),
+                                    # (each line broken where its aircraft left, and
+                                    # partly under the legend)
+                                    ("plot: separation per aircraft", SERIES, 40, 0.4))
+    ],
     "compare": [
         (f"plot {side}: variant {k + 1}", box, near(c), 40, 0.6)
         for k, c in enumerate(COMPARE)
