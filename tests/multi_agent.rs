@@ -234,22 +234,50 @@ fn the_assessment_refuses_a_multi_agent_scenario() {
     );
 }
 
-/// A multi-agent run resumes from its checkpoint: model, optimiser, normalisers and counters
-/// continue (its episodes start afresh: the checkpoint carries no multi-agent episode state).
+/// A multi-agent run resumed from its checkpoint goes on bit for bit as an uninterrupted one:
+/// model, optimiser, normalisers, counters and every episode in flight (each aircraft, the
+/// scripted intruders, the rows that have left) — for shared PPO and for MAPPO.
 #[test]
-fn a_multi_agent_run_resumes_its_counts() {
-    let exp = common::exp("multi_swap_2", &["algorithm.ppo.num_steps=64"]);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("checkpoint.ckpt");
-    let mut t = workbench::agents::new_trainer(&exp.train_setup(), 4).unwrap();
-    t.iterate().unwrap();
-    t.iterate().unwrap();
-    let step = t.global_step();
-    // 32 rows × 64 steps, fewer where aircraft had left: decisions, not slots.
-    assert!(step > 0 && step <= 2 * 32 * 64, "{step}");
-    t.save(&path).unwrap();
-    let mut r = workbench::agents::resume_trainer(&exp.train_setup(), &path).unwrap();
-    assert_eq!((r.global_step(), r.iteration()), (step, 2));
-    let row = r.iterate().unwrap();
-    assert!(row.step > step && r.iteration() == 3);
+fn a_multi_agent_run_resumes_bit_for_bit() {
+    use workbench::agents::log::to_csv;
+    for (name, set) in [
+        ("multi_swap_2", vec!["algorithm.ppo.num_steps=64"]),
+        (
+            "multi_moving_mixed",
+            vec![
+                "algorithm.kind=\"mappo\"",
+                "algorithm.mappo.num_steps=48",
+                "algorithm.mappo.num_minibatches=4",
+            ],
+        ),
+    ] {
+        let exp = common::exp(name, &set);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("checkpoint.ckpt");
+        let mut straight = workbench::agents::new_trainer(&exp.train_setup(), 4).unwrap();
+        let all: Vec<_> = (0..4)
+            .map(|_| straight.iterate().unwrap().without_wall_clock())
+            .collect();
+        let mut t = workbench::agents::new_trainer(&exp.train_setup(), 4).unwrap();
+        let mut rows: Vec<_> = (0..2)
+            .map(|_| t.iterate().unwrap().without_wall_clock())
+            .collect();
+        let step = t.global_step();
+        // Decisions, not slots: fewer than rows × steps where aircraft had left.
+        assert!(step > 0, "{name}: {step}");
+        t.save(&path).unwrap();
+        drop(t);
+        let mut r = workbench::agents::resume_trainer(&exp.train_setup(), &path).unwrap();
+        assert_eq!((r.global_step(), r.iteration()), (step, 2), "{name}");
+        rows.extend((0..2).map(|_| r.iterate().unwrap().without_wall_clock()));
+        assert_eq!(
+            to_csv(&rows),
+            to_csv(&all),
+            "{name}: resumed ≠ uninterrupted"
+        );
+        // And its policy is the uninterrupted run's.
+        let (a, _) = evaluate(&exp, &mut straight.policy());
+        let (b, _) = evaluate(&exp, &mut r.policy());
+        assert_eq!(a.successes, b.successes, "{name}");
+    }
 }

@@ -174,6 +174,10 @@ pub struct RolloutState {
     /// The recent finished episodes: (return bits, length, success) — their conflict steps
     /// are not kept (only the episodes of the rollout in progress are costed).
     pub recent: Vec<(u64, u32, bool)>,
+    /// A multi-agent run's episodes and rows (`envs`, `elapsed`, `returns` and `obs` are then
+    /// empty).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub multi: Option<crate::sim::multi_vec_env::MultiVecEnvState>,
 }
 
 impl RolloutState {
@@ -196,7 +200,68 @@ impl RolloutState {
                 .iter()
                 .map(|e| (e.return_.to_bits(), e.length, e.success))
                 .collect(),
+            multi: None,
         }
+    }
+
+    /// [`RolloutState::capture`] of a multi-agent run's episodes and rows.
+    pub fn capture_multi(
+        envs: &crate::sim::multi_vec_env::MultiVecEnv,
+        next_obs: &[f32],
+        recent: &VecDeque<EpisodeStats>,
+    ) -> Self {
+        RolloutState {
+            envs: Vec::new(),
+            elapsed: Vec::new(),
+            returns: Vec::new(),
+            obs: Vec::new(),
+            next_obs: next_obs.iter().map(|o| o.to_bits()).collect(),
+            recent: recent
+                .iter()
+                .map(|e| (e.return_.to_bits(), e.length, e.success))
+                .collect(),
+            multi: Some(envs.state()),
+        }
+    }
+
+    /// [`RolloutState::restore`] of a multi-agent run's episodes and rows.
+    pub fn restore_multi(
+        &self,
+        envs: &mut crate::sim::multi_vec_env::MultiVecEnv,
+    ) -> std::result::Result<(Vec<f32>, VecDeque<EpisodeStats>), String> {
+        let state = self
+            .multi
+            .as_ref()
+            .ok_or("the checkpoint's rollout is a single ownship's, the run is multi-agent")?;
+        if self.next_obs.len() != envs.len() * envs.observation_dim() {
+            return Err(format!(
+                "rollout state of {} observation values, the run has {} rows × {}",
+                self.next_obs.len(),
+                envs.len(),
+                envs.observation_dim()
+            ));
+        }
+        envs.restore(state)?;
+        Ok((self.next(), self.recent_episodes()))
+    }
+
+    /// The normalised observations the next policy pass reads.
+    fn next(&self) -> Vec<f32> {
+        self.next_obs.iter().map(|&b| f32::from_bits(b)).collect()
+    }
+
+    /// The recent finished episodes the log averages.
+    fn recent_episodes(&self) -> VecDeque<EpisodeStats> {
+        self.recent
+            .iter()
+            .map(|&(ret, length, success)| EpisodeStats {
+                return_: f64::from_bits(ret),
+                length,
+                success,
+                // Not kept: only the current rollout's episodes are costed.
+                conflict_steps: 0,
+            })
+            .collect()
     }
 
     /// Puts `envs` back mid-episode as [`RolloutState::capture`] saw them; returns the next
@@ -205,6 +270,11 @@ impl RolloutState {
         &self,
         envs: &mut VecEnv<MadeEnv>,
     ) -> std::result::Result<(Vec<f32>, VecDeque<EpisodeStats>), String> {
+        if self.multi.is_some() {
+            return Err(
+                "the checkpoint's rollout is a multi-agent run's, the run has one ownship".into(),
+            );
+        }
         let n = envs.len();
         let d = envs.observation_dim();
         if self.envs.len() != n
@@ -227,18 +297,6 @@ impl RolloutState {
         let returns: Vec<f64> = self.returns.iter().map(|&b| f64::from_bits(b)).collect();
         envs.set_episode_returns(&returns);
         envs.obs = self.obs.iter().map(|&b| f32::from_bits(b)).collect();
-        let next_obs = self.next_obs.iter().map(|&b| f32::from_bits(b)).collect();
-        let recent = self
-            .recent
-            .iter()
-            .map(|&(ret, length, success)| EpisodeStats {
-                return_: f64::from_bits(ret),
-                length,
-                success,
-                // Not kept: only the current rollout's episodes are costed.
-                conflict_steps: 0,
-            })
-            .collect();
-        Ok((next_obs, recent))
+        Ok((self.next(), self.recent_episodes()))
     }
 }

@@ -21,7 +21,7 @@ use crate::sim::env::{StepInfo, Transition};
 use crate::sim::scenario::multi::{ConflictEnds, Control};
 use crate::sim::scenario::{Scenario, StartBox};
 use crate::sim::spawn;
-use crate::sim::uas_env::{Flight, Intruder, UasEnv};
+use crate::sim::uas_env::{AircraftState, Flight, Intruder, UasEnv};
 
 /// How an aircraft's flight ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -48,6 +48,22 @@ pub struct PairStats {
     pub min_separation_m: f32,
     /// Whether they came closer than the separation standard (counted once per pair).
     pub conflict: bool,
+}
+
+/// A multi-agent episode mid-flight, between two steps: every aircraft's state, the scripted
+/// intruders, how each flight stands, every pair's closest approach so far, the step count
+/// and each aircraft's observation (floats as their bits), so that a resumed training run
+/// continues it bit for bit.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MultiEnvState {
+    aircraft: Vec<AircraftState>,
+    /// Position and velocity of each scripted intruder.
+    intruders: Vec<[u32; 4]>,
+    outcome: Vec<Outcome>,
+    /// Each pair's closest approach so far and whether it was a conflict.
+    pairs: Vec<(u32, bool)>,
+    steps: u32,
+    obs: Vec<u32>,
 }
 
 /// N aircraft, scripted intruders and obstacles: one multi-agent episode at a time.
@@ -197,6 +213,67 @@ impl MultiEnv {
     /// Every pair of aircraft's closest approach so far.
     pub fn pairs(&self) -> &[PairStats] {
         &self.pairs
+    }
+
+    /// The episode between two steps ([`MultiEnvState`]).
+    pub fn state(&self) -> MultiEnvState {
+        MultiEnvState {
+            aircraft: self.aircraft.iter().map(UasEnv::aircraft_state).collect(),
+            intruders: self
+                .intruders
+                .iter()
+                .map(|i| [i.position.x, i.position.y, i.velocity.x, i.velocity.y].map(f32::to_bits))
+                .collect(),
+            outcome: self.outcome.clone(),
+            pairs: self
+                .pairs
+                .iter()
+                .map(|p| (p.min_separation_m.to_bits(), p.conflict))
+                .collect(),
+            steps: self.steps,
+            obs: self.obs.iter().map(|o| o.to_bits()).collect(),
+        }
+    }
+
+    /// Puts back an episode taken by [`MultiEnv::state`] from an environment of the same
+    /// scenario; an error when its aircraft, intruders or observations do not fit.
+    pub fn restore(&mut self, s: &MultiEnvState) -> Result<(), String> {
+        let n = self.aircraft.len();
+        if s.aircraft.len() != n
+            || s.outcome.len() != n
+            || s.pairs.len() != self.pairs.len()
+            || s.intruders.len() != self.base.intruders.len()
+            || s.obs.len() != self.obs.len()
+        {
+            return Err(format!(
+                "a multi-agent episode state of {} aircraft and {} intruders, the scenario has \
+                 {n} and {}",
+                s.aircraft.len(),
+                s.intruders.len(),
+                self.base.intruders.len()
+            ));
+        }
+        for (env, a) in self.aircraft.iter_mut().zip(&s.aircraft) {
+            env.restore_aircraft(a)?;
+        }
+        let f = f32::from_bits;
+        self.intruders = s
+            .intruders
+            .iter()
+            .map(|b| Intruder {
+                position: Vector::new(f(b[0]), f(b[1])),
+                velocity: Vector::new(f(b[2]), f(b[3])),
+            })
+            .collect();
+        self.outcome.clone_from(&s.outcome);
+        for (p, &(d, c)) in self.pairs.iter_mut().zip(&s.pairs) {
+            p.min_separation_m = f(d);
+            p.conflict = c;
+        }
+        self.steps = s.steps;
+        self.obs = s.obs.iter().map(|&b| f(b)).collect();
+        self.last.iter_mut().for_each(|t| *t = None);
+        Ok(())
     }
 
     /// MAPPO's global state (Yu et al. 2022, the environment-provided state; a critic's
@@ -737,6 +814,60 @@ mod tests {
     }
 
     #[test]
+    fn a_restored_rollout_steps_as_the_original_bit_for_bit() {
+        use crate::sim::multi_vec_env::MultiVecEnv;
+        let mut s = head_on();
+        // The second aircraft arrives after 5 s: its row is inactive when the state is taken.
+        s.aircraft[1].goal_m = Some([2700.0, 2000.0]);
+        let s = Arc::new(s);
+        let mut a = MultiVecEnv::new(4, 11, &s);
+        a.track_global_state();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let mut actions = vec![0.0f32; 4];
+        let mut random = |actions: &mut Vec<f32>| {
+            actions
+                .iter_mut()
+                .for_each(|x| *x = rng.random_range(-1.0..1.0))
+        };
+        let mut no_pilot =
+            |_: usize, _: &MultiEnv, _: usize, _: &mut [f32]| unreachable!("every aircraft learns");
+        // Straight on for 6 s: the second aircraft of each episode has arrived.
+        for _ in 0..6 {
+            a.step(&actions, &mut no_pilot);
+        }
+        assert!(a.active.contains(&false), "a row has left: {:?}", a.active);
+        // (The trainer drains the finished flights every step.)
+        assert_eq!(a.drain_finished().len(), 2);
+        let state = a.state();
+        // Another seed, other episodes: restored, it is the first one's.
+        let mut b = MultiVecEnv::new(4, 99, &s);
+        b.track_global_state();
+        b.restore(&state).unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.obs), bits(&b.obs));
+        assert_eq!(bits(&a.states), bits(&b.states));
+        let mut resets = 0;
+        for step in 0..500 {
+            random(&mut actions);
+            a.step(&actions, &mut no_pilot);
+            b.step(&actions, &mut no_pilot);
+            assert_eq!(bits(&a.obs), bits(&b.obs), "step {step}");
+            assert_eq!(bits(&a.rewards), bits(&b.rewards), "step {step}");
+            assert_eq!(bits(&a.states), bits(&b.states), "step {step}");
+            assert_eq!(a.terminated, b.terminated);
+            assert_eq!(a.truncated, b.truncated);
+            assert_eq!(a.active, b.active);
+            let (fa, fb) = (a.drain_finished(), b.drain_finished());
+            assert_eq!(fa, fb, "step {step}");
+            resets += usize::from(fa.iter().any(|e| e.length >= 450));
+        }
+        assert!(resets > 0, "the episodes reached the time limit and began again");
+        // A state of another layout is refused.
+        let mut c = MultiVecEnv::new(2, 1, &s);
+        assert!(c.restore(&state).is_err());
+    }
+
+    #[test]
     fn an_aircraft_that_arrives_leaves_the_others_traffic() {
         let mut s = head_on();
         // The second aircraft flies to a goal 300 m ahead of it: it arrives after 5 s.
@@ -820,7 +951,6 @@ mod tests {
             y_m: [2000.0, 2000.0],
         });
         s.validate().unwrap();
-        s.multi.as_mut().unwrap().jitter_m = 50.0;
         assert_eq!(s.validate().unwrap_err().field, "aircraft[1].start");
         let mut s = head_on();
         s.aircraft

@@ -10,12 +10,24 @@
 
 use std::sync::Arc;
 
-use crate::sim::multi_env::MultiEnv;
+use crate::sim::multi_env::{MultiEnv, MultiEnvState};
 use crate::sim::scenario::Scenario;
 use crate::sim::vec_env::EpisodeStats;
 
 /// Flies aircraft `k` of episode `i` that is not a learner: `(i, env, k, action)`.
 pub type Pilot<'a> = dyn FnMut(usize, &MultiEnv, usize, &mut [f32]) + 'a;
+
+/// The episodes and rows between two steps ([`MultiVecEnv::state`]; floats as their bits).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MultiVecEnvState {
+    episodes: Vec<MultiEnvState>,
+    /// Each row's current observation.
+    obs: Vec<u32>,
+    /// Whether each row's aircraft flies.
+    active: Vec<bool>,
+    /// Each row's running return (f64 bits).
+    returns: Vec<u64>,
+}
 
 /// `episodes` multi-agent episodes, `learners` rows each.
 pub struct MultiVecEnv {
@@ -242,6 +254,43 @@ impl MultiVecEnv {
                 }
             }
         }
+    }
+
+    /// Every episode mid-flight and every row, between two steps.
+    pub fn state(&self) -> MultiVecEnvState {
+        MultiVecEnvState {
+            episodes: self.envs.iter().map(MultiEnv::state).collect(),
+            obs: self.obs.iter().map(|o| o.to_bits()).collect(),
+            active: self.active.clone(),
+            returns: self.returns.iter().map(|r| r.to_bits()).collect(),
+        }
+    }
+
+    /// Puts back what [`MultiVecEnv::state`] took from episodes of the same scenario and
+    /// count (the global states recomputed where tracked).
+    pub fn restore(&mut self, s: &MultiVecEnvState) -> Result<(), String> {
+        if s.episodes.len() != self.envs.len()
+            || s.obs.len() != self.obs.len()
+            || s.active.len() != self.active.len()
+            || s.returns.len() != self.returns.len()
+        {
+            return Err(format!(
+                "a rollout state of {} multi-agent episodes × {} rows, the run has {} × {}",
+                s.episodes.len(),
+                s.active.len(),
+                self.envs.len(),
+                self.active.len()
+            ));
+        }
+        for (i, e) in s.episodes.iter().enumerate() {
+            self.envs[i].restore(e)?;
+            self.copy_state(i);
+        }
+        self.obs = s.obs.iter().map(|&b| f32::from_bits(b)).collect();
+        self.active.clone_from(&s.active);
+        self.returns = s.returns.iter().map(|&b| f64::from_bits(b)).collect();
+        self.finished.clear();
+        Ok(())
     }
 
     /// Takes the agent-episodes (one per learning aircraft's flight) finished since the

@@ -40,6 +40,15 @@ pub struct EnvState {
     episode_draws: Vec<u64>,
 }
 
+/// One aircraft of a multi-agent episode, mid-episode: its [`EnvState`] (its traffic as the
+/// intruders), its goal and who flies each of its traffic (f32 bits).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AircraftState {
+    env: EnvState,
+    goal: [u32; 2],
+    traffic: Vec<Option<Control>>,
+}
+
 /// An intruder's state: constant velocity within an episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intruder {
@@ -164,6 +173,32 @@ impl UasEnv {
     /// Puts back a state taken by [`UasEnv::state`] from an environment of the same
     /// experiment; an error when its intruder count differs.
     pub fn restore(&mut self, s: &EnvState) -> Result<(), String> {
+        self.restore_with(s, None)
+    }
+
+    /// A multi-agent aircraft's state: [`UasEnv::state`] (its traffic as the intruders),
+    /// its goal and its traffic's controllers.
+    pub(crate) fn aircraft_state(&self) -> AircraftState {
+        AircraftState {
+            env: self.state(),
+            goal: [self.goal.x.to_bits(), self.goal.y.to_bits()],
+            traffic: self.traffic_control.clone(),
+        }
+    }
+
+    /// Puts back a state taken by [`UasEnv::aircraft_state`] (its traffic of any size).
+    pub(crate) fn restore_aircraft(&mut self, s: &AircraftState) -> Result<(), String> {
+        let n = s.traffic.len();
+        self.restore_with(&s.env, Some(n))?;
+        self.goal = Vector::new(f32::from_bits(s.goal[0]), f32::from_bits(s.goal[1]));
+        let traffic = std::mem::take(&mut self.intruders);
+        self.set_traffic_now(&traffic, &s.traffic);
+        Ok(())
+    }
+
+    /// [`UasEnv::restore`] with `traffic` intruders (a multi-agent aircraft's), or the
+    /// experiment's.
+    fn restore_with(&mut self, s: &EnvState, traffic: Option<usize>) -> Result<(), String> {
         const OWN: usize = 10;
         if !s.episode_draws.is_empty() {
             let bits: Vec<f64> = s.episode_draws.iter().map(|&b| f64::from_bits(b)).collect();
@@ -171,7 +206,7 @@ impl UasEnv {
             self.episode_draws = draws;
             self.fly_scenario(exp);
         }
-        let n = self.exp.intruders.len();
+        let n = traffic.unwrap_or(self.exp.intruders.len());
         if s.floats.len() != OWN + 4 * n {
             return Err(format!(
                 "environment state of {} values, this experiment's has {}",

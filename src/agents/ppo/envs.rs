@@ -40,19 +40,29 @@ impl Envs {
         Envs::Multi { envs, pilots }
     }
 
-    /// The single-ownship environments (checkpointed rollouts), if these are.
-    pub(crate) fn single(&self) -> Option<&VecEnv<MadeEnv>> {
+    /// The rollout state a checkpoint carries: the episodes in flight, `next_obs` and the
+    /// `recent` episodes.
+    pub(crate) fn rollout_state(
+        &self,
+        next_obs: &[f32],
+        recent: &std::collections::VecDeque<EpisodeStats>,
+    ) -> crate::agents::checkpoint::RolloutState {
+        use crate::agents::checkpoint::RolloutState;
         match self {
-            Envs::Single(v) => Some(v),
-            Envs::Multi { .. } => None,
+            Envs::Single(v) => RolloutState::capture(v, next_obs, recent),
+            Envs::Multi { envs, .. } => RolloutState::capture_multi(envs, next_obs, recent),
         }
     }
 
-    /// The same, mutably.
-    pub(crate) fn single_mut(&mut self) -> Option<&mut VecEnv<MadeEnv>> {
+    /// Puts the episodes of a checkpoint's rollout back; returns the next observations and
+    /// the recent episodes.
+    pub(crate) fn restore_rollout(
+        &mut self,
+        r: &crate::agents::checkpoint::RolloutState,
+    ) -> Result<(Vec<f32>, std::collections::VecDeque<EpisodeStats>), String> {
         match self {
-            Envs::Single(v) => Some(v),
-            Envs::Multi { .. } => None,
+            Envs::Single(v) => r.restore(v),
+            Envs::Multi { envs, .. } => r.restore_multi(envs),
         }
     }
 

@@ -167,9 +167,10 @@ impl PpoTrainer {
     }
 
     /// Continues the run saved in `path`: model, optimizer, normalisers, RNG, step count,
-    /// log and (checkpoint format 4 on) every environment's episode continue, so the run goes
-    /// on bit for bit as an uninterrupted one. From formats 1–3 the environments start fresh
-    /// episodes (their seed mixes the run seed and the iteration).
+    /// log and (checkpoint format 4 on) every environment's episode continue — a single
+    /// ownship's or every multi-agent episode in flight — so the run goes on bit for bit as
+    /// an uninterrupted one. From formats 1–3 the environments start fresh episodes (their
+    /// seed mixes the run seed and the iteration).
     pub fn resume(setup: &TrainSetup, path: &Path) -> Result<Self> {
         let (cfg, lag) = setup.algorithm.ppo_schedule();
         let cfg = &cfg;
@@ -237,21 +238,16 @@ impl PpoTrainer {
 
     /// Puts the environments back mid-episode as a checkpoint saw them.
     fn restore_rollout(&mut self, r: &RolloutState) -> std::result::Result<(), String> {
-        let envs = self
-            .envs
-            .single_mut()
-            .ok_or("a multi-agent run's checkpoint carries no rollout")?;
-        let (next_obs, recent) = r.restore(envs)?;
+        let (next_obs, recent) = self.envs.restore_rollout(r)?;
         self.next_obs = next_obs;
         self.recent = recent;
         Ok(())
     }
 
-    /// The rollout state a checkpoint carries ([`RolloutState`]).
-    /// `None` for a multi-agent run: its episodes start afresh on resuming.
+    /// The rollout state a checkpoint carries ([`RolloutState`]): every environment's
+    /// episode, a single ownship's or a multi-agent one's.
     fn rollout_state(&self) -> Option<RolloutState> {
-        let envs = self.envs.single()?;
-        Some(RolloutState::capture(envs, &self.next_obs, &self.recent))
+        Some(self.envs.rollout_state(&self.next_obs, &self.recent))
     }
 
     fn assemble(
