@@ -103,7 +103,8 @@ fn mappo_learns_the_two_aircraft_swap() {
     assert!(err.to_string().contains("mappo"), "{err}");
 }
 
-/// A MAPPO run resumes from its checkpoint, critic input width and counts kept.
+/// A MAPPO run of another scenario resumes from its checkpoint, counts kept (the bit-for-bit
+/// comparison is `a_multi_agent_run_resumes_bit_for_bit`).
 #[test]
 fn a_mappo_run_resumes() {
     let exp = common::exp(

@@ -316,6 +316,48 @@ fn an_evaluation_can_record_chosen_episodes_only() {
     }
 }
 
+/// `--record failures` of a multi-agent evaluation keeps every episode in which any aircraft
+/// failed, not only its first agent's failures.
+#[test]
+fn a_multi_agent_recording_of_failures_keeps_any_aircraft_s() {
+    use workbench::app::recording::EpisodeSelection;
+    // The shipped shared policy: 166 / 200 all-agents successes, its failures spread over
+    // the three aircraft.
+    let exp = common::exp("multi_moving_mixed", &["evaluation.protocol.episodes=40"]);
+    let ckpt = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("experiments/trained/multi_moving_mixed/seed1/checkpoint.ckpt");
+    let (mut policy, _, _) = workbench::agents::load_policy(&ckpt, &exp.scenario).unwrap();
+    let (_, episodes) = evaluate(&exp, policy.as_mut());
+    let failed: std::collections::BTreeSet<usize> = episodes
+        .iter()
+        .filter(|e| !e.metrics.success)
+        .map(|e| e.metrics.index)
+        .collect();
+    let first_failed: std::collections::BTreeSet<usize> = episodes
+        .iter()
+        .filter(|e| !e.metrics.success && e.metrics.agent == Some(0))
+        .map(|e| e.metrics.index)
+        .collect();
+    assert!(
+        failed.len() > first_failed.len(),
+        "an episode where only a later aircraft failed: {failed:?} vs {first_failed:?}"
+    );
+    let rows: usize = episodes
+        .iter()
+        .filter(|e| e.metrics.agent == Some(0) && failed.contains(&e.metrics.index))
+        .map(|e| e.flights.as_ref().unwrap().len())
+        .sum();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("eval.rrd");
+    let mut rec = Recorder::create(&path, &exp, false, &Default::default()).unwrap();
+    rec.log_selected_episodes(&exp, &episodes, &EpisodeSelection::Failures)
+        .unwrap();
+    rec.finish().unwrap();
+    let e = decode(&path);
+    assert_eq!(e["/map/intruders/1"].temporal_rows, rows);
+    assert_eq!(e["/eval/min_separation"].temporal_rows, failed.len());
+}
+
 /// A multi-agent evaluation is recorded step by step once per episode, every aircraft its
 /// own entity tree from the episode's first step to its last: an aircraft moves while it
 /// flies and is cleared at the step after it left; scripted intruders move through the

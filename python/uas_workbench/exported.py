@@ -147,6 +147,10 @@ class ExportedPolicy:
         (PPO's state value; for SAC use ``q_value``)."""
         if self.algorithm == "sac":
             raise ValueError("a SAC export has Q networks: call q_value(obs, action)")
+        if self.algorithm == "mappo":
+            raise ValueError(
+                "a MAPPO export's critic reads the observation and the global state "
+                "(training only): it has no value of an observation alone")
         v = self._forward("critic", obs)[:, 0]
         return v[0] if np.ndim(obs) == 1 else v
 

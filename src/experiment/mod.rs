@@ -126,10 +126,16 @@ impl Experiment {
         }
         if let Some(mappo) = &self.algorithm.mappo {
             let at = "algorithm.mappo";
+            // Its critic's input rows are a second buffer, as wide as the critic reads.
+            let d = self.scenario.observation_dim();
+            let widest = mappo
+                .critic_input
+                .width(d, self.scenario.global_state_dim())
+                .max(d);
             mappo
                 .schedule(&self.algorithm.ppo)
                 .map_err(|v| within(at, v))?
-                .check_consistency(self.scenario.observation_dim())
+                .check_consistency(widest)
                 .map_err(|v| within(at, v))?;
         }
         if self.algorithm.kind == AlgorithmKind::Mappo && !self.scenario.is_multi() {

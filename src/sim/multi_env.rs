@@ -242,15 +242,22 @@ impl MultiEnv {
         if s.aircraft.len() != n
             || s.outcome.len() != n
             || s.pairs.len() != self.pairs.len()
-            || s.intruders.len() != self.base.intruders.len()
-            || s.obs.len() != self.obs.len()
+            || s.intruders.len() > self.base.intruders.len()
         {
             return Err(format!(
                 "a multi-agent episode state of {} aircraft and {} intruders, the scenario has \
-                 {n} and {}",
+                 {n} and at most {}",
                 s.aircraft.len(),
                 s.intruders.len(),
                 self.base.intruders.len()
+            ));
+        }
+        if s.obs.len() != self.obs.len() {
+            return Err(format!(
+                "a multi-agent episode state of {} observation values, the scenario's aircraft \
+                 have {}",
+                s.obs.len(),
+                self.obs.len()
             ));
         }
         for (env, a) in self.aircraft.iter_mut().zip(&s.aircraft) {
@@ -280,7 +287,9 @@ impl MultiEnv {
     /// input, never a policy's) into `out` ([`Scenario::global_state_dim`] values): per
     /// aircraft in list order its position, velocity and goal, then 1 while it flies and 0
     /// once it has left (its velocity then 0, its position where it left); then per
-    /// scripted intruder its position and velocity. Positions and goals are relative to the
+    /// scripted intruder its position and velocity. An aircraft cut by the time limit reads as
+    /// flying (the state its flight was cut in is what a truncated row bootstraps from).
+    /// Positions and goals are relative to the
     /// map's centre over its half extents (−1 … 1 inside the airspace), velocities over the
     /// fastest speed the scenario allows (the top of `dynamics.speed_range_mps`, or the
     /// initial speed when faster).
@@ -314,7 +323,7 @@ impl MultiEnv {
         let (aircraft, intruders) = out.split_at_mut(STATE_PER_AIRCRAFT * self.aircraft.len());
         for (k, row) in aircraft.chunks_exact_mut(STATE_PER_AIRCRAFT).enumerate() {
             let e = &self.aircraft[k];
-            let flying = self.flying(k);
+            let flying = matches!(self.outcome[k], Outcome::Flying | Outcome::Truncated);
             let v = if flying {
                 vel(e.velocity())
             } else {
@@ -780,6 +789,19 @@ mod tests {
                 "state[{i}] after arrival: {got} vs {w}"
             );
         }
+        // Cut by the time limit, an aircraft still reads as flying (what its row bootstraps
+        // from).
+        let mut s3 = head_on();
+        s3.episode.max_steps = 3;
+        let mut env = MultiEnv::new(Arc::new(s3), 1);
+        env.reset(Some(1));
+        for _ in 0..3 {
+            env.step(&[0.0, 0.0]);
+        }
+        assert_eq!(env.outcome(0), Outcome::Truncated);
+        env.global_state(&mut state);
+        assert_eq!((state[6], state[13]), (1.0, 1.0), "{state:?}");
+        assert!((state[2] - 0.5).abs() < 1e-6, "its velocity: {state:?}");
         // Scripted intruders follow the aircraft: position and velocity, scaled alike.
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
         let s = crate::experiment::load("multi_moving_mixed", &dir, &[])
@@ -861,7 +883,10 @@ mod tests {
             assert_eq!(fa, fb, "step {step}");
             resets += usize::from(fa.iter().any(|e| e.length >= 450));
         }
-        assert!(resets > 0, "the episodes reached the time limit and began again");
+        assert!(
+            resets > 0,
+            "the episodes reached the time limit and began again"
+        );
         // A state of another layout is refused.
         let mut c = MultiVecEnv::new(2, 1, &s);
         assert!(c.restore(&state).is_err());
@@ -951,6 +976,7 @@ mod tests {
             y_m: [2000.0, 2000.0],
         });
         s.validate().unwrap();
+        s.multi.as_mut().unwrap().jitter_m = 50.0;
         assert_eq!(s.validate().unwrap_err().field, "aircraft[1].start");
         let mut s = head_on();
         s.aircraft

@@ -275,7 +275,7 @@ impl MultiVecEnv {
             || s.returns.len() != self.returns.len()
         {
             return Err(format!(
-                "a rollout state of {} multi-agent episodes × {} rows, the run has {} × {}",
+                "a rollout state of {} multi-agent episodes and {} rows, the run has {} and {}",
                 s.episodes.len(),
                 s.active.len(),
                 self.envs.len(),

@@ -36,7 +36,7 @@ pub const SECTIONS: &[(&str, &str)] = &[
     ("state", "the trainer's state as JSON (below)"),
     (
         "model",
-        "the actor, the critic (MAPPO's reading `critic_dim` values; PPO-Lagrangian's cost critic beside it) and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
+        "the actor, the critic (MAPPO's reads `critic_dim` values), PPO-Lagrangian's cost critic, and `log_std` as a burnpack record (burn-store), layers `layers.<k>`",
     ),
     (
         "optimizer",

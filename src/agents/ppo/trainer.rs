@@ -183,7 +183,7 @@ impl PpoTrainer {
                 path: path.to_path_buf(),
                 message: format!(
                     "its critic reads {have} values, this experiment's {} critic {want} \
-                     (algorithm.kind, or the number of aircraft and intruders)",
+                     (algorithm.mappo.critic_input, or the number of aircraft and intruders)",
                     setup.algorithm.kind.name()
                 ),
             });
@@ -259,13 +259,12 @@ impl PpoTrainer {
     ) -> Self {
         let exp = setup.scenario.clone();
         let (cfg, lag) = setup.algorithm.ppo_schedule();
-        let envs = Envs::new(
+        let mut envs = Envs::new(
             &exp,
             &setup.baselines,
             cfg.num_envs,
             env_seed(progress.seed, progress.iteration),
         );
-        let mut envs = envs;
         let mappo = setup.algorithm.mappo().map(|m| m.critic_input);
         if mappo.is_some() {
             envs.track_global_state();

@@ -4,6 +4,7 @@
 //! last; an aircraft that leaves the airspace is cleared from the map (and its separation
 //! line broken) at the step after its last.
 
+use super::episodes::changed;
 use super::*;
 use crate::protocol::multi::Flights;
 
@@ -70,21 +71,16 @@ impl super::episodes::EpisodeColumns {
     ) {
         let sep = exp.scenario.safety.separation_m;
         let n_int = flights.intruders.len();
-        if self.intruders.len() < n_int {
-            self.intruders.resize(n_int, Vec::new());
-            self.zones.resize(n_int, Vec::new());
-        }
         if self.aircraft.len() < flights.aircraft.len() {
             self.aircraft
                 .resize_with(flights.aircraft.len(), AircraftColumns::default);
         }
-        fn changed<T: PartialEq + Copy>(col: &mut Vec<(usize, T)>, row: usize, t: usize, v: T) {
-            if t == 0 || col.last().is_none_or(|&(_, last)| last != v) {
-                col.push((row, v));
-            }
-        }
         for t in 0..flights.len() {
             let row = self.push_time(exp, episode, t, first_eval_step);
+            if t == 0 {
+                // (An intruder the spawn rule could not place this episode is absent.)
+                self.intruders_of_episode(n_int, row);
+            }
             for (k, f) in flights.aircraft.iter().enumerate() {
                 let col = &mut self.aircraft[k];
                 let Some(s) = f.states.get(t) else {
@@ -105,7 +101,7 @@ impl super::episodes::EpisodeColumns {
             for j in 0..n_int {
                 let path = &flights.intruders[j];
                 let q = path[t.min(path.len().saturating_sub(1))];
-                self.intruders[j].push([q[0], q[1], 0.0]);
+                self.intruder_at(j, row, q);
                 if sep > 0.0 {
                     // Red while any aircraft still flying is inside the ring.
                     let inside = flights.aircraft.iter().any(|f| {
@@ -270,11 +266,7 @@ impl Recorder {
                 )
             })?;
             for &row in &a.left {
-                let t = c.time[row];
-                self.rec.reset_time();
-                self.rec.set_time_sequence("episode", t.episode);
-                self.rec.set_duration_secs("sim_time", t.sim_time_s);
-                self.rec.set_time_sequence("eval_step", t.eval_step);
+                self.at_row(c.time[row]);
                 self.check(
                     self.rec
                         .log(format!("map/aircraft/{k}"), &rerun::Clear::recursive()),

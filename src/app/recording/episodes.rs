@@ -23,8 +23,8 @@ pub(super) struct EpisodeColumns {
     /// The single ownship at every row (empty for multi-agent episodes).
     ownship: Vec<[f32; 3]>,
     heading: Vec<[f32; 2]>,
-    /// Per intruder, its position at every row.
-    pub(super) intruders: Vec<Vec<[f32; 3]>>,
+    /// Per intruder, its positions.
+    pub(super) intruders: Vec<IntruderColumns>,
     radius: Vec<(usize, f32)>,
     conflict: Vec<(usize, bool)>,
     /// Per intruder, whether the ownship (any aircraft, multi-agent) is inside its
@@ -33,6 +33,44 @@ pub(super) struct EpisodeColumns {
     separation: Vec<(usize, f64)>,
     /// A multi-agent scenario's aircraft, each its own entity tree.
     pub(super) aircraft: Vec<super::aircraft::AircraftColumns>,
+}
+
+/// One intruder's positions at the rows of the episodes it flies in, and the first rows of
+/// the episodes it does not (a randomised count): it is cleared there.
+#[derive(Debug, Clone, Default)]
+pub(super) struct IntruderColumns {
+    pub(super) rows: Vec<usize>,
+    pub(super) position: Vec<[f32; 3]>,
+    pub(super) absent: Vec<usize>,
+}
+
+impl EpisodeColumns {
+    /// Room for `n` intruders; the ones beyond `n` of an episode starting at `row` are
+    /// marked absent there.
+    pub(super) fn intruders_of_episode(&mut self, n: usize, row: usize) {
+        if self.intruders.len() < n {
+            self.intruders.resize(n, IntruderColumns::default());
+            self.zones.resize(n, Vec::new());
+        }
+        for col in &mut self.intruders[n..] {
+            col.absent.push(row);
+        }
+    }
+
+    /// Intruder `j`'s position at `row`.
+    pub(super) fn intruder_at(&mut self, j: usize, row: usize, q: [f32; 2]) {
+        let col = &mut self.intruders[j];
+        col.rows.push(row);
+        col.position.push([q[0], q[1], 0.0]);
+    }
+}
+
+/// Pushes `(row, v)` onto a column of changes at state `t` of an episode: at its first state,
+/// and where the value changes.
+pub(super) fn changed<T: PartialEq + Copy>(col: &mut Vec<(usize, T)>, row: usize, t: usize, v: T) {
+    if t == 0 || col.last().is_none_or(|&(_, last)| last != v) {
+        col.push((row, v));
+    }
 }
 
 /// Sends one entity's columns: its rows, and the columns of a range of them.
@@ -74,17 +112,11 @@ impl EpisodeColumns {
         let tr = &ep.trajectory;
         let n_int = tr.intruder_count;
         let sep = exp.scenario.safety.separation_m;
-        if self.intruders.len() < n_int {
-            self.intruders.resize(n_int, Vec::new());
-            self.zones.resize(n_int, Vec::new());
-        }
-        fn changed<T: PartialEq + Copy>(col: &mut Vec<(usize, T)>, row: usize, t: usize, v: T) {
-            if t == 0 || col.last().is_none_or(|&(_, last)| last != v) {
-                col.push((row, v));
-            }
-        }
         for (t, own) in tr.ownship.iter().enumerate() {
             let row = self.push_time(exp, ep.metrics.index, t, first_eval_step);
+            if t == 0 {
+                self.intruders_of_episode(n_int, row);
+            }
             self.ownship.push([own[0], own[1], 0.0]);
             self.heading
                 .push([own[2].cos() * 120.0, own[2].sin() * 120.0]);
@@ -92,7 +124,7 @@ impl EpisodeColumns {
             changed(&mut self.conflict, row, t, tr.conflict[t]);
             for j in 0..n_int {
                 let q = tr.intruders[t * n_int + j];
-                self.intruders[j].push([q[0], q[1], 0.0]);
+                self.intruder_at(j, row, q);
                 if sep > 0.0 {
                     let d = ((q[0] - own[0]).powi(2) + (q[1] - own[1]).powi(2)).sqrt() as f64;
                     changed(&mut self.zones[j], row, t, d < sep);
@@ -108,12 +140,19 @@ impl EpisodeColumns {
 impl Recorder {
     /// Sets the evaluation timelines to state `t` of episode `episode`.
     pub(super) fn at(&self, exp: &Experiment, episode: usize, t: usize) {
+        self.at_row(StepTime {
+            episode: episode as i64,
+            sim_time_s: t as f64 * exp.scenario.dynamics.dt_s,
+            eval_step: self.eval_step + t as i64,
+        });
+    }
+
+    /// Sets the evaluation timelines to a recorded row's time.
+    pub(super) fn at_row(&self, t: StepTime) {
         self.rec.reset_time();
-        self.rec.set_time_sequence("episode", episode as i64);
-        self.rec
-            .set_duration_secs("sim_time", t as f64 * exp.scenario.dynamics.dt_s);
-        self.rec
-            .set_time_sequence("eval_step", self.eval_step + t as i64);
+        self.rec.set_time_sequence("episode", t.episode);
+        self.rec.set_duration_secs("sim_time", t.sim_time_s);
+        self.rec.set_time_sequence("eval_step", t.eval_step);
     }
 
     /// What an episode logs once: at its first step its paths and the aircraft's shapes, at
@@ -229,7 +268,6 @@ impl Recorder {
             }
             Ok(())
         };
-        let every: Vec<usize> = (0..c.time.len()).collect();
         // The single ownship's rows (none in a multi-agent recording).
         let own: Vec<usize> = (0..c.ownship.len()).collect();
         let color = |red: bool| rgba(if red { RED } else { BLUE });
@@ -250,14 +288,19 @@ impl Recorder {
                     .columns_of_unit_batches(),
             )
         })?;
-        for (j, positions) in c.intruders.iter().enumerate() {
-            send(&format!("map/intruders/{}", j + 1), &every, &|r| {
+        for (j, col) in c.intruders.iter().enumerate() {
+            let entity = format!("map/intruders/{}", j + 1);
+            send(&entity, &col.rows, &|r| {
                 boxed(
                     Transform3D::update_fields()
-                        .with_many_translation(positions[r].iter().copied())
+                        .with_many_translation(col.position[r].iter().copied())
                         .columns_of_unit_batches(),
                 )
             })?;
+            for &row in &col.absent {
+                self.at_row(c.time[row]);
+                self.check(self.rec.log(entity.as_str(), &rerun::Clear::recursive()))?;
+            }
         }
         // Where they change: the ownship's radius (its speed), its colour (red in conflict),
         // each intruder ring's colour and width (red, wider, while the ownship is inside).

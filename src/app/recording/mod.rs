@@ -220,9 +220,15 @@ impl Recorder {
         self.log_overview(exp, episodes)?;
         // A multi-agent protocol's episode is recorded once (its first agent's row carries
         // every aircraft's flight): the agents' rows share the episode's timeline.
+        // (An episode is kept when any of its agents' rows is: a failure of any aircraft.)
+        let kept: std::collections::BTreeSet<usize> = episodes
+            .iter()
+            .filter(|e| selected.keeps(e))
+            .map(|e| e.metrics.index)
+            .collect();
         let chosen: Vec<&Episode> = episodes
             .iter()
-            .filter(|e| selected.keeps(e) && e.metrics.agent.is_none_or(|a| a == 0))
+            .filter(|e| kept.contains(&e.metrics.index) && e.metrics.agent.is_none_or(|a| a == 0))
             .collect();
         let mut cols = episodes::EpisodeColumns::default();
         for ep in &chosen {
