@@ -133,6 +133,27 @@ pub struct Algorithm {
     pub load_policy: fn(&Path, &Scenario) -> Result<Box<dyn Policy + Send>>,
 }
 
+// The PPO family (PPO, PPO-Lagrangian, MAPPO) shares one trainer, one checkpoint layout and
+// one deployed policy: `PpoTrainer` reads which one from the setup's `[algorithm]`.
+
+/// The paper's networks: two tanh layers of 64 in each.
+fn ppo_networks() -> Networks {
+    crate::agents::ppo::network::ActorCritic::two_tanh(64)
+}
+fn ppo_train(setup: &TrainSetup, seed: u64) -> Result<Box<dyn Trainer>> {
+    Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed)))
+}
+fn ppo_resume(setup: &TrainSetup, path: &Path) -> Result<Box<dyn Trainer>> {
+    Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
+        setup, path,
+    )?))
+}
+fn ppo_load_policy(path: &Path, scenario: &Scenario) -> Result<Box<dyn Policy + Send>> {
+    Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
+        path, scenario,
+    )?))
+}
+
 /// Every training algorithm. Adding one: a folder in `agents/` with its config and trainer,
 /// a variant of [`AlgorithmKind`], a field of [`AlgorithmConfig`], and one entry here.
 pub const ALGORITHMS: &[Algorithm] = &[
@@ -140,21 +161,12 @@ pub const ALGORITHMS: &[Algorithm] = &[
         kind: AlgorithmKind::Ppo,
         name: "ppo",
         about: "proximal policy optimisation (Schulman et al. 2017), as the paper trains with Baselines",
-        // The paper's: two tanh layers of 64 in each network.
-        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
+        default_networks: ppo_networks,
         metrics: || crate::agents::ppo::log::METRICS,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
-        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
-        resume: |setup, path| {
-            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
-                setup, path,
-            )?))
-        },
-        load_policy: |path, scenario| {
-            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
-                path, scenario,
-            )?))
-        },
+        train: ppo_train,
+        resume: ppo_resume,
+        load_policy: ppo_load_policy,
     },
     Algorithm {
         kind: AlgorithmKind::Sac,
@@ -182,41 +194,23 @@ pub const ALGORITHMS: &[Algorithm] = &[
         kind: AlgorithmKind::PpoLagrangian,
         name: "ppo_lagrangian",
         about: "PPO-Lagrangian (Ray, Achiam & Amodei 2019; OmniSafe's PPOLag): PPO with a cost critic and a Lagrange multiplier on the conflict cost",
-        // The paper's: two tanh layers of 64 in each network.
-        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
+        default_networks: ppo_networks,
         metrics: crate::agents::ppo::lagrangian::metrics,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
-        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
-        resume: |setup, path| {
-            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
-                setup, path,
-            )?))
-        },
-        load_policy: |path, scenario| {
-            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
-                path, scenario,
-            )?))
-        },
+        train: ppo_train,
+        resume: ppo_resume,
+        load_policy: ppo_load_policy,
     },
     Algorithm {
         kind: AlgorithmKind::Mappo,
         name: "mappo",
         about: "MAPPO (Yu et al. 2022): the shared multi-agent policy with a centralised critic on the global state (multi-agent scenarios only)",
-        // The paper's: two tanh layers of 64 in each network.
-        default_networks: || crate::agents::ppo::network::ActorCritic::two_tanh(64),
+        default_networks: ppo_networks,
         metrics: || crate::agents::ppo::log::METRICS,
         checkpoint: crate::agents::ppo::checkpoint::LAYOUT,
-        train: |setup, seed| Ok(Box::new(crate::agents::ppo::PpoTrainer::new(setup, seed))),
-        resume: |setup, path| {
-            Ok(Box::new(crate::agents::ppo::PpoTrainer::resume(
-                setup, path,
-            )?))
-        },
-        load_policy: |path, scenario| {
-            Ok(Box::new(crate::agents::ppo::PpoPolicy::load(
-                path, scenario,
-            )?))
-        },
+        train: ppo_train,
+        resume: ppo_resume,
+        load_policy: ppo_load_policy,
     },
 ];
 

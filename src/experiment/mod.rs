@@ -105,38 +105,39 @@ impl Experiment {
             field: format!("{prefix}.{}", v.field),
             message: v.message,
         };
-        self.algorithm
-            .ppo
-            .check_consistency(self.scenario.observation_dim())
-            .map_err(|v| within("algorithm.ppo", v))?;
+        // Every PPO schedule present — PPO's, and those PPO-Lagrangian's and MAPPO's tables
+        // make over it — whichever trains, with the widest row its batch buffers hold.
+        let d = self.scenario.observation_dim();
+        let mut schedules = vec![("algorithm.ppo", self.algorithm.ppo.clone(), d)];
         if let Some(lag) = &self.algorithm.ppo_lagrangian {
             let at = "algorithm.ppo_lagrangian";
-            let schedule = lag
+            let cfg = lag
                 .schedule(&self.algorithm.ppo)
                 .map_err(|v| within(at, v))?;
-            schedule
-                .check_consistency(self.scenario.observation_dim())
+            schedules.push((at, cfg, d));
+        }
+        if let Some(mappo) = &self.algorithm.mappo {
+            let at = "algorithm.mappo";
+            let cfg = mappo
+                .schedule(&self.algorithm.ppo)
                 .map_err(|v| within(at, v))?;
+            // Its critic's input rows are a second buffer, as wide as the critic reads.
+            let critic = mappo
+                .critic_input
+                .width(d, self.scenario.global_state_dim());
+            schedules.push((at, cfg, critic.max(d)));
+        }
+        for (at, cfg, width) in &schedules {
+            cfg.check_consistency(*width).map_err(|v| within(at, v))?;
+        }
+        if let Some(lag) = &self.algorithm.ppo_lagrangian {
             let max_cost = if self.scenario.safety.conflict_terminates {
                 1.0
             } else {
                 self.scenario.episode.max_steps as f64
             };
-            lag.check(max_cost).map_err(|v| within(at, v))?;
-        }
-        if let Some(mappo) = &self.algorithm.mappo {
-            let at = "algorithm.mappo";
-            // Its critic's input rows are a second buffer, as wide as the critic reads.
-            let d = self.scenario.observation_dim();
-            let widest = mappo
-                .critic_input
-                .width(d, self.scenario.global_state_dim())
-                .max(d);
-            mappo
-                .schedule(&self.algorithm.ppo)
-                .map_err(|v| within(at, v))?
-                .check_consistency(widest)
-                .map_err(|v| within(at, v))?;
+            lag.check(max_cost)
+                .map_err(|v| within("algorithm.ppo_lagrangian", v))?;
         }
         if self.algorithm.kind == AlgorithmKind::Mappo && !self.scenario.is_multi() {
             return Err(Violation {
@@ -156,24 +157,7 @@ impl Experiment {
                 });
             }
             let learners = self.scenario.learner_count();
-            // Every PPO schedule present (PPO's, and those PPO-Lagrangian's and MAPPO's
-            // tables make), whichever trains.
-            let mut schedules = vec![("algorithm.ppo", self.algorithm.ppo.clone())];
-            if let Some(lag) = &self.algorithm.ppo_lagrangian {
-                let at = "algorithm.ppo_lagrangian";
-                let cfg = lag
-                    .schedule(&self.algorithm.ppo)
-                    .map_err(|v| within(at, v))?;
-                schedules.push((at, cfg));
-            }
-            if let Some(mappo) = &self.algorithm.mappo {
-                let at = "algorithm.mappo";
-                let cfg = mappo
-                    .schedule(&self.algorithm.ppo)
-                    .map_err(|v| within(at, v))?;
-                schedules.push((at, cfg));
-            }
-            for (at, cfg) in schedules {
+            for (at, cfg, _) in &schedules {
                 if !cfg.num_envs.is_multiple_of(learners) {
                     return Err(Violation {
                         field: format!("{at}.num_envs"),

@@ -453,7 +453,7 @@ impl PpoTrainer {
                 if self.envs.truncated()[i] && !self.envs.terminated()[i] {
                     let mut fo = self.envs.final_obs()[i * d..(i + 1) * d].to_vec();
                     self.p.obs_norm.apply(&mut fo);
-                    let cin = self.critic_input(&fo, i..i + 1, true).into_owned();
+                    let cin = self.critic_input(&fo, i..i + 1, true);
                     final_values[step * n + i] = self.plain.value(&cin);
                     if let Some(cc) = &cost_critic {
                         final_cost_values[step * n + i] =
@@ -482,7 +482,7 @@ impl PpoTrainer {
         };
         self.timings.decisions += decided as u64;
         self.p.global_step += decided as u64;
-        let last_input = self.critic_input(&self.next_obs, 0..n, false).into_owned();
+        let last_input = self.critic_input(&self.next_obs, 0..n, false);
         let last_values = flat::forward_rows(&critic, critic_act, &last_input, n);
 
         // --- Advantages ---------------------------------------------------------------------

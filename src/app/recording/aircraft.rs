@@ -214,23 +214,16 @@ impl Recorder {
         c: &super::episodes::EpisodeColumns,
         send: &super::episodes::Send<'_>,
     ) -> Result<()> {
-        use super::episodes::boxed;
+        use super::episodes::{boxed, send_headings, send_translations};
         for (k, a) in c.aircraft.iter().enumerate() {
             let own = colour(k);
-            send(&format!("map/aircraft/{k}"), &a.rows, &|r| {
-                boxed(
-                    Transform3D::update_fields()
-                        .with_many_translation(a.position[r].iter().copied())
-                        .columns_of_unit_batches(),
-                )
-            })?;
-            send(&format!("map/aircraft/{k}/heading"), &a.rows, &|r| {
-                boxed(
-                    Arrows2D::update_fields()
-                        .with_vectors(a.heading[r].iter().copied())
-                        .columns_of_unit_batches(),
-                )
-            })?;
+            send_translations(send, &format!("map/aircraft/{k}"), &a.rows, &a.position)?;
+            send_headings(
+                send,
+                &format!("map/aircraft/{k}/heading"),
+                &a.rows,
+                &a.heading,
+            )?;
             let rows: Vec<usize> = a.radius.iter().map(|&(row, _)| row).collect();
             send(&format!("map/aircraft/{k}/body"), &rows, &|r| {
                 boxed(

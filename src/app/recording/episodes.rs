@@ -84,6 +84,38 @@ pub(super) type Send<'a> = dyn Fn(
 /// Columns of one chunk.
 pub(super) type Cols = Box<dyn Iterator<Item = rerun::SerializedComponentColumn>>;
 
+/// Sends an entity's translation at each of `rows` (`positions[i]` at `rows[i]`).
+pub(super) fn send_translations(
+    send: &Send<'_>,
+    entity: &str,
+    rows: &[usize],
+    positions: &[[f32; 3]],
+) -> Result<()> {
+    send(entity, rows, &|r| {
+        boxed(
+            Transform3D::update_fields()
+                .with_many_translation(positions[r].iter().copied())
+                .columns_of_unit_batches(),
+        )
+    })
+}
+
+/// Sends a heading arrow's vector at each of `rows`.
+pub(super) fn send_headings(
+    send: &Send<'_>,
+    entity: &str,
+    rows: &[usize],
+    vectors: &[[f32; 2]],
+) -> Result<()> {
+    send(entity, rows, &|r| {
+        boxed(
+            Arrows2D::update_fields()
+                .with_vectors(vectors[r].iter().copied())
+                .columns_of_unit_batches(),
+        )
+    })
+}
+
 /// The columns of a serialisation, boxed.
 pub(super) fn boxed<I: Iterator<Item = rerun::SerializedComponentColumn> + 'static>(
     r: rerun::SerializationResult<I>,
@@ -274,29 +306,11 @@ impl Recorder {
         self.send_aircraft_columns(c, &send)?;
 
         // Every step: where the aircraft are and where the ownship heads.
-        send("map/ownship", &own, &|r| {
-            boxed(
-                Transform3D::update_fields()
-                    .with_many_translation(c.ownship[r].iter().copied())
-                    .columns_of_unit_batches(),
-            )
-        })?;
-        send("map/ownship/heading", &own, &|r| {
-            boxed(
-                Arrows2D::update_fields()
-                    .with_vectors(c.heading[r].iter().copied())
-                    .columns_of_unit_batches(),
-            )
-        })?;
+        send_translations(&send, "map/ownship", &own, &c.ownship)?;
+        send_headings(&send, "map/ownship/heading", &own, &c.heading)?;
         for (j, col) in c.intruders.iter().enumerate() {
             let entity = format!("map/intruders/{}", j + 1);
-            send(&entity, &col.rows, &|r| {
-                boxed(
-                    Transform3D::update_fields()
-                        .with_many_translation(col.position[r].iter().copied())
-                        .columns_of_unit_batches(),
-                )
-            })?;
+            send_translations(&send, &entity, &col.rows, &col.position)?;
             for &row in &col.absent {
                 self.at_row(c.time[row]);
                 self.check(self.rec.log(entity.as_str(), &rerun::Clear::recursive()))?;
