@@ -296,7 +296,8 @@ fn the_binary_refuses_a_bad_distribution() {
 }
 
 /// Each shipped `<case>_robust` experiment is its case at the nominal values — the same
-/// world, observation layout, reward and protocols — with distributions to train on.
+/// world, observation layout and protocols, and but for moving_stochastic_robust's berth and
+/// smoothness penalty the same reward — with distributions to train on.
 #[test]
 fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
     for (robust, case) in [
@@ -314,6 +315,22 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
         let mut nominal = r.scenario.nominal_episode();
         nominal.name = c.scenario.name.clone();
         nominal.summary = c.scenario.summary.clone();
+        if robust == "moving_stochastic_robust" {
+            // Trained on a wider berth and the smoothness penalty (the file says why); the
+            // reward is training's only: the protocols score successes.
+            let (rw, cw) = (&nominal.reward, &c.scenario.reward);
+            assert_eq!(
+                (rw.c_3, rw.conflict, rw.c_turn),
+                (18.0, 500.0, 0.05),
+                "{robust}"
+            );
+            assert_eq!(
+                (cw.c_3, cw.conflict, cw.c_turn),
+                (12.0, 180.0, 0.0),
+                "{robust}"
+            );
+            nominal.reward = c.scenario.reward.clone();
+        }
         assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
         // Trained as its case, but for moving_stochastic_robust's entropy bonus (0: with the
         // paper's 0.01 its policy's spread runs away on the randomised case; the file says so)
