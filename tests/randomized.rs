@@ -329,7 +329,10 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
                 (12.0, 180.0, 0.0),
                 "{robust}"
             );
-            nominal.reward = c.scenario.reward.clone();
+            // Every other reward term is the case's (the equality below checks them).
+            nominal.reward.c_3 = cw.c_3;
+            nominal.reward.conflict = cw.conflict;
+            nominal.reward.c_turn = cw.c_turn;
         }
         assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
         // Trained as its case, but for moving_stochastic_robust's entropy bonus (0: with the
