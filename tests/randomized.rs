@@ -321,7 +321,7 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
             let (rw, cw) = (&nominal.reward, &c.scenario.reward);
             assert_eq!(
                 (rw.c_3, rw.conflict, rw.c_turn),
-                (18.0, 500.0, 0.05),
+                (18.0, 500.0, 0.15),
                 "{robust}"
             );
             assert_eq!(
