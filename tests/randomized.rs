@@ -230,6 +230,96 @@ fn counts_curriculum_and_resume_of_a_randomised_episode() {
     }
 }
 
+/// `observation.intruder_order = "shuffled"`: each training episode lists its intruders
+/// (and so fills their slots) in a fresh, seeded, uniformly drawn order, every order
+/// occurring; the protocols keep the listed order; a shuffled episode resumes bit for bit.
+#[test]
+fn shuffled_intruders_are_a_seeded_permutation_per_training_episode() {
+    let exp = common::exp(
+        "moving_stochastic",
+        &["observation.intruder_order=\"shuffled\""],
+    );
+    let s = &exp.scenario;
+    let listed: Vec<[f64; 2]> = s.intruders.iter().map(|i| i.heading_deg).collect();
+    // Which listed entry each slot holds, identified by its heading range (distinct here).
+    let order = |episode: &Scenario| -> Vec<usize> {
+        episode
+            .intruders
+            .iter()
+            .map(|i| listed.iter().position(|h| *h == i.heading_deg).unwrap())
+            .collect()
+    };
+    let orders = |seed: u64| -> Vec<Vec<usize>> {
+        let mut env = make_training_env(s, seed);
+        let mut obs = vec![0.0; env.observation_dim()];
+        (0..600)
+            .map(|k| {
+                env.reset(Some(seed + k), &mut obs);
+                order(env.unwrapped().scenario())
+            })
+            .collect()
+    };
+    let drawn = orders(3);
+    assert_eq!(drawn, orders(3), "seeded");
+    let mut seen = std::collections::BTreeMap::new();
+    for o in &drawn {
+        let mut sorted = o.clone();
+        sorted.sort_unstable();
+        assert_eq!(
+            sorted,
+            [0, 1, 2],
+            "a permutation of the listed entries: {o:?}"
+        );
+        *seen.entry(o.clone()).or_insert(0usize) += 1;
+    }
+    // All 3! orders, each near 100 of 600 (binomial sd 9.1).
+    assert_eq!(seen.len(), 6, "{seen:?}");
+    assert!(seen.values().all(|&n| (60..=140).contains(&n)), "{seen:?}");
+    // The protocols fly the listed order, as the unshuffled case does, bit for bit.
+    let plain = common::exp("moving_stochastic", &[]);
+    assert_eq!(
+        observations(s, 9, false, 300),
+        observations(&plain.scenario, 9, false, 300)
+    );
+    let mut env = make_env(s, 1);
+    let mut obs = vec![0.0; env.observation_dim()];
+    for k in 0..20 {
+        env.reset(Some(k), &mut obs);
+        assert_eq!(order(env.unwrapped().scenario()), [0, 1, 2]);
+    }
+    // A shuffled episode's state, mid-flight, restores into a fresh environment.
+    let mut env = make_training_env(s, 5);
+    let mut k = 0;
+    loop {
+        env.reset(Some(100 + k), &mut obs);
+        if order(env.unwrapped().scenario()) != [0, 1, 2] {
+            break;
+        }
+        k += 1;
+    }
+    let action = vec![0.3f32];
+    for _ in 0..20 {
+        env.step(&action, &mut obs);
+    }
+    let state = env.unwrapped().state();
+    let mut fresh = make_training_env(s, 0);
+    fresh.unwrapped_mut().restore(&state).unwrap();
+    assert_eq!(
+        order(fresh.unwrapped().scenario()),
+        order(env.unwrapped().scenario())
+    );
+    let (mut a, mut b) = (obs.clone(), obs.clone());
+    for _ in 0..30 {
+        let ta = env.step(&action, &mut a);
+        let tb = fresh.step(&action, &mut b);
+        assert_eq!(ta.reward.to_bits(), tb.reward.to_bits());
+        assert_eq!(
+            a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            b.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+}
+
 /// Bad distributions are refused before any work, naming the field.
 #[test]
 fn bad_randomisations_are_errors_naming_the_field() {
@@ -267,6 +357,19 @@ fn bad_randomisations_are_errors_naming_the_field() {
     let e = load(&["intruders.0.speed_mps={ uniform = [10.0, 50000.0] }"]);
     assert!(
         e.contains("intruders[0].speed_mps") && e.contains("50000"),
+        "{e}"
+    );
+    let e = load(&["observation.intruder_order=\"random\""]);
+    assert!(e.contains("observation.intruder_order"), "{e}");
+    let e = workbench::experiment::load(
+        "multi_crossing_4",
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
+        &["observation.intruder_order=\"shuffled\"".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("observation.intruder_order") && e.contains("multi-agent"),
         "{e}"
     );
     let e = load(&["curriculum={ start = 0.1, end = 0.2 }"]);

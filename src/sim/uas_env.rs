@@ -5,6 +5,7 @@
 use std::f32::consts::PI;
 use std::sync::Arc;
 
+use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rapier2d::math::Vector;
@@ -14,7 +15,7 @@ use crate::sim::env::{Env, StepInfo, Transition};
 use crate::sim::observation::ObservationInput;
 use crate::sim::reward::RewardInput;
 use crate::sim::scenario::multi::Control;
-use crate::sim::scenario::{Scenario, Start, Uncertainty};
+use crate::sim::scenario::{IntruderOrder, Scenario, Start, Uncertainty};
 use crate::sim::spawn;
 
 /// ln √(2π), the Gaussian log-density's constant (the disturbance model's here, the
@@ -38,6 +39,10 @@ pub struct EnvState {
     /// A randomised episode's drawn values, as f64 bits in draw order (a range two).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     episode_draws: Vec<u64>,
+    /// A shuffled episode's intruder order (`observation.intruder_order`): the index in the
+    /// unshuffled list of each intruder (empty: as listed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    intruder_order: Vec<u32>,
 }
 
 /// One aircraft of a multi-agent episode, mid-episode: its [`EnvState`] (its traffic as the
@@ -82,6 +87,9 @@ pub struct UasEnv {
     width: f64,
     /// This episode's drawn values (empty: none drawn).
     episode_draws: Vec<crate::sim::scenario::random::Drawn>,
+    /// This episode's intruder order, when shuffled: the index in the unshuffled list of
+    /// each intruder (empty: as listed).
+    intruder_order: Vec<u32>,
     airspace: Airspace,
     rng: Pcg64Mcg,
     goal: Vector,
@@ -113,6 +121,35 @@ pub struct UasEnv {
     intruder_pairs: Vec<(Vector, Vector)>,
     intruder_distances: Vec<f64>,
     intruders_before: Vec<Vector>,
+}
+
+/// `exp` with its intruders listed in `order` (entry k of the result is entry `order[k]`
+/// of `exp`'s list; empty: unchanged); an error when `order` is not a permutation of the
+/// list (a checkpoint of another experiment).
+fn reordered(mut exp: Scenario, order: &[u32]) -> Result<Scenario, String> {
+    if order.is_empty() {
+        return Ok(exp);
+    }
+    let n = exp.intruders.len();
+    let mut seen = vec![false; n];
+    for &k in order {
+        match seen.get_mut(k as usize) {
+            Some(s) if !*s => *s = true,
+            _ => {
+                return Err(
+                    "the environment state's intruder order does not fit the scenario".into(),
+                );
+            }
+        }
+    }
+    if order.len() != n {
+        return Err("the environment state's intruder order does not fit the scenario".into());
+    }
+    exp.intruders = order
+        .iter()
+        .map(|&k| exp.intruders[k as usize].clone())
+        .collect();
+    Ok(exp)
 }
 
 /// Wraps an angle to (-π, π].
@@ -167,6 +204,7 @@ impl UasEnv {
                     }
                 })
                 .collect(),
+            intruder_order: self.intruder_order.clone(),
         }
     }
 
@@ -200,10 +238,17 @@ impl UasEnv {
     /// experiment's.
     fn restore_with(&mut self, s: &EnvState, traffic: Option<usize>) -> Result<(), String> {
         const OWN: usize = 10;
-        if !s.episode_draws.is_empty() {
-            let bits: Vec<f64> = s.episode_draws.iter().map(|&b| f64::from_bits(b)).collect();
-            let (exp, draws) = crate::sim::scenario::random::episode_from(&self.base, &bits)?;
-            self.episode_draws = draws;
+        if !s.episode_draws.is_empty() || !s.intruder_order.is_empty() {
+            let exp = if s.episode_draws.is_empty() {
+                self.base.nominal_episode()
+            } else {
+                let bits: Vec<f64> = s.episode_draws.iter().map(|&b| f64::from_bits(b)).collect();
+                let (exp, draws) = crate::sim::scenario::random::episode_from(&self.base, &bits)?;
+                self.episode_draws = draws;
+                exp
+            };
+            let exp = reordered(exp, &s.intruder_order)?;
+            self.intruder_order = s.intruder_order.clone();
             self.fly_scenario(exp);
         }
         let n = traffic.unwrap_or(self.exp.intruders.len());
@@ -282,6 +327,7 @@ impl UasEnv {
             randomizing: false,
             width: 1.0,
             episode_draws: Vec::new(),
+            intruder_order: Vec::new(),
         }
     }
 
@@ -716,11 +762,28 @@ impl Env for UasEnv {
         if let Some(s) = seed {
             self.rng = Pcg64Mcg::seed_from_u64(s);
         }
-        if self.randomizing && !self.base.randomize.is_empty() {
-            // Domain randomisation: this episode's world, drawn first from its generator.
-            let (exp, draws) =
-                crate::sim::scenario::random::episode(&self.base, &mut self.rng, self.width);
-            self.episode_draws = draws;
+        let shuffle =
+            self.randomizing && self.base.observation.intruder_order == IntruderOrder::Shuffled;
+        if self.randomizing && !self.base.randomize.is_empty() || shuffle {
+            // Domain randomisation: this episode's world, drawn first from its generator,
+            // then (shuffled) the order of its intruders.
+            let exp = if self.base.randomize.is_empty() {
+                self.base.nominal_episode()
+            } else {
+                let (exp, draws) =
+                    crate::sim::scenario::random::episode(&self.base, &mut self.rng, self.width);
+                self.episode_draws = draws;
+                exp
+            };
+            let exp = if shuffle {
+                let mut order: Vec<u32> = (0..exp.intruders.len() as u32).collect();
+                order.shuffle(&mut self.rng);
+                let exp = reordered(exp, &order).expect("a permutation of the episode's intruders");
+                self.intruder_order = order;
+                exp
+            } else {
+                exp
+            };
             self.fly_scenario(exp);
         }
         self.draw_episode();

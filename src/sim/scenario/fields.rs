@@ -360,6 +360,12 @@ pub const FIELDS: &[Field] = &[
         Limit::Int(0, MAX_HAZARDS as i64),
         "obstacle slots: the k nearest by centre, in listed order (absent: one per listed obstacle)",
     ),
+    f(
+        "observation.intruder_order",
+        "-",
+        Limit::Choice(&["listed", "shuffled"]),
+        "the intruders' (and their slots') order: as listed, or drawn afresh each randomised episode",
+    ),
     // [reward]
     f(
         "reward.length_unit_m",

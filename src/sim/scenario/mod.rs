@@ -426,6 +426,34 @@ pub struct Observation {
     /// Absent: one per listed obstacle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nearest_obstacles: Option<u32>,
+    /// The order the intruders are listed in, which is the order of their slots:
+    /// `listed` (the default, the paper's), or `shuffled` — wherever the scenario's
+    /// distributions are drawn (training; validation and test with `evaluation.randomized`),
+    /// each episode lists its intruders in a fresh uniformly drawn order, so that no slot
+    /// stands for one entry's spawn box and headings.
+    #[serde(default, skip_serializing_if = "IntruderOrder::is_listed")]
+    pub intruder_order: IntruderOrder,
+}
+
+/// The order of an episode's intruders, and so of their observation slots
+/// (`observation.intruder_order`).
+#[derive(
+    Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum IntruderOrder {
+    /// As the experiment file lists them (a fourth and fifth after the listed ones).
+    #[default]
+    Listed,
+    /// A fresh uniform permutation of the listed order each randomised episode.
+    Shuffled,
+}
+
+impl IntruderOrder {
+    /// Whether this is the default, `listed` (not written back to a resolved file).
+    pub fn is_listed(&self) -> bool {
+        *self == IntruderOrder::Listed
+    }
 }
 
 /// Reward coefficients of paper eq. 13 (static) and eq. 14 (intruders). Both are

@@ -168,6 +168,12 @@ impl Scenario {
                 "no [[intruders]] entry to fly",
             ));
         }
+        if self.observation.intruder_order == super::IntruderOrder::Shuffled && self.is_multi() {
+            return Err(fail(
+                "observation.intruder_order",
+                "`shuffled` is for a single ownship's intruders, not a multi-agent scenario's traffic",
+            ));
+        }
         if let Some(c) = &self.curriculum {
             c.check()?;
             if self.randomize.is_empty() {
