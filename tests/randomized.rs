@@ -33,6 +33,21 @@ fn observations(scenario: &Arc<Scenario>, seed: u64, training: bool, steps: usiz
     out
 }
 
+/// Steps `a` and `b` (one restored from the other's state) 30 times with `action` from the
+/// observation `obs`: every reward and observation the same, bit for bit.
+fn flies_alike(a: &mut impl Env, b: &mut impl Env, obs: &[f32], action: &[f32]) {
+    let (mut oa, mut ob) = (obs.to_vec(), obs.to_vec());
+    for _ in 0..30 {
+        let ta = a.step(action, &mut oa);
+        let tb = b.step(action, &mut ob);
+        assert_eq!(ta.reward.to_bits(), tb.reward.to_bits());
+        assert_eq!(
+            oa.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            ob.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+}
+
 /// The nearest k with k equal to the count is today's observation, bit for bit, on every
 /// paper case (training environments included: no distribution, nothing drawn).
 #[test]
@@ -218,16 +233,7 @@ fn counts_curriculum_and_resume_of_a_randomised_episode() {
         fresh.unwrapped().intruders().len(),
         env.unwrapped().intruders().len()
     );
-    let (mut a, mut b) = (obs.clone(), obs.clone());
-    for _ in 0..30 {
-        let ta = env.step(&action, &mut a);
-        let tb = fresh.step(&action, &mut b);
-        assert_eq!(ta.reward.to_bits(), tb.reward.to_bits());
-        assert_eq!(
-            a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            b.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        );
-    }
+    flies_alike(&mut env, &mut fresh, &obs, &action);
 }
 
 /// `observation.intruder_order = "shuffled"`: each training episode lists its intruders
@@ -308,30 +314,25 @@ fn shuffled_intruders_are_a_seeded_permutation_per_training_episode() {
         order(fresh.unwrapped().scenario()),
         order(env.unwrapped().scenario())
     );
-    let (mut a, mut b) = (obs.clone(), obs.clone());
-    for _ in 0..30 {
-        let ta = env.step(&action, &mut a);
-        let tb = fresh.step(&action, &mut b);
-        assert_eq!(ta.reward.to_bits(), tb.reward.to_bits());
-        assert_eq!(
-            a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            b.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        );
-    }
+    flies_alike(&mut env, &mut fresh, &obs, &action);
 }
 
 /// Bad distributions are refused before any work, naming the field.
 #[test]
 fn bad_randomisations_are_errors_naming_the_field() {
-    let load = |set: &[&str]| {
+    // `name` from the experiments folder, or (absent there) the built-in cases.
+    let load_from = |name: &str, dir: &std::path::Path, set: &[&str]| {
         let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-        workbench::experiment::load(
+        workbench::experiment::load(name, dir, &set)
+            .unwrap_err()
+            .to_string()
+    };
+    let load = |set: &[&str]| {
+        load_from(
             "moving_stochastic",
             std::path::Path::new("no-such-dir"),
-            &set,
+            set,
         )
-        .unwrap_err()
-        .to_string()
     };
     let e = load(&["intruders.0.speed_mps={ uniform = [30.0, 20.0] }"]);
     assert!(
@@ -361,13 +362,11 @@ fn bad_randomisations_are_errors_naming_the_field() {
     );
     let e = load(&["observation.intruder_order=\"random\""]);
     assert!(e.contains("observation.intruder_order"), "{e}");
-    let e = workbench::experiment::load(
+    let e = load_from(
         "multi_crossing_4",
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments"),
-        &["observation.intruder_order=\"shuffled\"".to_string()],
-    )
-    .unwrap_err()
-    .to_string();
+        &["observation.intruder_order=\"shuffled\""],
+    );
     assert!(
         e.contains("observation.intruder_order") && e.contains("multi-agent"),
         "{e}"

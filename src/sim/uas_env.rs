@@ -123,33 +123,28 @@ pub struct UasEnv {
     intruders_before: Vec<Vector>,
 }
 
-/// `exp` with its intruders listed in `order` (entry k of the result is entry `order[k]`
-/// of `exp`'s list; empty: unchanged); an error when `order` is not a permutation of the
-/// list (a checkpoint of another experiment).
-fn reordered(mut exp: Scenario, order: &[u32]) -> Result<Scenario, String> {
-    if order.is_empty() {
-        return Ok(exp);
+/// `exp` with its intruders listed in `order`, a permutation of its list (entry k of the
+/// result is entry `order[k]`; empty: unchanged).
+fn reordered(mut exp: Scenario, order: &[u32]) -> Scenario {
+    if !order.is_empty() {
+        exp.intruders = order
+            .iter()
+            .map(|&k| exp.intruders[k as usize].clone())
+            .collect();
     }
-    let n = exp.intruders.len();
+    exp
+}
+
+/// Whether `order` is empty or a permutation of `0..n` (a checkpoint's intruder order that
+/// fits the scenario).
+fn fits(order: &[u32], n: usize) -> bool {
     let mut seen = vec![false; n];
-    for &k in order {
-        match seen.get_mut(k as usize) {
-            Some(s) if !*s => *s = true,
-            _ => {
-                return Err(
-                    "the environment state's intruder order does not fit the scenario".into(),
-                );
-            }
-        }
-    }
-    if order.len() != n {
-        return Err("the environment state's intruder order does not fit the scenario".into());
-    }
-    exp.intruders = order
-        .iter()
-        .map(|&k| exp.intruders[k as usize].clone())
-        .collect();
-    Ok(exp)
+    order.is_empty()
+        || order.len() == n
+            && order.iter().all(|&k| {
+                seen.get_mut(k as usize)
+                    .is_some_and(|s| !std::mem::replace(s, true))
+            })
 }
 
 /// Wraps an angle to (-π, π].
@@ -247,7 +242,12 @@ impl UasEnv {
                 self.episode_draws = draws;
                 exp
             };
-            let exp = reordered(exp, &s.intruder_order)?;
+            if !fits(&s.intruder_order, exp.intruders.len()) {
+                return Err(
+                    "the environment state's intruder order does not fit the scenario".into(),
+                );
+            }
+            let exp = reordered(exp, &s.intruder_order);
             self.intruder_order = s.intruder_order.clone();
             self.fly_scenario(exp);
         }
@@ -778,7 +778,7 @@ impl Env for UasEnv {
             let exp = if shuffle {
                 let mut order: Vec<u32> = (0..exp.intruders.len() as u32).collect();
                 order.shuffle(&mut self.rng);
-                let exp = reordered(exp, &order).expect("a permutation of the episode's intruders");
+                let exp = reordered(exp, &order);
                 self.intruder_order = order;
                 exp
             } else {
@@ -928,5 +928,20 @@ impl UasEnv {
             truncated: false,
             info: self.info,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fits;
+
+    #[test]
+    fn a_checkpoints_intruder_order_fits_only_as_a_permutation() {
+        assert!(fits(&[], 3), "as listed");
+        assert!(fits(&[2, 0, 1], 3));
+        assert!(!fits(&[0, 1], 3), "too short");
+        assert!(!fits(&[0, 1, 2, 3], 3), "too long");
+        assert!(!fits(&[0, 0, 1], 3), "a repeat");
+        assert!(!fits(&[0, 1, 3], 3), "out of range");
     }
 }
