@@ -148,14 +148,19 @@ fn corrupt_and_mismatched_checkpoints_are_errors() {
     let body = &bytes[8..bytes.len() - 4];
     let json_len = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
     let json = std::str::from_utf8(&body[8..8 + json_len]).unwrap();
-    let json = json.replace("\"format_version\":5", "\"format_version\":2");
+    let current = format!(
+        "\"format_version\":{}",
+        workbench::agents::ppo::checkpoint::FORMAT_VERSION
+    );
+    assert!(json.contains(&current), "{json}");
+    let json = json.replace(&current, "\"format_version\":2");
     let mut legacy = b"UASWBCK1".to_vec();
     legacy.extend_from_slice(&(json.len() as u64).to_le_bytes());
     legacy.extend_from_slice(json.as_bytes());
     legacy.extend_from_slice(&body[8 + json_len..]);
     std::fs::write(&path, &legacy).unwrap();
     PpoPolicy::load(&path, &exp.scenario).expect("format 2 loads");
-    // …but a format-5 state behind the old magic (a checksum stripped off) does not.
+    // …but a current state behind the old magic (a checksum stripped off) does not.
     let mut stripped = b"UASWBCK1".to_vec();
     stripped.extend_from_slice(body);
     std::fs::write(&path, &stripped).unwrap();
@@ -339,4 +344,101 @@ fn other_network_shapes_train_through_autodiff_deterministically_and_resume() {
             .to_string();
         assert!(e.contains("differ from the experiment's [network]"), "{e}");
     }
+}
+
+#[test]
+fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so() {
+    let sorted = ["ppo.intruder_slots=\"nearest_first\""];
+    let exp = common::short_exp("moving_stochastic", &sorted);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.ckpt");
+    let mut t = Trainer::new(&exp.train_setup(), 3);
+    let first = t.iterate().unwrap().without_wall_clock().bits();
+    t.save(&path).unwrap();
+    // It trains on other bits than the policy that reads the slots as observed.
+    let plain = common::short_exp("moving_stochastic", &[]);
+    let mut u = Trainer::new(&plain.train_setup(), 3);
+    assert_ne!(u.iterate().unwrap().without_wall_clock().bits(), first);
+
+    // The loaded policy acts the same on every order of the same three intruders (the
+    // observation's slots: 7 values after s0's 5), and the slots' order does matter to a
+    // policy that reads them as observed.
+    let mut p = PpoPolicy::load(&path, &exp.scenario).unwrap();
+    let mut q = u.policy();
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
+    let mut obs = vec![0.0; env.observation_dim()];
+    assert_eq!(obs.len(), 5 + 3 * 7);
+    env.reset(Some(11), &mut obs);
+    let mut plain_differs = false;
+    for _ in 0..40 {
+        let act = |p: &mut dyn Policy, o: &[f32]| {
+            let mut a = [0.0f32];
+            p.act(&env, o, &mut a);
+            a[0].to_bits()
+        };
+        let a = act(&mut p, &obs);
+        for order in [[1, 0, 2], [2, 0, 1], [2, 1, 0]] {
+            let mut o = obs[..5].to_vec();
+            for i in order {
+                o.extend_from_slice(&obs[5 + 7 * i..5 + 7 * (i + 1)]);
+            }
+            assert_eq!(act(&mut p, &o), a, "order {order:?}");
+            plain_differs |= act(&mut q, &o) != act(&mut q, &obs);
+        }
+        let mut action = [0.0f32];
+        p.act(&env, &obs, &mut action);
+        if env.step(&action, &mut obs).done() {
+            env.reset(None, &mut obs);
+        }
+    }
+    assert!(
+        plain_differs,
+        "the observed-order policy reads another order alike"
+    );
+
+    // Resumed, it continues bit for bit; the other setting refuses the checkpoint.
+    let mut whole = Trainer::new(&exp.train_setup(), 3);
+    whole.iterate().unwrap();
+    let next = whole.iterate().unwrap().without_wall_clock().bits();
+    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
+    assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
+    let e = Trainer::resume(&plain.train_setup(), &path)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
+    // An experiment with other intruder slots refuses it on load.
+    let five = common::short_exp("moving_stochastic", &["observation.nearest_intruders=5"]);
+    assert!(PpoPolicy::load(&path, &five.scenario).is_err());
+}
+
+#[test]
+fn nearest_first_needs_intruder_slots_and_a_known_word() {
+    let o = common::workbench(&[
+        "-q",
+        "run",
+        "static_circle",
+        "--steps",
+        "512",
+        "--set",
+        "ppo.intruder_slots=\"nearest_first\"",
+    ]);
+    let e = common::stderr(&o);
+    assert!(!o.status.success());
+    assert!(
+        e.contains("algorithm.ppo.intruder_slots") && e.contains("has 0"),
+        "{e}"
+    );
+    let o = common::workbench(&[
+        "-q",
+        "run",
+        "moving_stochastic",
+        "--steps",
+        "512",
+        "--set",
+        "ppo.intruder_slots=\"farthest\"",
+    ]);
+    let e = common::stderr(&o);
+    assert!(!o.status.success());
+    assert!(e.contains("intruder_slots"), "{e}");
 }

@@ -155,3 +155,36 @@ def test_other_algorithms_train_export_and_load(algorithm, sets, squash, workben
     assert np.allclose(exported.act_reference(obs), policy.act(obs), rtol=1e-5, atol=1e-5)
     assert np.all(np.abs(policy.act(obs)) <= 1.0)
     assert uas_workbench.evaluate("static_circle", policy)["successes"] == summary["successes"]
+
+
+def test_a_nearest_first_policy_exports_its_sort_and_reads_every_slot_order_alike(workbench, tmp_path):
+    # A short moving_stochastic run whose policy sorts its intruder slots nearest first: the
+    # export names the sort, the numpy reader applies it (bit for bit with the Rust policy),
+    # and both give the same action whatever order the observation lists the intruders in.
+    run = tmp_path / "run"
+    short = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.num_minibatches=2", "ppo.update_epochs=1"]
+    sets = [a for s in ['ppo.intruder_slots="nearest_first"', *short, "run.eval_every=0"] for a in ("--set", s)]
+    workbench("run", "moving_stochastic", "--steps", "1024", "--out", str(run), *sets)
+    workbench("export", str(run), "--out", str(tmp_path / "x"))
+    desc = json.loads((tmp_path / "x" / "policy.json").read_text())
+    assert desc["format_version"] == 2
+    sort = desc["intruder_sort"]
+    assert (sort["start"], sort["width"], sort["count"], sort["key"]) == (5, 7, 3, 4)
+    assert desc["observation"]["components"][5 + 4] == "intruder0.d"
+    exported = uas_workbench.load_exported(tmp_path / "x")
+    policy = uas_workbench.load_policy(str(run))
+    obs = _observations("moving_stochastic", policy, 200)
+    rust = policy.act(obs)
+    assert np.array_equal(exported.act(obs), rust)
+    slots = obs[:, 5:].reshape(len(obs), 3, 7)
+    for order in ([1, 0, 2], [2, 1, 0], [1, 2, 0]):
+        listed = np.concatenate([obs[:, :5], slots[:, order].reshape(len(obs), 21)], axis=1)
+        assert np.array_equal(policy.act(listed), rust), order
+        assert np.array_equal(exported.act(listed), rust), order
+    # Sorted observations are the sort's fixed point, and the nearest comes first.
+    d = exported.sort_slots(obs)[:, 5:].reshape(len(obs), 3, 7)[:, :, 4]
+    assert np.all(np.diff(d, axis=1) >= 0)
+    # A policy that does not sort reads another order as other airspace.
+    plain = uas_workbench.load_policy("experiments/trained/moving_stochastic/seed1")
+    swapped = np.concatenate([obs[:, :5], slots[:, [1, 0, 2]].reshape(len(obs), 21)], axis=1)
+    assert not np.array_equal(plain.act(swapped), plain.act(obs))

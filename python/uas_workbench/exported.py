@@ -3,6 +3,9 @@ numpy alone — the reference for other runtimes (PyTorch, ONNX, an autopilot).
 
 The steps are those ``policy.json`` spells out:
 
+0. with ``intruder_sort`` (a policy trained with ``algorithm.ppo.intruder_slots =
+   "nearest_first"``): the intruder slots reordered nearest first, a stable sort by each
+   slot's distance value;
 1. normalise: ``float32(clip((float64(obs) - mean) / sqrt(var + epsilon), -clip, clip))``
    (the identity when ``normalizer.enabled`` is false);
 2. the actor: its Linear layers with PyTorch's layout (``y = x @ weight.T + bias``), each
@@ -69,7 +72,7 @@ class ExportedPolicy:
         self.description = json.loads((directory / "policy.json").read_text())
         if self.description.get("format") != "uas_workbench.policy":
             raise ValueError(f"{directory / 'policy.json'} is not a uas_workbench policy export")
-        if self.description.get("format_version") != 1:
+        if self.description.get("format_version") not in (1, 2):
             raise ValueError(f"unsupported export format version {self.description.get('format_version')}")
         self.tensors = read_safetensors(directory / self.description["weights"])
         norm = self.description["normalizer"]
@@ -78,6 +81,7 @@ class ExportedPolicy:
         self.var = np.asarray(norm["var"], dtype=np.float64)
         self.epsilon = float(norm["epsilon"])
         self.clip = float(norm["clip"])
+        self.sort = self.description.get("intruder_sort")
         self.experiment = self.description["experiment"]
         self.obs_dim = int(self.description["observation"]["dim"])
         self.act_dim = int(self.description["action"]["dim"])
@@ -86,9 +90,24 @@ class ExportedPolicy:
         # PPO's state-independent log-std; SAC's is an output of the actor.
         self.log_std = self.tensors.get("log_std")
 
+    def sort_slots(self, obs) -> np.ndarray:
+        """The observation(s) with the intruder slots nearest first (a copy; unchanged
+        without ``intruder_sort``)."""
+        x = np.array(obs, dtype=np.float32)
+        if self.sort is None:
+            return x
+        start, width, count, key = (int(self.sort[k]) for k in ("start", "width", "count", "key"))
+        rows = np.atleast_2d(x)
+        slots = rows[:, start : start + width * count].reshape(len(rows), count, width)
+        order = np.argsort(slots[:, :, key], axis=1, kind="stable")
+        rows[:, start : start + width * count] = np.take_along_axis(slots, order[:, :, None], axis=1).reshape(
+            len(rows), width * count
+        )
+        return rows.reshape(x.shape)
+
     def normalize(self, obs) -> np.ndarray:
-        """The normalised observation(s), float32."""
-        x = np.asarray(obs, dtype=np.float32)
+        """The (sorted, then) normalised observation(s), float32."""
+        x = self.sort_slots(obs)
         if not self.normalize_enabled:
             return x
         z = (x.astype(np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)

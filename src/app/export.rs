@@ -33,8 +33,9 @@ pub const WEIGHTS: &str = "policy.safetensors";
 pub const DESCRIPTION: &str = "policy.json";
 /// `format` in `policy.json`.
 pub const FORMAT: &str = "uas_workbench.policy";
-/// `format_version` in `policy.json`; bumped when the layout changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// `format_version` in `policy.json`; bumped when the layout changes (2: the optional
+/// `intruder_sort` before the normaliser).
+pub const FORMAT_VERSION: u32 = 2;
 /// The normaliser's ε: `(x − mean) / √(var + ε)` (`agents::ppo::normalizer`).
 pub const NORMALIZER_EPSILON: f64 = 1e-8;
 
@@ -62,6 +63,9 @@ pub struct PolicyDescription {
     pub weight_layout: &'static str,
     /// The observation the policy reads.
     pub observation: ObservationLayout,
+    /// The intruder slots' sort, applied first (absent: the slots are read as observed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub intruder_sort: Option<SortLayout>,
     /// The observation normaliser applied before the networks.
     pub normalizer: NormalizerLayout,
     /// The policy network.
@@ -105,6 +109,26 @@ pub struct NormalizerLayout {
     /// The formula, in words.
     pub formula: &'static str,
 }
+
+/// `intruder_sort` in `policy.json`: `algorithm.ppo.intruder_slots = "nearest_first"`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct SortLayout {
+    /// Index of the first slot's first value.
+    pub start: usize,
+    /// Values per slot.
+    pub width: usize,
+    /// Slots.
+    pub count: usize,
+    /// Index within a slot of the value the slots are sorted by (the distance d).
+    pub key: usize,
+    /// The sort, in words.
+    pub formula: &'static str,
+}
+
+const SORT_FORMULA: &str = "before the normaliser: obs[start : start + width·count] as count slots of \
+                            width values, reordered by each slot's value at `key` ascending \
+                            (the nearest intruder first); equal values keep their order (a \
+                            stable sort)";
 
 /// One network (`actor`, `critic`) in `policy.json`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
@@ -287,14 +311,19 @@ pub fn observation_components(exp: &Experiment) -> Vec<String> {
     if exp.scenario.observation.goal_vector {
         names.extend(["g_x", "g_y"].map(String::from));
     }
-    for k in 0..exp.scenario.obstacles.len() {
+    // One name per slot (nearest-k slots, a multi-agent scenario's other aircraft).
+    for k in 0..exp.scenario.obstacle_slots() {
         names.extend(["p_y", "d"].map(|c| format!("obstacle{k}.{c}")));
     }
-    for j in 0..exp.scenario.intruders.len() {
+    let learner = exp.scenario.intruder_slot_width() > 7;
+    for j in 0..exp.scenario.intruder_slots() {
         names.extend(
             ["p_x", "p_y", "v_x", "v_y", "d", "vref_x", "vref_y"]
                 .map(|c| format!("intruder{j}.{c}")),
         );
+        if learner {
+            names.push(format!("intruder{j}.learner"));
+        }
     }
     names
 }
@@ -309,6 +338,7 @@ struct Parts {
     critics: Vec<(&'static str, PlainMlp, &'static str)>,
     log_std: Option<Vec<f32>>,
     log_std_meaning: String,
+    sort: Option<crate::agents::ppo::slots::SlotSort>,
     normalizer: NormalizerLayout,
     squash: &'static str,
 }
@@ -350,6 +380,7 @@ fn ppo_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
         log_std: Some(net.log_std.clone()),
         log_std_meaning:
             "the Gaussian's state-independent log standard deviation per action component".into(),
+        sort: norm.sort,
         normalizer: NormalizerLayout {
             enabled: norm.enabled,
             mean: norm.stats.mean.clone(),
@@ -388,6 +419,7 @@ fn sac_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
             "state-dependent: the actor's last dim outputs, clamped to [{lo}, {hi}]; a sample is \
              tanh(μ + exp(log σ)·ε)"
         ),
+        sort: None,
         normalizer: NormalizerLayout {
             enabled: false,
             mean: vec![0.0; d],
@@ -469,6 +501,13 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
             dim: exp.scenario.observation_dim(),
             components,
         },
+        intruder_sort: parts.sort.map(|s| SortLayout {
+            start: s.start,
+            width: s.width,
+            count: s.count,
+            key: crate::sim::observation::INTRUDER_DISTANCE,
+            formula: SORT_FORMULA,
+        }),
         normalizer: parts.normalizer,
         actor: NetworkLayout {
             layers: actor,

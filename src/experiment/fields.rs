@@ -10,6 +10,19 @@ fn toml_of<T: serde::Serialize>(v: T) -> toml::Value {
     toml::Value::try_from(v).expect("defaults serialise")
 }
 
+/// `[algorithm.ppo]`'s defaults, with the one a resolved file leaves out when it is the
+/// default (`intruder_slots`, so that files written before it stay as they were).
+fn ppo_defaults() -> toml::Value {
+    let mut v = toml_of(agents::ppo::PpoConfig::default());
+    if let toml::Value::Table(t) = &mut v {
+        t.insert(
+            "intruder_slots".into(),
+            toml_of(agents::ppo::slots::IntruderSlots::default()),
+        );
+    }
+    v
+}
+
 /// `[algorithm]`'s own field (`kind`; each sub-table has its own defaults).
 fn algorithm_defaults() -> toml::Value {
     let mut t = toml::Table::new();
@@ -49,7 +62,7 @@ pub const SECTIONS: &[Section] = &[
         prefix: "algorithm.ppo",
         about: "PPO's hyper-parameters (defaults: OpenAI Baselines' ppo2 MuJoCo settings)",
         fields: agents::ppo::config::FIELDS,
-        defaults: Some(|| toml_of(agents::ppo::PpoConfig::default())),
+        defaults: Some(ppo_defaults),
     },
     Section {
         prefix: "algorithm.sac",

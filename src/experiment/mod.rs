@@ -129,6 +129,18 @@ impl Experiment {
         }
         for (at, cfg, width) in &schedules {
             cfg.check_consistency(*width).map_err(|v| within(at, v))?;
+            let slots = self.scenario.intruder_slots();
+            if cfg.intruder_slots == crate::agents::ppo::slots::IntruderSlots::NearestFirst
+                && slots < 2
+            {
+                return Err(Violation {
+                    field: format!("{at}.intruder_slots"),
+                    message: format!(
+                        "nearest_first sorts intruder slots, and this experiment's observation \
+                         has {slots} (it needs 2 or more)"
+                    ),
+                });
+            }
         }
         if let Some(lag) = &self.algorithm.ppo_lagrangian {
             let max_cost = if self.scenario.safety.conflict_terminates {

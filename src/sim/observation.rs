@@ -127,7 +127,7 @@ impl Observation {
             push(p.y / ips);
             push(vi.x / vs);
             push(vi.y / vs);
-            push(p.length() / ids);
+            push(p.length() / ids); // value INTRUDER_DISTANCE of the slot
             push(vref.x / vs);
             push(vref.y / vs);
             if flags.is_some() {
@@ -155,6 +155,10 @@ impl Observation {
         debug_assert_eq!(k, out.len(), "observation buffer length");
     }
 }
+
+/// Index of the distance d within an intruder slot (eq. 8's order, [`Observation::write`]):
+/// what `algorithm.ppo.intruder_slots = "nearest_first"` sorts the slots by.
+pub const INTRUDER_DISTANCE: usize = 4;
 
 /// An empty slot reads as a hazard at rest this many of its position scales straight
 /// ahead (towards the goal): as far as the scales' airspace reaches and beyond.

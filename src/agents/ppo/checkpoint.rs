@@ -29,8 +29,10 @@ use crate::sim::scenario::Scenario;
 /// when read); version 2 does not; version 3 adds the checksum; version 4 the rollout state
 /// (a run resumed from version 1–3 starts fresh episodes); version 5 networks of any shape
 /// (`networks` in the state, the model record's layers as `layers.<k>`; up to version 4
-/// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`).
-pub const FORMAT_VERSION: u32 = 5;
+/// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`); version 6 the
+/// normaliser's optional intruder-slot sort (`obs_norm.sort`, `algorithm.ppo.intruder_slots`),
+/// so that an older build refuses a sorting policy instead of flying it unsorted.
+pub const FORMAT_VERSION: u32 = 6;
 /// The container's sections, in order.
 pub const SECTIONS: &[(&str, &str)] = &[
     ("state", "the trainer's state as JSON (below)"),
@@ -222,6 +224,18 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     container::check_layout(&state.experiment, state.obs_dim, state.act_dim, exp).map_err(fail)?;
     if state.obs_norm.stats.mean.len() != state.obs_dim {
         return Err(fail("observation normaliser has the wrong size".into()));
+    }
+    // A sorting policy sorts the slots where it was trained to find them: they must be
+    // where this experiment puts its intruder slots.
+    if let Some(sort) = state.obs_norm.sort {
+        let here = crate::agents::ppo::slots::SlotSort::of(exp);
+        if !sort.fits(state.obs_dim) || sort != here {
+            return Err(fail(format!(
+                "the policy sorts intruder slots {sort:?} (algorithm.ppo.intruder_slots = \
+                 \"nearest_first\"), but `{}` lays them out as {here:?}",
+                exp.name
+            )));
+        }
     }
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
         .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;

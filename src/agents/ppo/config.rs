@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::slots::IntruderSlots;
 use crate::fields::{Field, Limit, Real, Violation};
 
 /// PPO hyper-parameters (CleanRL `ppo_continuous_action.py` names).
@@ -53,13 +54,18 @@ pub struct PpoConfig {
     pub obs_clip: f64,
     /// Clip scaled rewards to ±this.
     pub reward_clip: f64,
+    /// How the policy reads the intruder slots: as observed, or sorted nearest first
+    /// before the normaliser (`slots.rs`).
+    #[serde(skip_serializing_if = "IntruderSlots::is_observed")]
+    pub intruder_slots: IntruderSlots,
 }
 
 impl Default for PpoConfig {
     /// Baselines ppo2 `mujoco()` defaults: 1 env, nsteps 2048, 32 minibatches, 10 epochs,
     /// lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped too), ent 0,
-    /// vf 0.5, max grad norm 0.5, log-std 0, VecNormalize on with clip 10. (Baselines' 1 M
-    /// steps are `[run]`'s default, its 2×64 tanh networks PPO's default `[network]`.)
+    /// vf 0.5, max grad norm 0.5, log-std 0, VecNormalize on with clip 10; the intruder slots
+    /// read as observed (the paper's). (Baselines' 1 M steps are `[run]`'s default, its 2×64
+    /// tanh networks PPO's default `[network]`.)
     fn default() -> Self {
         PpoConfig {
             num_envs: 1,
@@ -83,6 +89,7 @@ impl Default for PpoConfig {
             normalize_reward: true,
             obs_clip: 10.0,
             reward_clip: 10.0,
+            intruder_slots: IntruderSlots::Observed,
         }
     }
 }
@@ -295,5 +302,11 @@ pub const FIELDS: &[Field] = &[
         "-",
         Limit::POSITIVE,
         "clip scaled rewards to ±this",
+    ),
+    f(
+        "intruder_slots",
+        "-",
+        Limit::Choice(IntruderSlots::NAMES),
+        "how the policy reads the intruder slots: observed (as listed) | nearest_first (sorted by distance before the normaliser, whatever order the intruders are listed in)",
     ),
 ];

@@ -17,6 +17,7 @@ pub mod mappo;
 pub mod network;
 pub mod normalizer;
 pub mod policy;
+pub mod slots;
 pub mod trainer;
 pub mod update;
 

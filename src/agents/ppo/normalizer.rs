@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::slots::SlotSort;
+
 /// Running mean and variance (Chan et al. parallel update), per component.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RunningMeanStd {
@@ -59,15 +61,20 @@ impl RunningMeanStd {
     }
 }
 
-/// Observation normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`.
+/// Observation normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`, after the intruder
+/// slots' sort when the policy has one (`algorithm.ppo.intruder_slots`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ObsNormalizer {
     /// Off: observations pass unchanged.
     pub enabled: bool,
     /// Normalised observations are clipped to ±this.
     pub clip: f64,
-    /// Running statistics of the raw observations.
+    /// Running statistics of the raw observations (sorted, with `sort`).
     pub stats: RunningMeanStd,
+    /// The intruder slots sorted nearest first before anything else (absent: as observed,
+    /// which is every checkpoint before the field).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sort: Option<SlotSort>,
 }
 
 impl ObsNormalizer {
@@ -77,11 +84,31 @@ impl ObsNormalizer {
             enabled,
             clip,
             stats: RunningMeanStd::new(dim),
+            sort: None,
         }
     }
 
-    /// Normalises `rows` in place (no statistics update).
+    /// This normaliser behind the intruder slots' sort `sort`.
+    pub fn sorting(mut self, sort: Option<SlotSort>) -> Self {
+        self.sort = sort;
+        self
+    }
+
+    /// Sorts the intruder slots of raw `rows` in place, when the policy sorts them.
+    fn sort(&self, rows: &mut [f32]) {
+        if let Some(s) = self.sort {
+            s.apply(rows, self.stats.mean.len());
+        }
+    }
+
+    /// Sorts and normalises raw `rows` in place (no statistics update).
     pub fn apply(&self, rows: &mut [f32]) {
+        self.sort(rows);
+        self.normalize(rows);
+    }
+
+    /// Normalises (already sorted) `rows` in place.
+    fn normalize(&self, rows: &mut [f32]) {
         if !self.enabled {
             return;
         }
@@ -98,6 +125,7 @@ impl ObsNormalizer {
     /// [`ObsNormalizer::update_and_apply`] with the statistics taken over the rows marked
     /// `live` only (a multi-agent rollout's aircraft still flying); every row is normalised.
     pub fn update_and_apply_rows(&mut self, rows: &mut [f32], live: &[bool]) {
+        self.sort(rows);
         if self.enabled {
             let d = self.stats.mean.len();
             let kept: Vec<f32> = rows
@@ -108,15 +136,16 @@ impl ObsNormalizer {
                 .collect();
             self.stats.update(&kept);
         }
-        self.apply(rows);
+        self.normalize(rows);
     }
 
-    /// Updates the statistics with raw `rows`, then normalises them in place.
+    /// Sorts raw `rows` in place, updates the statistics with them, then normalises them.
     pub fn update_and_apply(&mut self, rows: &mut [f32]) {
+        self.sort(rows);
         if self.enabled {
             self.stats.update(rows);
         }
-        self.apply(rows);
+        self.normalize(rows);
     }
 }
 

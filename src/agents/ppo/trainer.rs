@@ -27,6 +27,7 @@ use crate::agents::ppo::log::{METRICS, PpoMetrics};
 use crate::agents::ppo::mappo::CriticInput;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
+use crate::agents::ppo::slots::{IntruderSlots, SlotSort};
 use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
@@ -145,7 +146,8 @@ impl PpoTrainer {
             &device,
         );
         let optim = new_optimizer(&cfg);
-        let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip);
+        let sort = (cfg.intruder_slots == IntruderSlots::NearestFirst).then(|| SlotSort::of(&exp));
+        let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip).sorting(sort);
         let reward_scaler = RewardScaler::new(
             cfg.num_envs,
             cfg.normalize_reward,
@@ -194,6 +196,22 @@ impl PpoTrainer {
                 message: format!(
                     "networks {trained:?} differ from the experiment's [network] {:?}",
                     setup.networks
+                ),
+            });
+        }
+        let sorts = cfg.intruder_slots == IntruderSlots::NearestFirst;
+        if ck.state.obs_norm.sort.is_some() != sorts {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "trained with its intruder slots {}, the experiment's \
+                     algorithm.ppo.intruder_slots = \"{}\"",
+                    if sorts {
+                        "as observed"
+                    } else {
+                        "sorted nearest first"
+                    },
+                    if sorts { "nearest_first" } else { "observed" }
                 ),
             });
         }

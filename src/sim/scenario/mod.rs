@@ -574,8 +574,13 @@ impl Scenario {
     /// Length of the observation vector (paper eqs. 5–8): s0, then 2 per obstacle slot and
     /// 7 per intruder slot (8 with a multi-agent scenario's `multi.learner_feature`).
     pub fn observation_dim(&self) -> usize {
+        self.intruder_slot_start() + self.intruder_slot_width() * self.intruder_slots()
+    }
+
+    /// Index of the first intruder slot's first value: after s0 and the obstacle slots.
+    pub fn intruder_slot_start(&self) -> usize {
         let s0 = if self.observation.goal_vector { 5 } else { 3 };
-        s0 + 2 * self.obstacle_slots() + self.intruder_slot_width() * self.intruder_slots()
+        s0 + 2 * self.obstacle_slots()
     }
 
     /// Values per intruder slot: 7 (eq. 8), plus the learner feature when it is on.
