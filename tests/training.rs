@@ -413,6 +413,66 @@ fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so(
 }
 
 #[test]
+fn a_closest_approach_policy_keeps_its_stage_through_checkpoints_and_resumes() {
+    let cpa = ["ppo.intruder_features=\"closest_approach\""];
+    let exp = common::short_exp("moving_stochastic", &cpa);
+    let plain = common::short_exp("moving_stochastic", &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.ckpt");
+    let mut t = Trainer::new(&exp.train_setup(), 4);
+    let first = t.iterate().unwrap().without_wall_clock().bits();
+    t.save(&path).unwrap();
+    let mut u = Trainer::new(&plain.train_setup(), 4);
+    assert_ne!(u.iterate().unwrap().without_wall_clock().bits(), first);
+    // The loaded policy acts as the live one, and reads the closest approach rather than
+    // Vref: two observations that differ in Vref alone (the ownship's velocity relative to
+    // an intruder whose position stays) give the same action when their closest
+    // approaches agree — here both diverging, so the closest approach is now, at the
+    // present distance.
+    let mut live = t.policy();
+    let mut p = PpoPolicy::load(&path, &exp.scenario).unwrap();
+    let mut env = UasEnv::new(exp.scenario.clone(), 0);
+    let mut obs = vec![0.0; env.observation_dim()];
+    env.reset(Some(5), &mut obs);
+    for _ in 0..30 {
+        let (mut a, mut b) = ([0.0f32], [0.0f32]);
+        live.act(&env, &obs, &mut a);
+        p.act(&env, &obs, &mut b);
+        assert_eq!(a[0].to_bits(), b[0].to_bits());
+        if env.step(&a, &mut obs).done() {
+            env.reset(None, &mut obs);
+        }
+    }
+    let (px, py) = (obs[5], obs[6]);
+    let away = |k: f32| {
+        let mut o = obs.clone();
+        // Vref pointing away from the intruder: r·u < 0.
+        o[10] = -px * k;
+        o[11] = -py * k;
+        o
+    };
+    let act = |p: &mut dyn Policy, o: &[f32]| {
+        let mut a = [0.0f32];
+        p.act(&env, o, &mut a);
+        a[0].to_bits()
+    };
+    assert_eq!(act(&mut p, &away(1.0)), act(&mut p, &away(3.0)));
+    let mut q = u.policy();
+    assert_ne!(act(q.as_mut(), &away(1.0)), act(q.as_mut(), &away(3.0)));
+    // Resumed, it continues bit for bit; the other setting refuses the checkpoint.
+    let mut whole = Trainer::new(&exp.train_setup(), 4);
+    whole.iterate().unwrap();
+    let next = whole.iterate().unwrap().without_wall_clock().bits();
+    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
+    assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
+    let e = Trainer::resume(&plain.train_setup(), &path)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("algorithm.ppo.intruder_features"), "{e}");
+}
+
+#[test]
 fn nearest_first_needs_intruder_slots_and_a_known_word() {
     let o = common::workbench(&[
         "-q",
@@ -441,4 +501,19 @@ fn nearest_first_needs_intruder_slots_and_a_known_word() {
     let e = common::stderr(&o);
     assert!(!o.status.success());
     assert!(e.contains("intruder_slots"), "{e}");
+    let o = common::workbench(&[
+        "-q",
+        "run",
+        "static_circle",
+        "--steps",
+        "512",
+        "--set",
+        "ppo.intruder_features=\"closest_approach\"",
+    ]);
+    let e = common::stderr(&o);
+    assert!(!o.status.success());
+    assert!(
+        e.contains("algorithm.ppo.intruder_features") && e.contains("has none"),
+        "{e}"
+    );
 }

@@ -157,33 +157,63 @@ def test_other_algorithms_train_export_and_load(algorithm, sets, squash, workben
     assert uas_workbench.evaluate("static_circle", policy)["successes"] == summary["successes"]
 
 
-def test_a_nearest_first_policy_exports_its_sort_and_reads_every_slot_order_alike(workbench, tmp_path):
-    # A short moving_stochastic run whose policy sorts its intruder slots nearest first: the
-    # export names the sort, the numpy reader applies it (bit for bit with the Rust policy),
-    # and both give the same action whatever order the observation lists the intruders in.
+@pytest.mark.parametrize(
+    "stages",
+    [
+        ['ppo.intruder_slots="nearest_first"'],
+        ['ppo.intruder_features="closest_approach"'],
+        ['ppo.intruder_slots="nearest_first"', 'ppo.intruder_features="closest_approach"'],
+    ],
+)
+def test_the_slot_stages_export_and_the_numpy_reader_applies_them(stages, workbench, tmp_path):
+    # A short moving_stochastic run whose policy sorts its intruder slots nearest first and/or
+    # reads closest approaches in them: the export names each stage, the numpy reader applies
+    # it (bit for bit with the Rust policy), and a sorting policy gives the same action
+    # whatever order the observation lists the intruders in.
     run = tmp_path / "run"
     short = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.num_minibatches=2", "ppo.update_epochs=1"]
-    sets = [a for s in ['ppo.intruder_slots="nearest_first"', *short, "run.eval_every=0"] for a in ("--set", s)]
+    sets = [a for s in [*stages, *short, "run.eval_every=0"] for a in ("--set", s)]
     workbench("run", "moving_stochastic", "--steps", "1024", "--out", str(run), *sets)
     workbench("export", str(run), "--out", str(tmp_path / "x"))
     desc = json.loads((tmp_path / "x" / "policy.json").read_text())
     assert desc["format_version"] == 2
-    sort = desc["intruder_sort"]
-    assert (sort["start"], sort["width"], sort["count"], sort["key"]) == (5, 7, 3, 4)
-    assert desc["observation"]["components"][5 + 4] == "intruder0.d"
+    sorts = any("nearest_first" in s for s in stages)
+    cpa = any("closest_approach" in s for s in stages)
+    assert ("intruder_sort" in desc) == sorts and ("intruder_closest_approach" in desc) == cpa
+    names = desc["observation"]["components"]
+    if sorts:
+        sort = desc["intruder_sort"]
+        assert (sort["start"], sort["width"], sort["count"]) == (5, 7, 3)
+        assert names[5 + sort["key"]] == "intruder0.d"
+    if cpa:
+        c = desc["intruder_closest_approach"]
+        assert (c["start"], c["width"], c["count"], c["horizon_s"]) == (5, 7, 3, 120.0)
+        assert names[5 + c["position"]] == "intruder0.p_x" and names[5 + c["vref"]] == "intruder0.vref_x"
+        assert (c["position_scale_m"], c["velocity_scale_mps"]) == (2000.0, 40.0)
     exported = uas_workbench.load_exported(tmp_path / "x")
     policy = uas_workbench.load_policy(str(run))
     obs = _observations("moving_stochastic", policy, 200)
     rust = policy.act(obs)
     assert np.array_equal(exported.act(obs), rust)
+    assert np.array_equal(exported.act(obs[7]), rust[7])
     slots = obs[:, 5:].reshape(len(obs), 3, 7)
-    for order in ([1, 0, 2], [2, 1, 0], [1, 2, 0]):
-        listed = np.concatenate([obs[:, :5], slots[:, order].reshape(len(obs), 21)], axis=1)
-        assert np.array_equal(policy.act(listed), rust), order
-        assert np.array_equal(exported.act(listed), rust), order
-    # Sorted observations are the sort's fixed point, and the nearest comes first.
-    d = exported.sort_slots(obs)[:, 5:].reshape(len(obs), 3, 7)[:, :, 4]
-    assert np.all(np.diff(d, axis=1) >= 0)
+    if cpa:
+        # The closest approach of each slot, from its position and Vref in metres.
+        staged = exported.closest_approaches(obs)[:, 5:].reshape(len(obs), 3, 7)
+        r, u = slots[:, :, 0:2].astype(np.float64) * 2000.0, slots[:, :, 5:7].astype(np.float64) * 40.0
+        t = np.clip(np.sum(r * u, axis=2) / np.sum(u * u, axis=2), 0.0, 120.0)
+        miss = np.linalg.norm(r - u * t[:, :, None], axis=2)
+        assert np.allclose(staged[:, :, 5] * 120.0, t, atol=1e-3)
+        assert np.allclose(staged[:, :, 6] * 2000.0, miss, atol=1e-2)
+        assert np.array_equal(staged[:, :, :5], slots[:, :, :5])
+    if sorts:
+        for order in ([1, 0, 2], [2, 1, 0], [1, 2, 0]):
+            listed = np.concatenate([obs[:, :5], slots[:, order].reshape(len(obs), 21)], axis=1)
+            assert np.array_equal(policy.act(listed), rust), order
+            assert np.array_equal(exported.act(listed), rust), order
+        # The nearest comes first.
+        d = exported.sort_slots(obs)[:, 5:].reshape(len(obs), 3, 7)[:, :, 4]
+        assert np.all(np.diff(d, axis=1) >= 0)
     # A policy that does not sort reads another order as other airspace.
     plain = uas_workbench.load_policy("experiments/trained/moving_stochastic/seed1")
     swapped = np.concatenate([obs[:, :5], slots[:, [1, 0, 2]].reshape(len(obs), 21)], axis=1)

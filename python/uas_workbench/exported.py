@@ -5,7 +5,9 @@ The steps are those ``policy.json`` spells out:
 
 0. with ``intruder_sort`` (a policy trained with ``algorithm.ppo.intruder_slots =
    "nearest_first"``): the intruder slots reordered nearest first, a stable sort by each
-   slot's distance value;
+   slot's distance value; then with ``intruder_closest_approach`` (``algorithm.ppo.
+   intruder_features = "closest_approach"``) each slot's Vref replaced by the closest
+   approach's time and miss distance (the formula ``policy.json`` gives);
 1. normalise: ``float32(clip((float64(obs) - mean) / sqrt(var + epsilon), -clip, clip))``
    (the identity when ``normalizer.enabled`` is false);
 2. the actor: its Linear layers with PyTorch's layout (``y = x @ weight.T + bias``), each
@@ -82,6 +84,7 @@ class ExportedPolicy:
         self.epsilon = float(norm["epsilon"])
         self.clip = float(norm["clip"])
         self.sort = self.description.get("intruder_sort")
+        self.closest_approach = self.description.get("intruder_closest_approach")
         self.experiment = self.description["experiment"]
         self.obs_dim = int(self.description["observation"]["dim"])
         self.act_dim = int(self.description["action"]["dim"])
@@ -105,9 +108,34 @@ class ExportedPolicy:
         )
         return rows.reshape(x.shape)
 
+    def closest_approaches(self, obs) -> np.ndarray:
+        """The observation(s) with each intruder slot's Vref replaced by the closest
+        approach's time (over the horizon) and miss distance (over the position scale), as
+        ``intruder_closest_approach`` says (a copy; unchanged without it)."""
+        x = np.array(obs, dtype=np.float32)
+        c = self.closest_approach
+        if c is None:
+            return x
+        start, width, count, pos, vref = (int(c[k]) for k in ("start", "width", "count", "position", "vref"))
+        ps, vs, h = float(c["position_scale_m"]), float(c["velocity_scale_mps"]), float(c["horizon_s"])
+        rows = np.atleast_2d(x)
+        slots = rows[:, start : start + width * count].reshape(len(rows), count, width)
+        rx = slots[:, :, pos].astype(np.float64) * ps
+        ry = slots[:, :, pos + 1].astype(np.float64) * ps
+        ux = slots[:, :, vref].astype(np.float64) * vs
+        uy = slots[:, :, vref + 1].astype(np.float64) * vs
+        uu = ux * ux + uy * uy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(uu > 0.0, np.clip((rx * ux + ry * uy) / uu, 0.0, h), 0.0)
+        mx, my = rx - ux * t, ry - uy * t
+        slots[:, :, vref] = (t / h).astype(np.float32)
+        slots[:, :, vref + 1] = (np.sqrt(mx * mx + my * my) / ps).astype(np.float32)
+        rows[:, start : start + width * count] = slots.reshape(len(rows), width * count)
+        return rows.reshape(x.shape)
+
     def normalize(self, obs) -> np.ndarray:
-        """The (sorted, then) normalised observation(s), float32."""
-        x = self.sort_slots(obs)
+        """The (sorted, closest-approach, then) normalised observation(s), float32."""
+        x = self.closest_approaches(self.sort_slots(obs))
         if not self.normalize_enabled:
             return x
         z = (x.astype(np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)

@@ -34,7 +34,7 @@ pub const DESCRIPTION: &str = "policy.json";
 /// `format` in `policy.json`.
 pub const FORMAT: &str = "uas_workbench.policy";
 /// `format_version` in `policy.json`; bumped when the layout changes (2: the optional
-/// `intruder_sort` before the normaliser).
+/// `intruder_sort` and `intruder_closest_approach` before the normaliser).
 pub const FORMAT_VERSION: u32 = 2;
 /// The normaliser's ε: `(x − mean) / √(var + ε)` (`agents::ppo::normalizer`).
 pub const NORMALIZER_EPSILON: f64 = 1e-8;
@@ -66,6 +66,10 @@ pub struct PolicyDescription {
     /// The intruder slots' sort, applied first (absent: the slots are read as observed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub intruder_sort: Option<SortLayout>,
+    /// Each slot's `Vref` replaced by its closest approach, after the sort (absent: as
+    /// observed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub intruder_closest_approach: Option<ClosestApproachLayout>,
     /// The observation normaliser applied before the networks.
     pub normalizer: NormalizerLayout,
     /// The policy network.
@@ -129,6 +133,36 @@ const SORT_FORMULA: &str = "before the normaliser: obs[start : start + width·co
                             width values, reordered by each slot's value at `key` ascending \
                             (the nearest intruder first); equal values keep their order (a \
                             stable sort)";
+
+/// `intruder_closest_approach` in `policy.json`: `algorithm.ppo.intruder_features =
+/// "closest_approach"`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct ClosestApproachLayout {
+    /// Index of the first slot's first value.
+    pub start: usize,
+    /// Values per slot.
+    pub width: usize,
+    /// Slots.
+    pub count: usize,
+    /// Index within a slot of P_x (P_y follows).
+    pub position: usize,
+    /// Index within a slot of Vref_x (Vref_y follows): the values rewritten.
+    pub vref: usize,
+    /// The position's scale (m).
+    pub position_scale_m: f64,
+    /// Vref's scale (m/s).
+    pub velocity_scale_mps: f64,
+    /// The look-ahead (s).
+    pub horizon_s: f64,
+    /// The stage, in words.
+    pub formula: &'static str,
+}
+
+const CLOSEST_APPROACH_FORMULA: &str = "after the sort, in every slot, in float64 from the float32 \
+    values: r = (obs[position], obs[position + 1]) · position_scale_m, u = (obs[vref], \
+    obs[vref + 1]) · velocity_scale_mps, t = clip(r·u / (u·u), 0, horizon_s) (0 when u·u = 0), \
+    m = r − u·t; then obs[vref] = float32(t / horizon_s), obs[vref + 1] = \
+    float32(sqrt(m·m) / position_scale_m)";
 
 /// One network (`actor`, `critic`) in `policy.json`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
@@ -339,6 +373,7 @@ struct Parts {
     log_std: Option<Vec<f32>>,
     log_std_meaning: String,
     sort: Option<crate::agents::ppo::slots::SlotSort>,
+    closest_approach: Option<crate::agents::ppo::closest_approach::ClosestApproach>,
     normalizer: NormalizerLayout,
     squash: &'static str,
 }
@@ -381,6 +416,7 @@ fn ppo_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
         log_std_meaning:
             "the Gaussian's state-independent log standard deviation per action component".into(),
         sort: norm.sort,
+        closest_approach: norm.closest_approach,
         normalizer: NormalizerLayout {
             enabled: norm.enabled,
             mean: norm.stats.mean.clone(),
@@ -420,6 +456,7 @@ fn sac_parts(file: &Path, exp: &Experiment) -> Result<Parts> {
              tanh(μ + exp(log σ)·ε)"
         ),
         sort: None,
+        closest_approach: None,
         normalizer: NormalizerLayout {
             enabled: false,
             mean: vec![0.0; d],
@@ -507,6 +544,17 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
             count: s.count,
             key: crate::sim::observation::INTRUDER_DISTANCE,
             formula: SORT_FORMULA,
+        }),
+        intruder_closest_approach: parts.closest_approach.map(|c| ClosestApproachLayout {
+            start: c.start,
+            width: c.width,
+            count: c.count,
+            position: crate::sim::observation::INTRUDER_POSITION,
+            vref: crate::sim::observation::INTRUDER_VREF,
+            position_scale_m: c.position_scale_m,
+            velocity_scale_mps: c.velocity_scale_mps,
+            horizon_s: c.horizon_s,
+            formula: CLOSEST_APPROACH_FORMULA,
         }),
         normalizer: parts.normalizer,
         actor: NetworkLayout {

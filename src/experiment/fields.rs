@@ -11,13 +11,17 @@ fn toml_of<T: serde::Serialize>(v: T) -> toml::Value {
 }
 
 /// `[algorithm.ppo]`'s defaults, with the one a resolved file leaves out when it is the
-/// default (`intruder_slots`, so that files written before it stay as they were).
+/// default (`intruder_slots`, `intruder_features`, so that files written before it stay as they were).
 fn ppo_defaults() -> toml::Value {
     let mut v = toml_of(agents::ppo::PpoConfig::default());
     if let toml::Value::Table(t) = &mut v {
         t.insert(
             "intruder_slots".into(),
             toml_of(agents::ppo::slots::IntruderSlots::default()),
+        );
+        t.insert(
+            "intruder_features".into(),
+            toml_of(agents::ppo::closest_approach::IntruderFeatures::default()),
         );
     }
     v

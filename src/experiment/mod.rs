@@ -141,6 +141,17 @@ impl Experiment {
                     ),
                 });
             }
+            if cfg.intruder_features
+                == crate::agents::ppo::closest_approach::IntruderFeatures::ClosestApproach
+                && slots == 0
+            {
+                return Err(Violation {
+                    field: format!("{at}.intruder_features"),
+                    message: "closest_approach rewrites intruder slots, and this experiment's \
+                              observation has none"
+                        .into(),
+                });
+            }
         }
         if let Some(lag) = &self.algorithm.ppo_lagrangian {
             let max_cost = if self.scenario.safety.conflict_terminates {

@@ -156,6 +156,12 @@ impl Observation {
     }
 }
 
+/// Index of the position P_x within an intruder slot (P_y follows).
+pub const INTRUDER_POSITION: usize = 0;
+/// Index of Vref_x within an intruder slot (Vref_y follows): the ownship's velocity
+/// relative to the intruder.
+pub const INTRUDER_VREF: usize = 5;
+
 /// Index of the distance d within an intruder slot (eq. 8's order, [`Observation::write`]):
 /// what `algorithm.ppo.intruder_slots = "nearest_first"` sorts the slots by.
 pub const INTRUDER_DISTANCE: usize = 4;

@@ -30,8 +30,9 @@ use crate::sim::scenario::Scenario;
 /// (a run resumed from version 1–3 starts fresh episodes); version 5 networks of any shape
 /// (`networks` in the state, the model record's layers as `layers.<k>`; up to version 4
 /// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`); version 6 the
-/// normaliser's optional intruder-slot sort (`obs_norm.sort`, `algorithm.ppo.intruder_slots`),
-/// so that an older build refuses a sorting policy instead of flying it unsorted.
+/// normaliser's optional stages on the intruder slots (`obs_norm.sort`,
+/// `obs_norm.closest_approach`: `algorithm.ppo.intruder_slots` and `intruder_features`), so
+/// that an older build refuses such a policy instead of flying it without them.
 pub const FORMAT_VERSION: u32 = 6;
 /// The container's sections, in order.
 pub const SECTIONS: &[(&str, &str)] = &[
@@ -225,8 +226,21 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     if state.obs_norm.stats.mean.len() != state.obs_dim {
         return Err(fail("observation normaliser has the wrong size".into()));
     }
-    // A sorting policy sorts the slots where it was trained to find them: they must be
-    // where this experiment puts its intruder slots.
+    // A sorting policy sorts the slots where it was trained to find them, and its closest
+    // approaches read them there: they must be where this experiment puts its intruder slots.
+    if let Some(c) = state.obs_norm.closest_approach {
+        let here = crate::agents::ppo::closest_approach::ClosestApproach::of(exp);
+        if !c.fits(state.obs_dim)
+            || (c.start, c.width, c.count) != (here.start, here.width, here.count)
+        {
+            return Err(fail(format!(
+                "the policy reads closest approaches in intruder slots {c:?} \
+                 (algorithm.ppo.intruder_features = \"closest_approach\"), but `{}` lays them \
+                 out as {here:?}",
+                exp.name
+            )));
+        }
+    }
     if let Some(sort) = state.obs_norm.sort {
         let here = crate::agents::ppo::slots::SlotSort::of(exp);
         if !sort.fits(state.obs_dim) || sort != here {

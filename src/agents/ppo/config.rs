@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::closest_approach::IntruderFeatures;
 use crate::agents::ppo::slots::IntruderSlots;
 use crate::fields::{Field, Limit, Real, Violation};
 
@@ -58,13 +59,17 @@ pub struct PpoConfig {
     /// before the normaliser (`slots.rs`).
     #[serde(skip_serializing_if = "IntruderSlots::is_observed")]
     pub intruder_slots: IntruderSlots,
+    /// What the policy reads in each intruder slot's last two values: `Vref` as observed,
+    /// or the closest approach's time and miss distance (`closest_approach.rs`).
+    #[serde(skip_serializing_if = "IntruderFeatures::is_observed")]
+    pub intruder_features: IntruderFeatures,
 }
 
 impl Default for PpoConfig {
     /// Baselines ppo2 `mujoco()` defaults: 1 env, nsteps 2048, 32 minibatches, 10 epochs,
     /// lr 3e-4 annealed, Adam ε 1e-5, γ 0.99, λ 0.95, clip 0.2 (value clipped too), ent 0,
     /// vf 0.5, max grad norm 0.5, log-std 0, VecNormalize on with clip 10; the intruder slots
-    /// read as observed (the paper's). (Baselines' 1 M steps are `[run]`'s default, its 2×64
+    /// and their values read as observed (the paper's). (Baselines' 1 M steps are `[run]`'s default, its 2×64
     /// tanh networks PPO's default `[network]`.)
     fn default() -> Self {
         PpoConfig {
@@ -90,6 +95,7 @@ impl Default for PpoConfig {
             obs_clip: 10.0,
             reward_clip: 10.0,
             intruder_slots: IntruderSlots::Observed,
+            intruder_features: IntruderFeatures::Observed,
         }
     }
 }
@@ -308,5 +314,11 @@ pub const FIELDS: &[Field] = &[
         "-",
         Limit::Choice(IntruderSlots::NAMES),
         "how the policy reads the intruder slots: observed (as listed) | nearest_first (sorted by distance before the normaliser, whatever order the intruders are listed in)",
+    ),
+    f(
+        "intruder_features",
+        "-",
+        Limit::Choice(IntruderFeatures::NAMES),
+        "what the policy reads in each intruder slot's last two values: observed (Vref) | closest_approach (the closest approach's time over 120 s and its miss distance over the position scale, if both keep flying as they do)",
     ),
 ];

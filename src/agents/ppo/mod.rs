@@ -6,6 +6,7 @@
 //! pass of the same weights.
 
 pub mod checkpoint;
+pub mod closest_approach;
 pub mod config;
 mod envs;
 pub mod fused;

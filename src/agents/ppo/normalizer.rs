@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::closest_approach::ClosestApproach;
 use crate::agents::ppo::slots::SlotSort;
 
 /// Running mean and variance (Chan et al. parallel update), per component.
@@ -69,12 +70,15 @@ pub struct ObsNormalizer {
     pub enabled: bool,
     /// Normalised observations are clipped to ±this.
     pub clip: f64,
-    /// Running statistics of the raw observations (sorted, with `sort`).
+    /// Running statistics of the observations after the stages below.
     pub stats: RunningMeanStd,
     /// The intruder slots sorted nearest first before anything else (absent: as observed,
     /// which is every checkpoint before the field).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sort: Option<SlotSort>,
+    /// Then each slot's `Vref` replaced by its closest approach (absent: as observed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closest_approach: Option<ClosestApproach>,
 }
 
 impl ObsNormalizer {
@@ -85,29 +89,41 @@ impl ObsNormalizer {
             clip,
             stats: RunningMeanStd::new(dim),
             sort: None,
+            closest_approach: None,
         }
     }
 
-    /// This normaliser behind the intruder slots' sort `sort`.
-    pub fn sorting(mut self, sort: Option<SlotSort>) -> Self {
+    /// This normaliser behind the intruder slots' sort `sort` and closest-approach stage
+    /// `closest_approach` (in that order).
+    pub fn behind(
+        mut self,
+        sort: Option<SlotSort>,
+        closest_approach: Option<ClosestApproach>,
+    ) -> Self {
         self.sort = sort;
+        self.closest_approach = closest_approach;
         self
     }
 
-    /// Sorts the intruder slots of raw `rows` in place, when the policy sorts them.
-    fn sort(&self, rows: &mut [f32]) {
+    /// The policy's fixed stages on raw `rows`, in place: the intruder slots sorted, then
+    /// their closest approaches, where the policy has them.
+    fn stages(&self, rows: &mut [f32]) {
+        let d = self.stats.mean.len();
         if let Some(s) = self.sort {
-            s.apply(rows, self.stats.mean.len());
+            s.apply(rows, d);
+        }
+        if let Some(c) = self.closest_approach {
+            c.apply(rows, d);
         }
     }
 
-    /// Sorts and normalises raw `rows` in place (no statistics update).
+    /// The stages, then the normalisation, on raw `rows` in place (no statistics update).
     pub fn apply(&self, rows: &mut [f32]) {
-        self.sort(rows);
+        self.stages(rows);
         self.normalize(rows);
     }
 
-    /// Normalises (already sorted) `rows` in place.
+    /// Normalises `rows` (through the stages already) in place.
     fn normalize(&self, rows: &mut [f32]) {
         if !self.enabled {
             return;
@@ -125,7 +141,7 @@ impl ObsNormalizer {
     /// [`ObsNormalizer::update_and_apply`] with the statistics taken over the rows marked
     /// `live` only (a multi-agent rollout's aircraft still flying); every row is normalised.
     pub fn update_and_apply_rows(&mut self, rows: &mut [f32], live: &[bool]) {
-        self.sort(rows);
+        self.stages(rows);
         if self.enabled {
             let d = self.stats.mean.len();
             let kept: Vec<f32> = rows
@@ -139,9 +155,9 @@ impl ObsNormalizer {
         self.normalize(rows);
     }
 
-    /// Sorts raw `rows` in place, updates the statistics with them, then normalises them.
+    /// The stages on raw `rows` in place, the statistics updated with them, then normalised.
     pub fn update_and_apply(&mut self, rows: &mut [f32]) {
-        self.sort(rows);
+        self.stages(rows);
         if self.enabled {
             self.stats.update(rows);
         }

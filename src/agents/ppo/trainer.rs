@@ -18,6 +18,7 @@ use crate::agents::log::{self, CoreMetrics, LogRow, Metric, RECENT_EPISODES};
 use crate::agents::nn::adam::Adam;
 use crate::agents::nn::flat::{self, MlpParams};
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
+use crate::agents::ppo::closest_approach::{ClosestApproach, IntruderFeatures};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::envs::Envs;
 use crate::agents::ppo::gae::{GaeInput, gae};
@@ -147,7 +148,9 @@ impl PpoTrainer {
         );
         let optim = new_optimizer(&cfg);
         let sort = (cfg.intruder_slots == IntruderSlots::NearestFirst).then(|| SlotSort::of(&exp));
-        let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip).sorting(sort);
+        let cpa = (cfg.intruder_features == IntruderFeatures::ClosestApproach)
+            .then(|| ClosestApproach::of(&exp));
+        let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip).behind(sort, cpa);
         let reward_scaler = RewardScaler::new(
             cfg.num_envs,
             cfg.normalize_reward,
@@ -212,6 +215,18 @@ impl PpoTrainer {
                         "sorted nearest first"
                     },
                     if sorts { "nearest_first" } else { "observed" }
+                ),
+            });
+        }
+        let cpa = cfg.intruder_features == IntruderFeatures::ClosestApproach;
+        if ck.state.obs_norm.closest_approach.is_some() != cpa {
+            return Err(Error::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "trained reading {} in its intruder slots, the experiment's \
+                     algorithm.ppo.intruder_features = \"{}\"",
+                    if cpa { "Vref" } else { "the closest approach" },
+                    if cpa { "closest_approach" } else { "observed" }
                 ),
             });
         }
