@@ -377,7 +377,7 @@ fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so(
             a[0].to_bits()
         };
         let a = act(&mut p, &obs);
-        for order in [[1, 0, 2], [2, 0, 1], [2, 1, 0]] {
+        for order in [[0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
             let mut o = obs[..5].to_vec();
             for i in order {
                 o.extend_from_slice(&obs[5 + 7 * i..5 + 7 * (i + 1)]);

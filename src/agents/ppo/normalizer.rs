@@ -1,5 +1,6 @@
 //! Baselines' VecNormalize: running observation mean/variance and reward scaling by the
-//! running std of the discounted return. Both are saved with the policy.
+//! running std of the discounted return. Both are saved with the policy, and so are the
+//! fixed stages the observation passes first (`slots.rs`, `closest_approach.rs`).
 
 use serde::{Deserialize, Serialize};
 
@@ -62,8 +63,9 @@ impl RunningMeanStd {
     }
 }
 
-/// Observation normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`, after the intruder
-/// slots' sort when the policy has one (`algorithm.ppo.intruder_slots`).
+/// Observation normaliser: `clip((x − mean) / √(var + 1e-8), ±clip)`, after the policy's
+/// fixed stages on the intruder slots where it has them (`algorithm.ppo.intruder_slots`,
+/// `intruder_features`): they are part of the policy, so they live with its statistics.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ObsNormalizer {
     /// Off: observations pass unchanged.
