@@ -396,20 +396,52 @@ fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so(
         "the observed-order policy reads another order alike"
     );
 
-    // Resumed, it continues bit for bit; the other setting refuses the checkpoint.
-    let mut whole = Trainer::new(&exp.train_setup(), 3);
-    whole.iterate().unwrap();
-    let next = whole.iterate().unwrap().without_wall_clock().bits();
-    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
-    assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
-    let e = Trainer::resume(&plain.train_setup(), &path)
-        .err()
-        .unwrap()
-        .to_string();
+    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, 3);
     assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
     // An experiment with other intruder slots refuses it on load.
     let five = common::short_exp("moving_stochastic", &["observation.nearest_intruders=5"]);
     assert!(PpoPolicy::load(&path, &five.scenario).is_err());
+    // …and so does one of the same width whose slots lie elsewhere: s0 of 3, eight
+    // (empty) obstacle slots, one intruder slot — 26 values, its slot at 19, not 5.
+    let moved = common::short_exp(
+        "moving_stochastic",
+        &[
+            "observation.goal_vector=false",
+            "observation.nearest_obstacles=8",
+            "observation.nearest_intruders=1",
+        ],
+    );
+    assert_eq!(
+        moved.scenario.observation_dim(),
+        exp.scenario.observation_dim()
+    );
+    let e = PpoPolicy::load(&path, &moved.scenario)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("algorithm.ppo.intruder_slots stage") && e.contains("lays them out"),
+        "{e}"
+    );
+}
+
+/// A resume of the checkpoint at `path` (trained `seed` one iteration on `exp`) continues
+/// as the uninterrupted run does, bit for bit; the error text of resuming it under `other`.
+fn resumes_and_refuses_the_other_setting(
+    exp: &workbench::experiment::Experiment,
+    other: &workbench::experiment::Experiment,
+    path: &std::path::Path,
+    seed: u64,
+) -> String {
+    let mut whole = Trainer::new(&exp.train_setup(), seed);
+    whole.iterate().unwrap();
+    let next = whole.iterate().unwrap().without_wall_clock().bits();
+    let mut r = Trainer::resume(&exp.train_setup(), path).unwrap();
+    assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
+    Trainer::resume(&other.train_setup(), path)
+        .err()
+        .unwrap()
+        .to_string()
 }
 
 #[test]
@@ -460,58 +492,30 @@ fn a_closest_approach_policy_keeps_its_stage_through_checkpoints_and_resumes() {
     let mut q = u.policy();
     assert_ne!(act(q.as_mut(), &away(1.0)), act(q.as_mut(), &away(3.0)));
     // Resumed, it continues bit for bit; the other setting refuses the checkpoint.
-    let mut whole = Trainer::new(&exp.train_setup(), 4);
-    whole.iterate().unwrap();
-    let next = whole.iterate().unwrap().without_wall_clock().bits();
-    let mut r = Trainer::resume(&exp.train_setup(), &path).unwrap();
-    assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
-    let e = Trainer::resume(&plain.train_setup(), &path)
-        .err()
-        .unwrap()
-        .to_string();
+    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, 4);
     assert!(e.contains("algorithm.ppo.intruder_features"), "{e}");
+}
+
+/// The error output of a short `workbench run experiment --set set`, which must fail.
+fn refused(experiment: &str, set: &str) -> String {
+    let o = common::workbench(&["-q", "run", experiment, "--steps", "512", "--set", set]);
+    assert!(!o.status.success(), "`--set {set}` on {experiment} ran");
+    common::stderr(&o)
 }
 
 #[test]
 fn nearest_first_needs_intruder_slots_and_a_known_word() {
-    let o = common::workbench(&[
-        "-q",
-        "run",
-        "static_circle",
-        "--steps",
-        "512",
-        "--set",
-        "ppo.intruder_slots=\"nearest_first\"",
-    ]);
-    let e = common::stderr(&o);
-    assert!(!o.status.success());
+    let e = refused("static_circle", "ppo.intruder_slots=\"nearest_first\"");
     assert!(
         e.contains("algorithm.ppo.intruder_slots") && e.contains("has 0"),
         "{e}"
     );
-    let o = common::workbench(&[
-        "-q",
-        "run",
-        "moving_stochastic",
-        "--steps",
-        "512",
-        "--set",
-        "ppo.intruder_slots=\"farthest\"",
-    ]);
-    let e = common::stderr(&o);
-    assert!(!o.status.success());
+    let e = refused("moving_stochastic", "ppo.intruder_slots=\"farthest\"");
     assert!(e.contains("intruder_slots"), "{e}");
-    let o = common::workbench(&[
-        "-q",
-        "run",
+    let e = refused(
         "static_circle",
-        "--steps",
-        "512",
-        "--set",
         "ppo.intruder_features=\"closest_approach\"",
-    ]);
-    let e = common::stderr(&o);
-    assert!(!o.status.success());
+    );
     assert!(
         e.contains("algorithm.ppo.intruder_features") && e.contains("has none"),
         "{e}"

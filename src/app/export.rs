@@ -22,6 +22,7 @@ use serde_json::json;
 use crate::agents::network::Activation;
 use crate::agents::nn::plain::PlainMlp;
 use crate::agents::ppo::checkpoint;
+use crate::agents::ppo::slots::SlotLayout;
 use crate::app::output::atomic_write;
 use crate::app::run_dir::RunDir;
 use crate::error::{Error, Result};
@@ -117,12 +118,9 @@ pub struct NormalizerLayout {
 /// `intruder_sort` in `policy.json`: `algorithm.ppo.intruder_slots = "nearest_first"`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
 pub struct SortLayout {
-    /// Index of the first slot's first value.
-    pub start: usize,
-    /// Values per slot.
-    pub width: usize,
-    /// Slots.
-    pub count: usize,
+    /// The slots sorted.
+    #[serde(flatten)]
+    pub slots: SlotLayout,
     /// Index within a slot of the value the slots are sorted by (the distance d).
     pub key: usize,
     /// The sort, in words.
@@ -138,12 +136,9 @@ const SORT_FORMULA: &str = "before the normaliser: obs[start : start + width·co
 /// "closest_approach"`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
 pub struct ClosestApproachLayout {
-    /// Index of the first slot's first value.
-    pub start: usize,
-    /// Values per slot.
-    pub width: usize,
-    /// Slots.
-    pub count: usize,
+    /// The slots rewritten.
+    #[serde(flatten)]
+    pub slots: SlotLayout,
     /// Index within a slot of P_x (P_y follows).
     pub position: usize,
     /// Index within a slot of Vref_x (Vref_y follows): the values rewritten.
@@ -372,7 +367,7 @@ struct Parts {
     critics: Vec<(&'static str, PlainMlp, &'static str)>,
     log_std: Option<Vec<f32>>,
     log_std_meaning: String,
-    sort: Option<crate::agents::ppo::slots::SlotSort>,
+    sort: Option<SlotLayout>,
     closest_approach: Option<crate::agents::ppo::closest_approach::ClosestApproach>,
     normalizer: NormalizerLayout,
     squash: &'static str,
@@ -538,17 +533,13 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
             dim: exp.scenario.observation_dim(),
             components,
         },
-        intruder_sort: parts.sort.map(|s| SortLayout {
-            start: s.start,
-            width: s.width,
-            count: s.count,
+        intruder_sort: parts.sort.map(|slots| SortLayout {
+            slots,
             key: crate::sim::observation::INTRUDER_DISTANCE,
             formula: SORT_FORMULA,
         }),
         intruder_closest_approach: parts.closest_approach.map(|c| ClosestApproachLayout {
-            start: c.start,
-            width: c.width,
-            count: c.count,
+            slots: c.slots,
             position: crate::sim::observation::INTRUDER_POSITION,
             vref: crate::sim::observation::INTRUDER_VREF,
             position_scale_m: c.position_scale_m,

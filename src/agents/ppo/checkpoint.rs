@@ -226,31 +226,11 @@ pub fn load(path: &Path, exp: &Scenario, device: &Device) -> Result<Checkpoint> 
     if state.obs_norm.stats.mean.len() != state.obs_dim {
         return Err(fail("observation normaliser has the wrong size".into()));
     }
-    // A sorting policy sorts the slots where it was trained to find them, and its closest
-    // approaches read them there: they must be where this experiment puts its intruder slots.
-    if let Some(c) = state.obs_norm.closest_approach {
-        let here = crate::agents::ppo::closest_approach::ClosestApproach::of(exp);
-        if !c.fits(state.obs_dim)
-            || (c.start, c.width, c.count) != (here.start, here.width, here.count)
-        {
-            return Err(fail(format!(
-                "the policy reads closest approaches in intruder slots {c:?} \
-                 (algorithm.ppo.intruder_features = \"closest_approach\"), but `{}` lays them \
-                 out as {here:?}",
-                exp.name
-            )));
-        }
-    }
-    if let Some(sort) = state.obs_norm.sort {
-        let here = crate::agents::ppo::slots::SlotSort::of(exp);
-        if !sort.fits(state.obs_dim) || sort != here {
-            return Err(fail(format!(
-                "the policy sorts intruder slots {sort:?} (algorithm.ppo.intruder_slots = \
-                 \"nearest_first\"), but `{}` lays them out as {here:?}",
-                exp.name
-            )));
-        }
-    }
+    // The policy's stages on the intruder slots read them where they were trained to.
+    state
+        .obs_norm
+        .check_stages(state.obs_dim, exp)
+        .map_err(fail)?;
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes.to_vec()))
         .map_err(|e| fail(format!("corrupt model section: {e:?}")))?;
     let model = match &state.networks {

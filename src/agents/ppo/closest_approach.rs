@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::agents::ppo::slots::SlotLayout;
 use crate::sim::Scenario;
 use crate::sim::observation::{INTRUDER_POSITION, INTRUDER_VREF};
 
@@ -41,12 +42,9 @@ pub const HORIZON_S: f64 = 120.0;
 /// Where the intruder slots lie, and the observation's scales that turn them into metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClosestApproach {
-    /// Index of the first slot's first value.
-    pub start: usize,
-    /// Values per slot.
-    pub width: usize,
-    /// Slots.
-    pub count: usize,
+    /// The slots it rewrites.
+    #[serde(flatten)]
+    pub slots: SlotLayout,
     /// The scale of the slot's position (m): `observation.intruder_position_scale_m`.
     pub position_scale_m: f64,
     /// The scale of `Vref` (m/s): `observation.velocity_scale_mps`.
@@ -59,9 +57,7 @@ impl ClosestApproach {
     /// The stage for `scenario`'s intruder slots and scales.
     pub fn of(scenario: &Scenario) -> ClosestApproach {
         ClosestApproach {
-            start: scenario.intruder_slot_start(),
-            width: scenario.intruder_slot_width(),
-            count: scenario.intruder_slots(),
+            slots: SlotLayout::of(scenario),
             position_scale_m: scenario.observation.intruder_position_scale_m,
             velocity_scale_mps: scenario.observation.velocity_scale_mps,
             horizon_s: HORIZON_S,
@@ -80,9 +76,7 @@ impl ClosestApproach {
             self.horizon_s,
         );
         for row in rows.chunks_exact_mut(dim) {
-            for slot in
-                row[self.start..self.start + self.width * self.count].chunks_exact_mut(self.width)
-            {
+            for slot in row[self.slots.span()].chunks_exact_mut(self.slots.width) {
                 let rx = slot[INTRUDER_POSITION] as f64 * ps;
                 let ry = slot[INTRUDER_POSITION + 1] as f64 * ps;
                 let ux = slot[INTRUDER_VREF] as f64 * vs;
@@ -102,8 +96,7 @@ impl ClosestApproach {
 
     /// Whether the slots fit a `dim`-wide row and the scales are usable.
     pub fn fits(&self, dim: usize) -> bool {
-        self.width > INTRUDER_VREF + 1
-            && self.start + self.width * self.count <= dim
+        self.slots.fits(dim, INTRUDER_VREF + 1)
             && [
                 self.position_scale_m,
                 self.velocity_scale_mps,
@@ -136,9 +129,11 @@ mod tests {
     }
 
     const STAGE: ClosestApproach = ClosestApproach {
-        start: 2,
-        width: 7,
-        count: 1,
+        slots: SlotLayout {
+            start: 2,
+            width: 7,
+            count: 1,
+        },
         position_scale_m: 2000.0,
         velocity_scale_mps: 40.0,
         horizon_s: 120.0,

@@ -5,8 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::agents::ppo::closest_approach::IntruderFeatures;
-use crate::agents::ppo::slots::IntruderSlots;
+use crate::agents::ppo::closest_approach::{ClosestApproach, IntruderFeatures};
+use crate::agents::ppo::slots::{IntruderSlots, SlotLayout};
 use crate::fields::{Field, Limit, Real, Violation};
 
 /// PPO hyper-parameters (CleanRL `ppo_continuous_action.py` names).
@@ -101,6 +101,19 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// The policy's fixed stages on `exp`'s intruder slots, as `intruder_slots` and
+    /// `intruder_features` ask: the sort's slots, then the closest approach's.
+    pub fn slot_stages(
+        &self,
+        exp: &crate::sim::Scenario,
+    ) -> (Option<SlotLayout>, Option<ClosestApproach>) {
+        (
+            (self.intruder_slots == IntruderSlots::NearestFirst).then(|| SlotLayout::of(exp)),
+            (self.intruder_features == IntruderFeatures::ClosestApproach)
+                .then(|| ClosestApproach::of(exp)),
+        )
+    }
+
     /// Samples per rollout.
     pub fn batch_size(&self) -> usize {
         self.num_envs * self.num_steps

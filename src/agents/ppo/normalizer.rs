@@ -5,7 +5,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agents::ppo::closest_approach::ClosestApproach;
-use crate::agents::ppo::slots::SlotSort;
+use crate::agents::ppo::slots::SlotLayout;
+use crate::sim::Scenario;
+use crate::sim::observation::INTRUDER_DISTANCE;
 
 /// Running mean and variance (Chan et al. parallel update), per component.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -77,7 +79,7 @@ pub struct ObsNormalizer {
     /// The intruder slots sorted nearest first before anything else (absent: as observed,
     /// which is every checkpoint before the field).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sort: Option<SlotSort>,
+    pub sort: Option<SlotLayout>,
     /// Then each slot's `Vref` replaced by its closest approach (absent: as observed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closest_approach: Option<ClosestApproach>,
@@ -99,7 +101,7 @@ impl ObsNormalizer {
     /// `closest_approach` (in that order).
     pub fn behind(
         mut self,
-        sort: Option<SlotSort>,
+        sort: Option<SlotLayout>,
         closest_approach: Option<ClosestApproach>,
     ) -> Self {
         self.sort = sort;
@@ -107,12 +109,34 @@ impl ObsNormalizer {
         self
     }
 
+    /// Whether the stages (a checkpoint's) find their slots in `exp`'s `dim`-wide
+    /// observation where they were trained to: an error naming the stage's field otherwise.
+    pub fn check_stages(&self, dim: usize, exp: &Scenario) -> Result<(), String> {
+        let here = SlotLayout::of(exp);
+        let stages = [
+            self.sort
+                .map(|s| (s, s.fits(dim, INTRUDER_DISTANCE), "intruder_slots")),
+            self.closest_approach
+                .map(|c| (c.slots, c.fits(dim), "intruder_features")),
+        ];
+        for (slots, fits, field) in stages.into_iter().flatten() {
+            if !fits || slots != here {
+                return Err(format!(
+                    "the policy's algorithm.ppo.{field} stage reads intruder slots {slots:?}, \
+                     but `{}` lays them out as {here:?}",
+                    exp.name
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The policy's fixed stages on raw `rows`, in place: the intruder slots sorted, then
     /// their closest approaches, where the policy has them.
     fn stages(&self, rows: &mut [f32]) {
         let d = self.stats.mean.len();
         if let Some(s) = self.sort {
-            s.apply(rows, d);
+            s.sort(rows, d);
         }
         if let Some(c) = self.closest_approach {
             c.apply(rows, d);

@@ -34,45 +34,53 @@ impl IntruderSlots {
     }
 }
 
-/// Where the intruder slots lie in an observation row, for the nearest-first sort.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct SlotSort {
+/// Where the intruder slots lie in an observation row: what both of the policy's stages on
+/// them (this sort, and `closest_approach.rs`) read, and what a checkpoint's stages must
+/// find in the experiment it flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SlotLayout {
     /// Index of the first slot's first value.
     pub start: usize,
-    /// Values per slot (the distance is value [`INTRUDER_DISTANCE`] of each).
+    /// Values per slot.
     pub width: usize,
     /// Slots.
     pub count: usize,
 }
 
-impl SlotSort {
+impl SlotLayout {
     /// The intruder slots of `scenario`'s observation (`Scenario::intruder_slot_start`).
-    pub fn of(scenario: &Scenario) -> SlotSort {
-        SlotSort {
+    pub fn of(scenario: &Scenario) -> SlotLayout {
+        SlotLayout {
             start: scenario.intruder_slot_start(),
             width: scenario.intruder_slot_width(),
             count: scenario.intruder_slots(),
         }
     }
 
-    /// Sorts the slots of every `dim`-wide row of `rows` in place by their distance value,
-    /// nearest first; equal distances keep their order (a stable insertion sort of a few
-    /// slots, no allocation). The slots must [`SlotSort::fits`] the rows.
-    pub fn apply(&self, rows: &mut [f32], dim: usize) {
-        let (w, k) = (self.width, self.count);
-        let span = self.start..self.start + w * k;
-        let mut copy = [0.0f32; MAX_SORTED * MAX_WIDTH];
-        let scratch = &mut copy[..w * k];
-        let mut order = [0usize; MAX_SORTED];
-        let order = &mut order[..k];
+    /// The values of every slot of a row, in order.
+    pub fn span(&self) -> std::ops::Range<usize> {
+        self.start..self.start + self.width * self.count
+    }
+
+    /// Whether the slots fit a `dim`-wide row and hold value `index` of each.
+    pub fn fits(&self, dim: usize, index: usize) -> bool {
+        self.width > index && self.span().end <= dim
+    }
+
+    /// Sorts the slots of every `dim`-wide row of `rows` in place by their distance value
+    /// ([`INTRUDER_DISTANCE`]), nearest first; equal distances keep their order (a stable
+    /// insertion sort of a few slots). The slots must fit the rows.
+    pub fn sort(&self, rows: &mut [f32], dim: usize) {
+        let w = self.width;
+        let mut order: Vec<usize> = Vec::with_capacity(self.count);
+        let mut scratch: Vec<f32> = Vec::new();
         for row in rows.chunks_exact_mut(dim) {
-            let slots = &mut row[span.clone()];
+            let slots = &mut row[self.span()];
             let key = |i: usize| slots[i * w + INTRUDER_DISTANCE];
-            for (i, o) in order.iter_mut().enumerate() {
-                *o = i;
-            }
+            order.clear();
+            order.extend(0..self.count);
             let mut sorted = true;
-            for i in 1..k {
+            for i in 1..self.count {
                 let mut j = i;
                 while j > 0 && key(order[j - 1]).total_cmp(&key(order[j])).is_gt() {
                     order.swap(j - 1, j);
@@ -83,27 +91,14 @@ impl SlotSort {
             if sorted {
                 continue;
             }
-            scratch.copy_from_slice(slots);
+            scratch.clear();
+            scratch.extend_from_slice(slots);
             for (to, &from) in order.iter().enumerate() {
                 slots[to * w..(to + 1) * w].copy_from_slice(&scratch[from * w..(from + 1) * w]);
             }
         }
     }
-
-    /// Whether the slots fit a `dim`-wide row and the sort's bound ([`MAX_SORTED`]).
-    pub fn fits(&self, dim: usize) -> bool {
-        self.width > INTRUDER_DISTANCE
-            && self.width <= MAX_WIDTH
-            && self.count <= MAX_SORTED
-            && self.start + self.width * self.count <= dim
-    }
 }
-
-/// Most intruder slots the sort orders: more than a scenario can have (256 intruders and
-/// 63 other aircraft).
-pub const MAX_SORTED: usize = 512;
-/// Widest slot the sort moves (an intruder slot has 7 or 8 values).
-pub const MAX_WIDTH: usize = 8;
 
 #[cfg(test)]
 mod tests {
@@ -119,7 +114,7 @@ mod tests {
         r
     }
 
-    const S: SlotSort = SlotSort {
+    const S: SlotLayout = SlotLayout {
         start: 2,
         width: 5,
         count: 3,
@@ -136,7 +131,7 @@ mod tests {
             row([0.0, 1.0, 2.0], [1.0, 1.0, 0.5]),
         ]
         .concat();
-        S.apply(&mut rows, 17);
+        S.sort(&mut rows, 17);
         assert_eq!(rows[..17], row([1.0, 2.0, 0.0], [1.0, 2.0, 3.0]));
         assert_eq!(
             rows[17..],
@@ -146,7 +141,7 @@ mod tests {
         // Already sorted: unchanged, bit for bit.
         let mut same = row([0.0, 1.0, 2.0], [0.5, 1.0, 1.0]);
         let before = same.clone();
-        S.apply(&mut same, 17);
+        S.sort(&mut same, 17);
         assert_eq!(same, before);
         // Every listed order of the same three intruders sorts to the same row.
         let (tags, d) = ([0.0, 1.0, 2.0], [3.0, 1.0, 2.0]);
@@ -159,12 +154,12 @@ mod tests {
             [2, 1, 0],
         ] {
             let mut r = row(p.map(|i| tags[i]), p.map(|i| d[i]));
-            S.apply(&mut r, 17);
+            S.sort(&mut r, 17);
             assert_eq!(r, row([1.0, 2.0, 0.0], [1.0, 2.0, 3.0]), "order {p:?}");
         }
-        assert!(S.fits(17) && !S.fits(16));
+        assert!(S.fits(17, INTRUDER_DISTANCE) && !S.fits(16, INTRUDER_DISTANCE));
         assert!(
-            !SlotSort { width: 4, ..S }.fits(100),
+            !SlotLayout { width: 4, ..S }.fits(100, INTRUDER_DISTANCE),
             "a slot without a distance value"
         );
     }

@@ -18,7 +18,6 @@ use crate::agents::log::{self, CoreMetrics, LogRow, Metric, RECENT_EPISODES};
 use crate::agents::nn::adam::Adam;
 use crate::agents::nn::flat::{self, MlpParams};
 use crate::agents::ppo::checkpoint::{self, FORMAT_VERSION, RolloutState, TrainerState};
-use crate::agents::ppo::closest_approach::{ClosestApproach, IntruderFeatures};
 use crate::agents::ppo::config::PpoConfig;
 use crate::agents::ppo::envs::Envs;
 use crate::agents::ppo::gae::{GaeInput, gae};
@@ -28,7 +27,6 @@ use crate::agents::ppo::log::{METRICS, PpoMetrics};
 use crate::agents::ppo::mappo::CriticInput;
 use crate::agents::ppo::network::{ActorCritic, PlainActorCritic};
 use crate::agents::ppo::normalizer::{ObsNormalizer, RewardScaler};
-use crate::agents::ppo::slots::{IntruderSlots, SlotSort};
 use crate::agents::ppo::update::{self, Batch, UpdateTimings};
 use crate::agents::trainer::Profile;
 use crate::error::{Error, Result};
@@ -147,9 +145,7 @@ impl PpoTrainer {
             &device,
         );
         let optim = new_optimizer(&cfg);
-        let sort = (cfg.intruder_slots == IntruderSlots::NearestFirst).then(|| SlotSort::of(&exp));
-        let cpa = (cfg.intruder_features == IntruderFeatures::ClosestApproach)
-            .then(|| ClosestApproach::of(&exp));
+        let (sort, cpa) = cfg.slot_stages(&exp);
         let obs_norm = ObsNormalizer::new(d, cfg.normalize_obs, cfg.obs_clip).behind(sort, cpa);
         let reward_scaler = RewardScaler::new(
             cfg.num_envs,
@@ -202,31 +198,15 @@ impl PpoTrainer {
                 ),
             });
         }
-        let sorts = cfg.intruder_slots == IntruderSlots::NearestFirst;
-        if ck.state.obs_norm.sort.is_some() != sorts {
+        let trained = (ck.state.obs_norm.sort, ck.state.obs_norm.closest_approach);
+        let asked = cfg.slot_stages(&setup.scenario);
+        if trained != asked {
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
                 message: format!(
-                    "trained with its intruder slots {}, the experiment's \
-                     algorithm.ppo.intruder_slots = \"{}\"",
-                    if sorts {
-                        "as observed"
-                    } else {
-                        "sorted nearest first"
-                    },
-                    if sorts { "nearest_first" } else { "observed" }
-                ),
-            });
-        }
-        let cpa = cfg.intruder_features == IntruderFeatures::ClosestApproach;
-        if ck.state.obs_norm.closest_approach.is_some() != cpa {
-            return Err(Error::Checkpoint {
-                path: path.to_path_buf(),
-                message: format!(
-                    "trained reading {} in its intruder slots, the experiment's \
-                     algorithm.ppo.intruder_features = \"{}\"",
-                    if cpa { "Vref" } else { "the closest approach" },
-                    if cpa { "closest_approach" } else { "observed" }
+                    "trained with the intruder-slot stages (sort, closest approach) \
+                     {trained:?}, the experiment's algorithm.ppo.intruder_slots and \
+                     algorithm.ppo.intruder_features ask for {asked:?}"
                 ),
             });
         }
