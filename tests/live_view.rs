@@ -5,7 +5,7 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::net::{SocketAddr, TcpListener};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -77,7 +77,22 @@ fn finish(mut child: Child, what: &str) -> std::process::ExitStatus {
     }
 }
 
-fn short_run(out: &Path, connect: &str) -> Child {
+/// Waits until something accepts connections at `addr` (the receiver's server starts on a
+/// runtime thread; a run started before it listens may end before its client's retries
+/// reach it).
+fn wait_listening(addr: SocketAddr) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while TcpStream::connect_timeout(&addr, Duration::from_millis(200)).is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "the receiver at {addr} never listened"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A short training streamed to `connect`; its stderr goes to `stderr` (read on failure).
+fn short_run(out: &Path, connect: &str, stderr: &Path) -> Child {
     let mut args: Vec<String> = [
         "-q",
         "run",
@@ -101,7 +116,7 @@ fn short_run(out: &Path, connect: &str) -> Child {
         .args(&args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(std::fs::File::create(stderr).unwrap())
         .spawn()
         .expect("binary starts")
 }
@@ -121,11 +136,15 @@ fn a_training_streams_into_a_grpc_receiver_and_still_writes_its_rrd() {
         re_grpc_server::spawn_with_recv(addr, re_grpc_server::ServerOptions::default(), shutdown)
     };
 
+    wait_listening(addr);
+
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let child = short_run(&out, &format!("rerun+http://127.0.0.1:{port}/proxy"));
+    let log = dir.path().join("stderr.txt");
+    let child = short_run(&out, &format!("rerun+http://127.0.0.1:{port}/proxy"), &log);
     let status = finish(child, "run with --connect");
-    assert!(status.success(), "run failed: {status}");
+    let stderr = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(status.success(), "run failed: {status}\n{stderr}");
 
     // Everything sent has reached the proxy once the process has exited (it waits for the
     // viewer to take its queue); drain what the receiver holds.
@@ -147,7 +166,7 @@ fn a_training_streams_into_a_grpc_receiver_and_still_writes_its_rrd() {
     let file = decode_file(&out.join("run.rrd"));
     assert!(
         live.blueprint_activated && live.blueprint_chunks > 0,
-        "{live:?}"
+        "{live:?}\nthe run's stderr:\n{stderr}"
     );
     for entity in [
         "/train/episode_return_mean",
@@ -159,7 +178,7 @@ fn a_training_streams_into_a_grpc_receiver_and_still_writes_its_rrd() {
     ] {
         assert!(
             live.rows.get(entity).is_some_and(|&n| n > 0),
-            "{entity} did not arrive; got {:?}",
+            "{entity} did not arrive; got {:?}\nthe run's stderr:\n{stderr}",
             live.rows.keys().collect::<Vec<_>>()
         );
     }
@@ -172,13 +191,17 @@ fn a_training_streams_into_a_grpc_receiver_and_still_writes_its_rrd() {
 fn an_absent_viewer_neither_stops_nor_fails_a_run() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
+    let log = dir.path().join("stderr.txt");
     // Nothing listens on this port.
     let child = short_run(
         &out,
         &format!("rerun+http://127.0.0.1:{}/proxy", free_port()),
+        &log,
     );
     let status = finish(child, "run with an absent viewer");
-    assert!(status.success(), "run failed: {status}");
+    let stderr = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(status.success(), "run failed: {status}\n{stderr}");
+    assert!(stderr.contains("was not connected at the end"), "{stderr}");
     let file = decode_file(&out.join("run.rrd"));
     for entity in ["/train/episode_return_mean", "/map/ownship"] {
         assert!(

@@ -98,6 +98,9 @@ struct Shared {
     tx: Mutex<Option<SyncSender<Item>>>,
     dropped: AtomicU64,
     warned: AtomicBool,
+    /// Whether the viewer was ever seen connected (the forwarding thread looks after each
+    /// message; it cannot while rerun's sink blocks on a viewer that never came).
+    seen_connected: AtomicBool,
     /// Whether a viewer was connected when the stream ended, once it has taken everything.
     done: Mutex<Option<Receiver<bool>>>,
 }
@@ -122,6 +125,15 @@ impl LiveSink {
     fn start(url: String, grpc: GrpcSink) -> Self {
         let (tx, rx) = sync_channel::<Item>(QUEUE);
         let (done_tx, done_rx) = sync_channel::<bool>(1);
+        let shared = Arc::new(Shared {
+            url,
+            tx: Mutex::new(Some(tx)),
+            dropped: AtomicU64::new(0),
+            warned: AtomicBool::new(false),
+            seen_connected: AtomicBool::new(false),
+            done: Mutex::new(Some(done_rx)),
+        });
+        let seen = Arc::clone(&shared);
         std::thread::Builder::new()
             .name("live_viewer".into())
             .spawn(move || {
@@ -130,6 +142,9 @@ impl LiveSink {
                     match item {
                         Item::Msg(m) => grpc.send(m),
                         Item::Blueprint(b, cmd) => grpc.send_blueprint(b, cmd),
+                    }
+                    if matches!(grpc.status(), State::Connected) {
+                        seen.seen_connected.store(true, Ordering::Relaxed);
                     }
                 }
                 if matches!(grpc.status(), State::Connected) {
@@ -144,13 +159,7 @@ impl LiveSink {
                 }
             })
             .ok();
-        LiveSink(Arc::new(Shared {
-            url,
-            tx: Mutex::new(Some(tx)),
-            dropped: AtomicU64::new(0),
-            warned: AtomicBool::new(false),
-            done: Mutex::new(Some(done_rx)),
-        }))
+        LiveSink(shared)
     }
 
     fn offer(&self, item: Item) {
@@ -178,13 +187,15 @@ impl LiveSink {
     }
 
     /// Stops taking messages and waits at most [`CLOSE_TIMEOUT`] for the viewer to receive
-    /// what is queued (not at all when none is connected). Says what happened.
+    /// what is queued (not at all when none is connected). Says what happened: a stream that
+    /// did not end in time to a viewer never seen connected had no viewer.
     pub(crate) fn close(&self) -> Closed {
         drop(self.0.tx.lock().unwrap_or_else(|p| p.into_inner()).take());
         let done = self.0.done.lock().unwrap_or_else(|p| p.into_inner()).take();
         match done.map(|d| d.recv_timeout(CLOSE_TIMEOUT)) {
             Some(Ok(true)) => Closed::Delivered,
             Some(Ok(false)) => Closed::NoViewer,
+            _ if !self.0.seen_connected.load(Ordering::Relaxed) => Closed::NoViewer,
             _ => Closed::TimedOut,
         }
     }
