@@ -347,17 +347,44 @@ fn other_network_shapes_train_through_autodiff_deterministically_and_resume() {
 }
 
 #[test]
-fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so() {
-    let sorted = ["ppo.intruder_slots=\"nearest_first\""];
+fn a_sorting_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so() {
+    for (word, seed) in [("nearest_first", 3), ("most_urgent_first", 5)] {
+        sorting_policy(word, seed);
+    }
+    // The two sorts are two policies: one does not resume as the other.
+    let urgent = common::short_exp(
+        "moving_stochastic",
+        &["ppo.intruder_slots=\"most_urgent_first\""],
+    );
+    let nearest = common::short_exp(
+        "moving_stochastic",
+        &["ppo.intruder_slots=\"nearest_first\""],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("u.ckpt");
+    let mut t = Trainer::new(&urgent.train_setup(), 6);
+    let first = t.iterate().unwrap().without_wall_clock().bits();
+    t.save(&path).unwrap();
+    let mut n = Trainer::new(&nearest.train_setup(), 6);
+    assert_ne!(n.iterate().unwrap().without_wall_clock().bits(), first);
+    let e = resumes_and_refuses_the_other_setting(&urgent, &nearest, &path, 6);
+    assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
+}
+
+/// A short policy sorting its intruder slots by `word`: the same action on every listed
+/// order, its stage kept through save, load and resume, refused by other slot layouts.
+fn sorting_policy(word: &str, seed: u64) {
+    let set = format!("ppo.intruder_slots=\"{word}\"");
+    let sorted = [set.as_str()];
     let exp = common::short_exp("moving_stochastic", &sorted);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.ckpt");
-    let mut t = Trainer::new(&exp.train_setup(), 3);
+    let mut t = Trainer::new(&exp.train_setup(), seed);
     let first = t.iterate().unwrap().without_wall_clock().bits();
     t.save(&path).unwrap();
     // It trains on other bits than the policy that reads the slots as observed.
     let plain = common::short_exp("moving_stochastic", &[]);
-    let mut u = Trainer::new(&plain.train_setup(), 3);
+    let mut u = Trainer::new(&plain.train_setup(), seed);
     assert_ne!(u.iterate().unwrap().without_wall_clock().bits(), first);
 
     // The loaded policy acts the same on every order of the same three intruders (the
@@ -382,7 +409,7 @@ fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so(
             for i in order {
                 o.extend_from_slice(&obs[5 + 7 * i..5 + 7 * (i + 1)]);
             }
-            assert_eq!(act(&mut p, &o), a, "order {order:?}");
+            assert_eq!(act(&mut p, &o), a, "{word}: order {order:?}");
             plain_differs |= act(&mut q, &o) != act(&mut q, &obs);
         }
         let mut action = [0.0f32];
@@ -396,7 +423,7 @@ fn a_nearest_first_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so(
         "the observed-order policy reads another order alike"
     );
 
-    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, 3);
+    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, seed);
     assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
     // An experiment with other intruder slots refuses it on load.
     let five = common::short_exp("moving_stochastic", &["observation.nearest_intruders=5"]);
@@ -504,12 +531,14 @@ fn refused(experiment: &str, set: &str) -> String {
 }
 
 #[test]
-fn nearest_first_needs_intruder_slots_and_a_known_word() {
-    let e = refused("static_circle", "ppo.intruder_slots=\"nearest_first\"");
-    assert!(
-        e.contains("algorithm.ppo.intruder_slots") && e.contains("has 0"),
-        "{e}"
-    );
+fn a_sort_needs_intruder_slots_and_a_known_word() {
+    for word in ["nearest_first", "most_urgent_first"] {
+        let e = refused("static_circle", &format!("ppo.intruder_slots=\"{word}\""));
+        assert!(
+            e.contains("algorithm.ppo.intruder_slots") && e.contains(word) && e.contains("has 0"),
+            "{e}"
+        );
+    }
     let e = refused("moving_stochastic", "ppo.intruder_slots=\"farthest\"");
     assert!(e.contains("intruder_slots"), "{e}");
     let e = refused(

@@ -163,6 +163,8 @@ def test_other_algorithms_train_export_and_load(algorithm, sets, squash, workben
         ['ppo.intruder_slots="nearest_first"'],
         ['ppo.intruder_features="closest_approach"'],
         ['ppo.intruder_slots="nearest_first"', 'ppo.intruder_features="closest_approach"'],
+        ['ppo.intruder_slots="most_urgent_first"'],
+        ['ppo.intruder_slots="most_urgent_first"', 'ppo.intruder_features="closest_approach"'],
     ],
 )
 def test_the_slot_stages_export_and_the_numpy_reader_applies_them(stages, workbench, tmp_path):
@@ -176,8 +178,9 @@ def test_the_slot_stages_export_and_the_numpy_reader_applies_them(stages, workbe
     workbench("run", "moving_stochastic", "--steps", "1024", "--out", str(run), *sets)
     workbench("export", str(run), "--out", str(tmp_path / "x"))
     desc = json.loads((tmp_path / "x" / "policy.json").read_text())
-    assert desc["format_version"] == 2
-    sorts = any("nearest_first" in s for s in stages)
+    assert desc["format_version"] == 3
+    urgent = any("most_urgent_first" in s for s in stages)
+    sorts = urgent or any("nearest_first" in s for s in stages)
     cpa = any("closest_approach" in s for s in stages)
     assert ("intruder_sort" in desc) == sorts and ("intruder_closest_approach" in desc) == cpa
     names = desc["observation"]["components"]
@@ -185,6 +188,16 @@ def test_the_slot_stages_export_and_the_numpy_reader_applies_them(stages, workbe
         sort = desc["intruder_sort"]
         assert (sort["start"], sort["width"], sort["count"]) == (5, 7, 3)
         assert names[5 + sort["key"]] == "intruder0.d"
+        assert ("urgency" in sort) == urgent
+        if urgent:
+            u = sort["urgency"]
+            assert (u["separation_m"], u["horizon_s"], u["position_scale_m"], u["velocity_scale_mps"]) == (
+                150.0,
+                120.0,
+                2000.0,
+                40.0,
+            )
+            assert names[5 + u["position"]] == "intruder0.p_x" and names[5 + u["vref"]] == "intruder0.vref_x"
     if cpa:
         c = desc["intruder_closest_approach"]
         assert (c["start"], c["width"], c["count"], c["horizon_s"]) == (5, 7, 3, 120.0)
@@ -211,9 +224,29 @@ def test_the_slot_stages_export_and_the_numpy_reader_applies_them(stages, workbe
             listed = np.concatenate([obs[:, :5], slots[:, order].reshape(len(obs), 21)], axis=1)
             assert np.array_equal(policy.act(listed), rust), order
             assert np.array_equal(exported.act(listed), rust), order
+    if sorts and not urgent:
         # The nearest comes first.
         d = exported.sort_slots(obs)[:, 5:].reshape(len(obs), 3, 7)[:, :, 4]
         assert np.all(np.diff(d, axis=1) >= 0)
+    if urgent:
+        # The soonest loss of separation comes first (within 120 s; the rest nearest first),
+        # each slot's time from its position and Vref by the quadratic's smaller root.
+        staged = exported.sort_slots(obs)[:, 5:].reshape(len(obs), 3, 7)
+        r, u = staged[:, :, 0:2].astype(np.float64) * 2000.0, staged[:, :, 5:7].astype(np.float64) * 40.0
+        t = np.full((len(obs), 3), np.inf)
+        for i in range(len(obs)):
+            for j in range(3):
+                a, b, c = u[i, j] @ u[i, j], -2.0 * (r[i, j] @ u[i, j]), r[i, j] @ r[i, j] - 150.0**2
+                roots = [] if a == 0.0 else np.roots([a, b, c])
+                ahead = [x.real for x in np.atleast_1d(roots) if abs(x.imag) < 1e-9 and x.real >= 0.0]
+                t[i, j] = 0.0 if c <= 0.0 else (min(ahead) if ahead else np.inf)
+        soon = t <= 120.0
+        assert np.any(soon) and not np.all(soon), "the observations hold both kinds of slot"
+        for i in range(len(obs)):
+            n = int(soon[i].sum())
+            assert np.all(soon[i, :n]) and not np.any(soon[i, n:]), i
+            assert np.all(np.diff(t[i, :n]) >= -1e-6), (i, t[i])
+            assert np.all(np.diff(staged[i, n:, 4]) >= 0), i
     # A policy that does not sort reads another order as other airspace.
     plain = uas_workbench.load_policy("experiments/trained/moving_stochastic/seed1")
     swapped = np.concatenate([obs[:, :5], slots[:, [1, 0, 2]].reshape(len(obs), 21)], axis=1)

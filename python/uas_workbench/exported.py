@@ -74,7 +74,7 @@ class ExportedPolicy:
         self.description = json.loads((directory / "policy.json").read_text())
         if self.description.get("format") != "uas_workbench.policy":
             raise ValueError(f"{directory / 'policy.json'} is not a uas_workbench policy export")
-        if self.description.get("format_version") not in (1, 2):
+        if self.description.get("format_version") not in (1, 2, 3):
             raise ValueError(f"unsupported export format version {self.description.get('format_version')}")
         self.tensors = read_safetensors(directory / self.description["weights"])
         norm = self.description["normalizer"]
@@ -93,16 +93,40 @@ class ExportedPolicy:
         # PPO's state-independent log-std; SAC's is an output of the actor.
         self.log_std = self.tensors.get("log_std")
 
+    def time_to_loss(self, slots) -> np.ndarray:
+        """Each slot's predicted time to loss of separation (s; ``inf`` when none), as the
+        sort's ``urgency`` says, from slots shaped ``(rows, count, width)``."""
+        u = self.sort["urgency"]
+        pos, vref = int(u["position"]), int(u["vref"])
+        ps, vs, sep = float(u["position_scale_m"]), float(u["velocity_scale_mps"]), float(u["separation_m"])
+        rx = slots[:, :, pos].astype(np.float64) * ps
+        ry = slots[:, :, pos + 1].astype(np.float64) * ps
+        ux = slots[:, :, vref].astype(np.float64) * vs
+        uy = slots[:, :, vref + 1].astype(np.float64) * vs
+        c = rx * rx + ry * ry - sep * sep
+        a, b = ux * ux + uy * uy, rx * ux + ry * uy
+        disc = b * b - a * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where((a == 0.0) | (b <= 0.0) | (disc < 0.0), np.inf, c / (b + np.sqrt(disc)))
+        return np.where(c <= 0.0, 0.0, t)
+
     def sort_slots(self, obs) -> np.ndarray:
-        """The observation(s) with the intruder slots nearest first (a copy; unchanged
-        without ``intruder_sort``)."""
+        """The observation(s) with the intruder slots nearest first, or most urgent first
+        where the sort has an ``urgency`` (a copy; unchanged without ``intruder_sort``)."""
         x = np.array(obs, dtype=np.float32)
         if self.sort is None:
             return x
         start, width, count, key = (int(self.sort[k]) for k in ("start", "width", "count", "key"))
         rows = np.atleast_2d(x)
         slots = rows[:, start : start + width * count].reshape(len(rows), count, width)
-        order = np.argsort(slots[:, :, key], axis=1, kind="stable")
+        d = slots[:, :, key]
+        if self.sort.get("urgency") is None:
+            order = np.argsort(d, axis=1, kind="stable")
+        else:
+            t, d = self.time_to_loss(slots), d.astype(np.float64)
+            soon = t <= float(self.sort["urgency"]["horizon_s"])
+            # The key (0, t, d) within the horizon, (1, d, 0) beyond: lexsort's last key first.
+            order = np.lexsort((np.where(soon, d, 0.0), np.where(soon, t, d), np.where(soon, 0.0, 1.0)), axis=-1)
         rows[:, start : start + width * count] = np.take_along_axis(slots, order[:, :, None], axis=1).reshape(
             len(rows), width * count
         )

@@ -35,8 +35,9 @@ pub const DESCRIPTION: &str = "policy.json";
 /// `format` in `policy.json`.
 pub const FORMAT: &str = "uas_workbench.policy";
 /// `format_version` in `policy.json`; bumped when the layout changes (2: the optional
-/// `intruder_sort` and `intruder_closest_approach` before the normaliser).
-pub const FORMAT_VERSION: u32 = 2;
+/// `intruder_sort` and `intruder_closest_approach` before the normaliser; 3: the sort's
+/// optional `urgency`).
+pub const FORMAT_VERSION: u32 = 3;
 /// The normaliser's ε: `(x − mean) / √(var + ε)` (`agents::ppo::normalizer`).
 pub const NORMALIZER_EPSILON: f64 = 1e-8;
 
@@ -115,22 +116,52 @@ pub struct NormalizerLayout {
     pub formula: &'static str,
 }
 
-/// `intruder_sort` in `policy.json`: `algorithm.ppo.intruder_slots = "nearest_first"`.
+/// `intruder_sort` in `policy.json`: `algorithm.ppo.intruder_slots = "nearest_first"` or
+/// `"most_urgent_first"`.
 #[derive(Debug, Serialize, schemars::JsonSchema)]
 pub struct SortLayout {
     /// The slots sorted.
     #[serde(flatten)]
     pub slots: SlotLayout,
-    /// Index within a slot of the value the slots are sorted by (the distance d).
+    /// Index within a slot of the distance value d (the sort key without `urgency`).
     pub key: usize,
     /// The sort, in words.
     pub formula: &'static str,
+    /// Sorted most urgent first (absent: nearest first).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub urgency: Option<UrgencyLayout>,
 }
 
 const SORT_FORMULA: &str = "before the normaliser: obs[start : start + width·count] as count slots of \
                             width values, reordered by each slot's value at `key` ascending \
-                            (the nearest intruder first); equal values keep their order (a \
-                            stable sort)";
+                            (the nearest intruder first), or by the urgency's key where there \
+                            is one; equal keys keep their order (a stable sort)";
+
+/// `urgency` in `intruder_sort`: `algorithm.ppo.intruder_slots = "most_urgent_first"`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+pub struct UrgencyLayout {
+    /// Index within a slot of P_x (P_y follows).
+    pub position: usize,
+    /// Index within a slot of Vref_x (Vref_y follows).
+    pub vref: usize,
+    /// The separation whose loss is predicted (m).
+    pub separation_m: f64,
+    /// The position's scale (m).
+    pub position_scale_m: f64,
+    /// Vref's scale (m/s).
+    pub velocity_scale_mps: f64,
+    /// Losses predicted later than this (s) count as none.
+    pub horizon_s: f64,
+    /// The key, in words.
+    pub formula: &'static str,
+}
+
+const URGENCY_FORMULA: &str = "in float64 from the float32 values: r = (obs[position], obs[position + 1]) · \
+    position_scale_m, u = (obs[vref], obs[vref + 1]) · velocity_scale_mps, s = separation_m, \
+    a = u·u, b = r·u, c = r·r − s·s; the time to loss of separation t = 0 when c ≤ 0, else \
+    infinite when a = 0 or b ≤ 0 or b·b − a·c < 0, else c / (b + sqrt(b·b − a·c)); the key, \
+    compared element by element, is (0, t, d) when t ≤ horizon_s and (1, d, 0) otherwise, \
+    with d = float64(obs[key])";
 
 /// `intruder_closest_approach` in `policy.json`: `algorithm.ppo.intruder_features =
 /// "closest_approach"`.
@@ -367,7 +398,7 @@ struct Parts {
     critics: Vec<(&'static str, PlainMlp, &'static str)>,
     log_std: Option<Vec<f32>>,
     log_std_meaning: String,
-    sort: Option<SlotLayout>,
+    sort: Option<crate::agents::ppo::slots::SlotSort>,
     closest_approach: Option<crate::agents::ppo::closest_approach::ClosestApproach>,
     normalizer: NormalizerLayout,
     squash: &'static str,
@@ -533,10 +564,19 @@ pub fn export(run: &Path, out: &Path) -> Result<Exported> {
             dim: exp.scenario.observation_dim(),
             components,
         },
-        intruder_sort: parts.sort.map(|slots| SortLayout {
-            slots,
+        intruder_sort: parts.sort.map(|s| SortLayout {
+            slots: s.slots,
             key: crate::sim::observation::INTRUDER_DISTANCE,
             formula: SORT_FORMULA,
+            urgency: s.urgency.map(|u| UrgencyLayout {
+                position: crate::sim::observation::INTRUDER_POSITION,
+                vref: crate::sim::observation::INTRUDER_VREF,
+                separation_m: u.separation_m,
+                position_scale_m: u.position_scale_m,
+                velocity_scale_mps: u.velocity_scale_mps,
+                horizon_s: u.horizon_s,
+                formula: URGENCY_FORMULA,
+            }),
         }),
         intruder_closest_approach: parts.closest_approach.map(|c| ClosestApproachLayout {
             slots: c.slots,

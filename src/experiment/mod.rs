@@ -130,14 +130,13 @@ impl Experiment {
         for (at, cfg, width) in &schedules {
             cfg.check_consistency(*width).map_err(|v| within(at, v))?;
             let slots = self.scenario.intruder_slots();
-            if cfg.intruder_slots == crate::agents::ppo::slots::IntruderSlots::NearestFirst
-                && slots < 2
-            {
+            if cfg.intruder_slots.sorts() && slots < 2 {
                 return Err(Violation {
                     field: format!("{at}.intruder_slots"),
                     message: format!(
-                        "nearest_first sorts intruder slots, and this experiment's observation \
-                         has {slots} (it needs 2 or more)"
+                        "{} sorts intruder slots, and this experiment's observation has {slots} \
+                         (it needs 2 or more)",
+                        cfg.intruder_slots.name()
                     ),
                 });
             }

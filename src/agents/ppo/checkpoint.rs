@@ -32,8 +32,10 @@ use crate::sim::scenario::Scenario;
 /// two tanh layers of `hidden_units`, recorded as `l1`, `l2`, `l3`); version 6 the
 /// normaliser's optional stages on the intruder slots (`obs_norm.sort`,
 /// `obs_norm.closest_approach`: `algorithm.ppo.intruder_slots` and `intruder_features`), so
-/// that an older build refuses such a policy instead of flying it without them.
-pub const FORMAT_VERSION: u32 = 6;
+/// that an older build refuses such a policy instead of flying it without them; version 7
+/// the sort's optional `urgency` (`intruder_slots = "most_urgent_first"`), for the same
+/// reason.
+pub const FORMAT_VERSION: u32 = 7;
 /// The container's sections, in order.
 pub const SECTIONS: &[(&str, &str)] = &[
     ("state", "the trainer's state as JSON (below)"),

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agents::ppo::closest_approach::{ClosestApproach, IntruderFeatures};
-use crate::agents::ppo::slots::{IntruderSlots, SlotLayout};
+use crate::agents::ppo::slots::{IntruderSlots, SlotSort};
 use crate::fields::{Field, Limit, Real, Violation};
 
 /// PPO hyper-parameters (CleanRL `ppo_continuous_action.py` names).
@@ -106,9 +106,9 @@ impl PpoConfig {
     pub fn slot_stages(
         &self,
         exp: &crate::sim::Scenario,
-    ) -> (Option<SlotLayout>, Option<ClosestApproach>) {
+    ) -> (Option<SlotSort>, Option<ClosestApproach>) {
         (
-            (self.intruder_slots == IntruderSlots::NearestFirst).then(|| SlotLayout::of(exp)),
+            SlotSort::of(self.intruder_slots, exp),
             (self.intruder_features == IntruderFeatures::ClosestApproach)
                 .then(|| ClosestApproach::of(exp)),
         )
@@ -326,7 +326,7 @@ pub const FIELDS: &[Field] = &[
         "intruder_slots",
         "-",
         Limit::Choice(IntruderSlots::NAMES),
-        "how the policy reads the intruder slots: observed (as listed) | nearest_first (sorted by distance before the normaliser, whatever order the intruders are listed in)",
+        "how the policy reads the intruder slots: observed (as listed) | nearest_first (sorted by distance before the normaliser, whatever order the intruders are listed in) | most_urgent_first (sorted by the predicted time to loss of separation, soonest first, those without one within 120 s after them nearest first)",
     ),
     f(
         "intruder_features",

@@ -5,9 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agents::ppo::closest_approach::ClosestApproach;
-use crate::agents::ppo::slots::SlotLayout;
+use crate::agents::ppo::slots::{SlotLayout, SlotSort};
 use crate::sim::Scenario;
-use crate::sim::observation::INTRUDER_DISTANCE;
 
 /// Running mean and variance (Chan et al. parallel update), per component.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -76,10 +75,10 @@ pub struct ObsNormalizer {
     pub clip: f64,
     /// Running statistics of the observations after the stages below.
     pub stats: RunningMeanStd,
-    /// The intruder slots sorted nearest first before anything else (absent: as observed,
-    /// which is every checkpoint before the field).
+    /// The intruder slots sorted (nearest or most urgent first) before anything else
+    /// (absent: as observed, which is every checkpoint before the field).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sort: Option<SlotLayout>,
+    pub sort: Option<SlotSort>,
     /// Then each slot's `Vref` replaced by its closest approach (absent: as observed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closest_approach: Option<ClosestApproach>,
@@ -101,7 +100,7 @@ impl ObsNormalizer {
     /// `closest_approach` (in that order).
     pub fn behind(
         mut self,
-        sort: Option<SlotLayout>,
+        sort: Option<SlotSort>,
         closest_approach: Option<ClosestApproach>,
     ) -> Self {
         self.sort = sort;
@@ -114,8 +113,7 @@ impl ObsNormalizer {
     pub fn check_stages(&self, dim: usize, exp: &Scenario) -> Result<(), String> {
         let here = SlotLayout::of(exp);
         let stages = [
-            self.sort
-                .map(|s| (s, s.fits(dim, INTRUDER_DISTANCE), "intruder_slots")),
+            self.sort.map(|s| (s.slots, s.fits(dim), "intruder_slots")),
             self.closest_approach
                 .map(|c| (c.slots, c.fits(dim), "intruder_features")),
         ];
