@@ -304,6 +304,15 @@ mod tests {
         );
     }
 
+    #[test]
+    fn every_name_reads_as_its_choice() {
+        for name in IntruderSlots::NAMES {
+            let v: IntruderSlots = serde_json::from_str(&format!("\"{name}\"")).unwrap();
+            assert_eq!(v.name(), *name);
+            assert_eq!(v.sorts(), *name != "observed");
+        }
+    }
+
     /// The urgency at scales 2000 m and 40 m/s, separation 150 m, horizon 120 s.
     const URGENCY: Urgency = Urgency {
         separation_m: 150.0,
