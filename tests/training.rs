@@ -362,11 +362,7 @@ fn a_sorting_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so() {
     );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("u.ckpt");
-    let mut t = Trainer::new(&urgent.train_setup(), 6);
-    let first = t.iterate().unwrap().without_wall_clock().bits();
-    t.save(&path).unwrap();
-    let mut n = Trainer::new(&nearest.train_setup(), 6);
-    assert_ne!(n.iterate().unwrap().without_wall_clock().bits(), first);
+    one_iteration_each(&urgent, &nearest, 6, &path);
     let e = resumes_and_refuses_the_other_setting(&urgent, &nearest, &path, 6);
     assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
 }
@@ -379,13 +375,9 @@ fn sorting_policy(word: &str, seed: u64) {
     let exp = common::short_exp("moving_stochastic", &sorted);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.ckpt");
-    let mut t = Trainer::new(&exp.train_setup(), seed);
-    let first = t.iterate().unwrap().without_wall_clock().bits();
-    t.save(&path).unwrap();
     // It trains on other bits than the policy that reads the slots as observed.
     let plain = common::short_exp("moving_stochastic", &[]);
-    let mut u = Trainer::new(&plain.train_setup(), seed);
-    assert_ne!(u.iterate().unwrap().without_wall_clock().bits(), first);
+    let (_, u) = one_iteration_each(&exp, &plain, seed, &path);
 
     // The loaded policy acts the same on every order of the same three intruders (the
     // observation's slots: 7 values after s0's 5), and the slots' order does matter to a
@@ -452,6 +444,26 @@ fn sorting_policy(word: &str, seed: u64) {
     );
 }
 
+/// `exp` trained one iteration from `seed` and saved at `path`, and `other` trained one
+/// iteration from the same seed, which must give other bits: the two trainers.
+fn one_iteration_each(
+    exp: &workbench::experiment::Experiment,
+    other: &workbench::experiment::Experiment,
+    seed: u64,
+    path: &std::path::Path,
+) -> (Trainer, Trainer) {
+    let mut t = Trainer::new(&exp.train_setup(), seed);
+    let first = t.iterate().unwrap().without_wall_clock().bits();
+    t.save(path).unwrap();
+    let mut u = Trainer::new(&other.train_setup(), seed);
+    assert_ne!(
+        u.iterate().unwrap().without_wall_clock().bits(),
+        first,
+        "the other setting trained the same bits"
+    );
+    (t, u)
+}
+
 /// A resume of the checkpoint at `path` (trained `seed` one iteration on `exp`) continues
 /// as the uninterrupted run does, bit for bit; the error text of resuming it under `other`.
 fn resumes_and_refuses_the_other_setting(
@@ -478,11 +490,7 @@ fn a_closest_approach_policy_keeps_its_stage_through_checkpoints_and_resumes() {
     let plain = common::short_exp("moving_stochastic", &[]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.ckpt");
-    let mut t = Trainer::new(&exp.train_setup(), 4);
-    let first = t.iterate().unwrap().without_wall_clock().bits();
-    t.save(&path).unwrap();
-    let mut u = Trainer::new(&plain.train_setup(), 4);
-    assert_ne!(u.iterate().unwrap().without_wall_clock().bits(), first);
+    let (t, u) = one_iteration_each(&exp, &plain, 4, &path);
     // The loaded policy acts as the live one, and reads the closest approach rather than
     // Vref: two observations that differ in Vref alone (the ownship's velocity relative to
     // an intruder whose position stays) give the same action when their closest
