@@ -362,8 +362,8 @@ fn a_sorting_policy_sorts_its_slots_everywhere_and_its_checkpoint_says_so() {
     );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("u.ckpt");
-    one_iteration_each(&urgent, &nearest, 6, &path);
-    let e = resumes_and_refuses_the_other_setting(&urgent, &nearest, &path, 6);
+    let (t, _) = one_iteration_each(&urgent, &nearest, 6, &path);
+    let e = resumes_and_refuses_the_other_setting(t, &urgent, &nearest, &path);
     assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
 }
 
@@ -377,7 +377,7 @@ fn sorting_policy(word: &str, seed: u64) {
     let path = dir.path().join("c.ckpt");
     // It trains on other bits than the policy that reads the slots as observed.
     let plain = common::short_exp("moving_stochastic", &[]);
-    let (_, u) = one_iteration_each(&exp, &plain, seed, &path);
+    let (t, u) = one_iteration_each(&exp, &plain, seed, &path);
 
     // The loaded policy acts the same on every order of the same three intruders (the
     // observation's slots: 7 values after s0's 5), and the slots' order does matter to a
@@ -415,7 +415,7 @@ fn sorting_policy(word: &str, seed: u64) {
         "the observed-order policy reads another order alike"
     );
 
-    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, seed);
+    let e = resumes_and_refuses_the_other_setting(t, &exp, &plain, &path);
     assert!(e.contains("algorithm.ppo.intruder_slots"), "{e}");
     // An experiment with other intruder slots refuses it on load.
     let five = common::short_exp("moving_stochastic", &["observation.nearest_intruders=5"]);
@@ -464,17 +464,16 @@ fn one_iteration_each(
     (t, u)
 }
 
-/// A resume of the checkpoint at `path` (trained `seed` one iteration on `exp`) continues
-/// as the uninterrupted run does, bit for bit; the error text of resuming it under `other`.
+/// A resume of the checkpoint at `path` — `trained`'s on `exp`, saved by
+/// [`one_iteration_each`] — continues as `trained` itself does, bit for bit; the error text
+/// of resuming it under `other`.
 fn resumes_and_refuses_the_other_setting(
+    mut trained: Trainer,
     exp: &workbench::experiment::Experiment,
     other: &workbench::experiment::Experiment,
     path: &std::path::Path,
-    seed: u64,
 ) -> String {
-    let mut whole = Trainer::new(&exp.train_setup(), seed);
-    whole.iterate().unwrap();
-    let next = whole.iterate().unwrap().without_wall_clock().bits();
+    let next = trained.iterate().unwrap().without_wall_clock().bits();
     let mut r = Trainer::resume(&exp.train_setup(), path).unwrap();
     assert_eq!(r.iterate().unwrap().without_wall_clock().bits(), next);
     Trainer::resume(&other.train_setup(), path)
@@ -527,7 +526,7 @@ fn a_closest_approach_policy_keeps_its_stage_through_checkpoints_and_resumes() {
     let mut q = u.policy();
     assert_ne!(act(q.as_mut(), &away(1.0)), act(q.as_mut(), &away(3.0)));
     // Resumed, it continues bit for bit; the other setting refuses the checkpoint.
-    let e = resumes_and_refuses_the_other_setting(&exp, &plain, &path, 4);
+    let e = resumes_and_refuses_the_other_setting(t, &exp, &plain, &path);
     assert!(e.contains("algorithm.ppo.intruder_features"), "{e}");
 }
 
