@@ -273,6 +273,8 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
             "ppo.eval_every=1024",
             "--set",
             "ppo.eval_episodes=8",
+            "--set",
+            "run.keep_policy_every=1024",
             "--test-curve",
         ],
     ));
@@ -336,6 +338,43 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
             .unwrap();
     assert_eq!(again["successes"], eval["successes"]);
     assert_eq!(again["per_episode"], eval["per_episode"]);
+
+    // `run.keep_policy_every = 1024` kept the policies of steps 1024 and 2048, named so
+    // that they sort by step; the last is the final policy, the first another one.
+    let mut kept: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("policy_"))
+        .collect();
+    kept.sort();
+    assert_eq!(
+        kept,
+        ["policy_000000001024.ckpt", "policy_000000002048.ckpt"]
+    );
+    assert_eq!(run.kept_policy(2048), out.join(&kept[1]));
+    let kept_eval = |step: u64| -> serde_json::Value {
+        let o_dir = dir.path().join(format!("eval-{step}"));
+        let o = workbench(&[
+            "-q",
+            "eval",
+            "static_circle",
+            "--policy",
+            run.kept_policy(step).to_str().unwrap(),
+            "--out",
+            o_dir.to_str().unwrap(),
+            "--record",
+            "0",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str(&std::fs::read_to_string(o_dir.join("eval_summary.json")).unwrap())
+            .unwrap()
+    };
+    assert_eq!(kept_eval(2048)["per_episode"], eval["per_episode"]);
+    assert_ne!(
+        std::fs::read(run.kept_policy(1024)).unwrap(),
+        std::fs::read(run.kept_policy(2048)).unwrap()
+    );
+    assert_eq!(kept_eval(1024)["episodes"], 160);
 
     // A run directory is never overwritten.
     fails_with(

@@ -149,6 +149,9 @@ impl RunDir {
     pub const EVAL_LOG: &'static str = "eval_log.csv";
     /// The best validation policy.
     pub const BEST_CHECKPOINT: &'static str = "best.ckpt";
+    /// A policy kept along the way (`run.keep_policy_every`): `policy_<step>.ckpt`, the
+    /// step zero-padded to 12 digits so that the names sort by step.
+    pub const KEPT_POLICY: &'static str = "policy_<step>.ckpt";
     /// The test protocol's summary of the best validation policy.
     pub const EVAL_BEST: &'static str = "eval_best_summary.json";
     /// Repeated draws of the test protocol (`workbench eval --draws`).
@@ -265,6 +268,20 @@ impl RunDir {
     pub fn best_checkpoint(&self) -> PathBuf {
         self.file(Self::BEST_CHECKPOINT)
     }
+    /// `policy_<step>.ckpt`: the policy kept at `step` ([`RunDir::KEPT_POLICY`]).
+    pub fn kept_policy(&self, step: u64) -> PathBuf {
+        self.file(&format!("policy_{step:012}.ckpt"))
+    }
+    /// Whether `name` is a kept policy's file name ([`RunDir::kept_policy`]).
+    pub fn is_kept_policy(name: &str) -> bool {
+        name.strip_prefix("policy_")
+            .and_then(|r| r.strip_suffix(".ckpt"))
+            .is_some_and(|d| d.len() == 12 && d.bytes().all(|b| b.is_ascii_digit()))
+    }
+    /// Whether `name` is one of the layout's files (a kept policy's pattern included).
+    fn in_layout(name: &str) -> bool {
+        Self::LAYOUT.iter().any(|f| f.name == name) || Self::is_kept_policy(name)
+    }
     /// `eval_best_summary.json`.
     pub fn eval_best(&self) -> PathBuf {
         self.file(Self::EVAL_BEST)
@@ -328,6 +345,11 @@ impl RunDir {
             format: Format::Checkpoint,
         },
         FileSpec {
+            name: Self::KEPT_POLICY,
+            written: "every `run.keep_policy_every` environment steps (none by default): the policy of that step, its step zero-padded to 12 digits (`policy_000001000000.ckpt`)",
+            format: Format::Checkpoint,
+        },
+        FileSpec {
             name: Self::EVAL,
             written: "after training (or by `workbench eval`): the test protocol's summary of the final policy",
             format: Format::Json(|| schemars::schema_for!(crate::protocol::Summary)),
@@ -379,9 +401,7 @@ impl RunDir {
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .collect();
         if let Some(other) = entries.iter().find(|n| {
-            !Self::LAYOUT.iter().any(|f| f.name == n.as_str())
-                && n.as_str() != output::LOCK_FILE
-                && !output::is_temp_file(n)
+            !Self::in_layout(n) && n.as_str() != output::LOCK_FILE && !output::is_temp_file(n)
         }) {
             return Err(Error::Usage(format!(
                 "{} holds `{other}`, which is not a run's file: it is not cleared for a new run",
@@ -389,7 +409,7 @@ impl RunDir {
             )));
         }
         for n in entries {
-            if Self::LAYOUT.iter().any(|f| f.name == n) || output::is_temp_file(&n) {
+            if Self::in_layout(&n) || output::is_temp_file(&n) {
                 let p = self.path.join(&n);
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }

@@ -154,6 +154,10 @@ fn train_and_evaluate(
         log_csv.push(&row);
         recorder.log_training_row(&row)?;
         log.push(row.clone());
+        let keep = exp.run.keep_policy_every;
+        if keep > 0 && before / keep < row.step / keep {
+            trainer.save_policy(&dir.kept_policy(row.step))?;
+        }
         let every = exp.run.eval_every;
         if every > 0 && before / every < row.step / every {
             let t0 = std::time::Instant::now();

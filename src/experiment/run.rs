@@ -21,6 +21,11 @@ pub struct RunConfig {
     pub eval_every: u64,
     /// Episodes of each validation evaluation.
     pub eval_episodes: usize,
+    /// Keep the policy of every this many environment steps as `policy_<step>.ckpt`
+    /// (0: never), as Stable-Baselines3's `CheckpointCallback` does: how a run's policy
+    /// changed over training, each one evaluable like `best.ckpt`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub keep_policy_every: u64,
     /// Threads of the update and of protocol evaluations (absent: the machine's cores).
     /// Results do not depend on it. `compare --jobs` trainings side by side want 1 each.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -30,7 +35,7 @@ pub struct RunConfig {
 impl Default for RunConfig {
     /// Baselines' 1 M steps; checkpoints every 10 iterations or 20 s, whichever comes first;
     /// a 100-episode validation every 100,000 steps (the workbench's model selection, not
-    /// Baselines'); every core.
+    /// Baselines'); no policies kept along the way; every core.
     fn default() -> Self {
         RunConfig {
             total_timesteps: 1_000_000,
@@ -38,9 +43,14 @@ impl Default for RunConfig {
             checkpoint_every_s: 20.0,
             eval_every: 100_000,
             eval_episodes: 100,
+            keep_policy_every: 0,
             threads: None,
         }
     }
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 impl RunConfig {
@@ -85,6 +95,12 @@ pub const FIELDS: &[Field] = &[
         "episodes",
         Limit::Int(1, 100_000),
         "episodes of each validation",
+    ),
+    Field::new(
+        "keep_policy_every",
+        "steps",
+        Limit::Int(0, 1_000_000_000_000),
+        "keep the policy every this many environment steps as policy_<step>.ckpt (0: never)",
     ),
     Field::new(
         "threads",
