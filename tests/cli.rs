@@ -352,6 +352,21 @@ fn run_writes_a_complete_run_directory_and_eval_reads_it() {
         ["policy_000000001024.ckpt", "policy_000000002048.ckpt"]
     );
     assert_eq!(run.kept_policy(2048), out.join(&kept[1]));
+    // The layout knows each kept name, a step of 13 digits too, and nothing like it.
+    use workbench::app::run_dir::RunDir;
+    let name = |step: u64| {
+        let p = run.kept_policy(step);
+        p.file_name().unwrap().to_string_lossy().into_owned()
+    };
+    assert!(RunDir::is_kept_policy(&name(2048)));
+    assert!(RunDir::is_kept_policy(&name(1_000_000_000_512)));
+    for other in [
+        "policy_2048.ckpt",
+        "policy_00000000204x.ckpt",
+        "policy_000000002048.json",
+    ] {
+        assert!(!RunDir::is_kept_policy(other), "{other}");
+    }
     let kept_eval = |step: u64| -> serde_json::Value {
         let o_dir = dir.path().join(format!("eval-{step}"));
         let o = workbench(&[

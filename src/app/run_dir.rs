@@ -272,11 +272,12 @@ impl RunDir {
     pub fn kept_policy(&self, step: u64) -> PathBuf {
         self.file(&format!("policy_{step:012}.ckpt"))
     }
-    /// Whether `name` is a kept policy's file name ([`RunDir::kept_policy`]).
+    /// Whether `name` is a kept policy's file name ([`RunDir::kept_policy`]: 12 digits, or
+    /// more for a step past 10¹² − 1, which `run.total_timesteps`' limit allows).
     pub fn is_kept_policy(name: &str) -> bool {
         name.strip_prefix("policy_")
             .and_then(|r| r.strip_suffix(".ckpt"))
-            .is_some_and(|d| d.len() == 12 && d.bytes().all(|b| b.is_ascii_digit()))
+            .is_some_and(|d| d.len() >= 12 && d.bytes().all(|b| b.is_ascii_digit()))
     }
     /// Whether `name` is one of the layout's files (a kept policy's pattern included).
     fn in_layout(name: &str) -> bool {
