@@ -182,6 +182,64 @@ fn intruder_conflict_is_paid_but_does_not_end_the_episode() {
     );
 }
 
+/// `reward.conflict_radius_m` widens the berth the reward pays for and nothing else: the
+/// passing intruder of the test above, with the paid radius at 180 m, is paid for while
+/// |dy| < √(180² − 100²) = 149.7 m — steps k = 18..=32 end inside (|500 − 20k| ≤ 140) —
+/// four steps more than the 11 the protocol counts, each exactly `conflict · scale` = 1.8
+/// dearer; the counted conflicts, the flight and every other step's reward are unchanged.
+#[test]
+fn a_wider_conflict_radius_pays_the_berth_and_counts_at_the_standard() {
+    let fly = |sets: &[&str]| {
+        let mut all = vec!["intruders.0.y_m=[2600.0, 2600.0]"];
+        all.extend_from_slice(sets);
+        let exp = common::exp("moving_deterministic", &all);
+        let mut env = UasEnv::new(exp.scenario.clone(), 0);
+        let mut obs = vec![0.0; env.observation_dim()];
+        env.reset(Some(0), &mut obs);
+        (0..60)
+            .map(|_| env.step(&[0.0, -1.0], &mut obs))
+            .collect::<Vec<_>>()
+    };
+    let (standard, wide) = (fly(&[]), fly(&["reward.conflict_radius_m=180"]));
+    for (k, (a, b)) in (1..).zip(standard.iter().zip(&wide)) {
+        assert_eq!(a.info.conflict, b.info.conflict, "step {k}: counted alike");
+        assert_eq!(a.info.conflict, (20..=30).contains(&k), "step {k}");
+        assert_eq!(a.info.min_separation_m, b.info.min_separation_m);
+        let extra = if [18, 19, 31, 32].contains(&k) {
+            1.8
+        } else {
+            0.0
+        };
+        assert!(
+            (a.reward - b.reward - extra).abs() < 1e-5,
+            "step {k}: {} against {} (+{extra})",
+            b.reward,
+            a.reward
+        );
+    }
+    assert_eq!(wide.last().unwrap().info.conflict_steps, 11);
+    // The radius at the standard is the standard, to the bit.
+    let same = fly(&["reward.conflict_radius_m=150"]);
+    assert!(
+        standard
+            .iter()
+            .zip(&same)
+            .all(|(a, b)| a.reward.to_bits() == b.reward.to_bits())
+    );
+    // A radius inside the standard would leave counted conflicts unpaid: refused, named.
+    let e = workbench::experiment::load(
+        "moving_deterministic",
+        std::path::Path::new("no-such-dir"),
+        &["reward.conflict_radius_m=149".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("reward.conflict_radius_m") && e.contains("separation_m"),
+        "{e}"
+    );
+}
+
 #[test]
 fn noisy_position_lands_on_the_75_m_ring_one_step_in_ten() {
     let exp = common::exp("static_circle_noisy_position", &[]);

@@ -10,7 +10,8 @@ pub struct RewardInput<'a> {
     pub goal_distance_m: f64,
     /// Distance from the ownship to each intruder, metres.
     pub intruder_distances_m: &'a [f64],
-    /// The ownship is closer than the separation to an obstacle or intruder.
+    /// The ownship is closer than the paid conflict radius to an obstacle or intruder
+    /// ([`Reward::paid_radius_m`]: the separation, unless `reward.conflict_radius_m` widens it).
     pub conflict: bool,
     /// The ownship is inside the goal region.
     pub goal: bool,
@@ -64,6 +65,13 @@ impl Reward {
             r -= self.conflict;
         }
         self.scale * r
+    }
+
+    /// The distance (m) within which a step pays `conflict`: `conflict_radius_m`, absent the
+    /// separation standard `separation_m` (the paper's, which counts and pays the same
+    /// conflicts). With 0 the paid conflict is touching or entering, as the standard's.
+    pub fn paid_radius_m(&self, separation_m: f64) -> f64 {
+        self.conflict_radius_m.unwrap_or(separation_m)
     }
 
     /// The intruder-distance term of eq. (14), c_1·(atan(c_2·(d − c_3)) − π/2) with d in px,

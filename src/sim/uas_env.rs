@@ -595,9 +595,12 @@ impl UasEnv {
             .set_intruder_positions(self.intruders.iter().map(|i| i.position));
     }
 
-    /// Distances, conflict and goal flags after a step flown along `before → flown` (the
-    /// commanded motion; the intruders from `intruders_before`) that ended at
-    /// `self.position` (= `flown` unless position noise moved it). Conflicts and the minimum
+    /// Distances, conflict, paid-conflict and goal flags after a step flown along `before →
+    /// flown` (the commanded motion; the intruders from `intruders_before`) that ended at
+    /// `self.position` (= `flown` unless position noise moved it). The conflict is within the
+    /// separation standard (what the protocols count); the paid one within the reward's
+    /// conflict radius ([`crate::sim::scenario::Reward::paid_radius_m`]), the same flag
+    /// unless `reward.conflict_radius_m` widens it. Conflicts and the minimum
     /// separation are taken over the whole flown segment and at the final position — a noise
     /// jump is a position error, not a flight through what lies between; the reward's
     /// distances are those of the final state. At reset nothing has moved.
@@ -606,14 +609,17 @@ impl UasEnv {
         before: Vector,
         flown: Vector,
         intruders_before: &[Vector],
-    ) -> (bool, bool) {
+    ) -> (bool, bool, bool) {
         let p = self.position;
         let sep = self.exp.safety.separation_m as f32;
+        let paid_r = self.exp.reward.paid_radius_m(self.exp.safety.separation_m) as f32;
+        let within = |d: f32, r: f32| if r > 0.0 { d < r } else { d <= 0.0 };
         let step_len = (flown - before).length();
         let jumped = flown != p;
         let mut nearest_now = f32::INFINITY;
         let mut path_min = f32::INFINITY;
         let mut conflict = false;
+        let mut paid = false;
         for i in 0..self.airspace.obstacle_count() {
             let d = self.airspace.obstacle_distance(i, p);
             nearest_now = nearest_now.min(d);
@@ -624,7 +630,9 @@ impl UasEnv {
             };
             // Every point of the segment is within `step_len` of its end: the exact swept
             // query is needed only when the segment might dip below the standard or the minimum.
-            let bound = sep.max(self.info.min_separation_m.min(path_min));
+            let bound = sep
+                .max(paid_r)
+                .max(self.info.min_separation_m.min(path_min));
             let swept = if d_flown - step_len < bound || (sep == 0.0 && d_flown - step_len <= 0.0) {
                 self.airspace.obstacle_path_distance(i, before, flown)
             } else {
@@ -633,11 +641,8 @@ impl UasEnv {
             let closest = swept.min(d);
             path_min = path_min.min(closest);
             // With a zero standard the conflict is touching or entering the obstacle.
-            conflict |= if sep > 0.0 {
-                closest < sep
-            } else {
-                closest <= 0.0
-            };
+            conflict |= within(closest, sep);
+            paid |= within(closest, paid_r);
         }
         self.intruder_distances.clear();
         let zone = self.airspace.zone_radius();
@@ -652,7 +657,7 @@ impl UasEnv {
             self.intruder_distances.push(d as f64);
             let (end, start) = (flown - now, before - was);
             let lower = end.length() - (end - start).length();
-            let closest = if lower > zone.max(min_so_far) + 1.0 {
+            let closest = if lower > zone.max(paid_r).max(min_so_far) + 1.0 {
                 d
             } else {
                 self.airspace
@@ -663,8 +668,9 @@ impl UasEnv {
             // A conflict step ends inside the zone, or passes through it between the samples
             // (entering and leaving within the step). A step that starts inside and ends
             // outside — the ownship leaving — is the visit the previous step already counted.
-            let started_inside = (was - before).length() < zone;
-            conflict |= d < zone || (!started_inside && closest < zone);
+            let started = (was - before).length();
+            conflict |= d < zone || (started >= zone && closest < zone);
+            paid |= d < paid_r || (started >= paid_r && closest < paid_r);
         }
         let dg = (self.goal - p).length();
         let goal = dg <= self.exp.goal.radius_m as f32;
@@ -675,7 +681,7 @@ impl UasEnv {
         info.conflict = conflict;
         info.conflict_steps += conflict as u32;
         info.goal_reached = goal;
-        (conflict, goal)
+        (conflict, paid, goal)
     }
 
     /// One disturbance component `σ·z` — z a queued draw ([`UasEnv::force_draws`]), else
@@ -910,12 +916,12 @@ impl UasEnv {
             speed_change_mps,
         } = flight;
         let intruders_before = std::mem::take(&mut self.intruders_before);
-        let (conflict, goal) = self.assess(before, flown, &intruders_before);
+        let (conflict, paid, goal) = self.assess(before, flown, &intruders_before);
         self.intruders_before = intruders_before;
         let reward = self.exp.reward.step(RewardInput {
             goal_distance_m: self.info.goal_distance_m as f64,
             intruder_distances_m: &self.intruder_distances,
-            conflict,
+            conflict: paid,
             goal,
             turn_deg,
             speed_change_mps,

@@ -423,6 +423,12 @@ pub const FIELDS: &[Field] = &[
         "smoothness penalty per m/s of speed change per step (absent: 0, the paper's)",
     ),
     f(
+        "reward.conflict_radius_m",
+        "m",
+        real(NON_NEGATIVE_LENGTH),
+        "a step this close to a hazard pays conflict (absent: safety.separation_m); at least it, the protocols count at the standard",
+    ),
+    f(
         "reward.scale",
         "-",
         real(Real::Within(SCALE[0], SCALE[1])),

@@ -490,6 +490,12 @@ pub struct Reward {
     /// Smoothness penalty per m/s of speed change per step (0: none, the paper's).
     #[serde(default)]
     pub c_speed: f64,
+    /// The distance (m) within which a step pays `conflict` (absent: the separation
+    /// standard, the paper's): a berth beyond the standard that training pays for, as the
+    /// velocity-obstacle planner keeps a buffer beyond it. At least `safety.separation_m`;
+    /// what a protocol counts as a conflict stays at the standard ([`Reward::paid_radius_m`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conflict_radius_m: Option<f64>,
     /// Multiplies every reward, goal included: the authors divide the intruder reward by 100.
     pub scale: f64,
 }

@@ -67,6 +67,18 @@ impl Scenario {
                 ),
             ));
         }
+        if let Some(r) = self.reward.conflict_radius_m
+            && r < self.safety.separation_m
+        {
+            return Err(fail(
+                "reward.conflict_radius_m",
+                format!(
+                    "{r} m is inside the separation standard safety.separation_m = {} m: \
+                     a conflict the protocols count would go unpaid",
+                    self.safety.separation_m
+                ),
+            ));
+        }
         if let Start::Box { x_m, y_m } = &self.start
             && (!inside([x_m[0], y_m[0]]) || !inside([x_m[1], y_m[1]]))
         {
