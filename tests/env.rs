@@ -238,6 +238,19 @@ fn a_wider_conflict_radius_pays_the_berth_and_counts_at_the_standard() {
         e.contains("reward.conflict_radius_m") && e.contains("separation_m"),
         "{e}"
     );
+    // A goal region wholly within the radius of an obstacle could never be paid as an
+    // arrival (a goal step inside the radius is paid as a conflict): refused, named.
+    let e = workbench::experiment::load(
+        "static_circle",
+        std::path::Path::new("no-such-dir"),
+        &["reward.conflict_radius_m=100000".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("reward.conflict_radius_m") && e.contains("obstacles[0]"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -672,6 +672,9 @@ impl UasEnv {
             conflict |= d < zone || (started >= zone && closest < zone);
             paid |= d < paid_r || (started >= paid_r && closest < paid_r);
         }
+        // A step that starts inside the paid radius, cuts through the zone and ends beyond
+        // the radius is counted (it entered the zone) and so paid too.
+        paid |= conflict;
         let dg = (self.goal - p).length();
         let goal = dg <= self.exp.goal.radius_m as f32;
         let info = &mut self.info;

@@ -224,19 +224,21 @@ impl Scenario {
         // Signed distance from `p` to the boundary of an obstacle's separation zone (the
         // obstacle grown by `sep`), negative inside; exact for the circle and for the
         // rectangle's rounded grown shape.
-        let zone_distance = |o: &Obstacle, p: [f64; 2]| -> f64 {
+        let grown_distance = |o: &Obstacle, p: [f64; 2], grow: f64| -> f64 {
             match o {
                 Obstacle::Circle { center_m, radius_m } => {
-                    (p[0] - center_m[0]).hypot(p[1] - center_m[1]) - radius_m - sep
+                    (p[0] - center_m[0]).hypot(p[1] - center_m[1]) - radius_m - grow
                 }
                 Obstacle::Rectangle { x_m, y_m } => {
                     let dx = (x_m[0] - p[0]).max(p[0] - x_m[1]);
                     let dy = (y_m[0] - p[1]).max(p[1] - y_m[1]);
                     let outside = dx.max(0.0).hypot(dy.max(0.0));
-                    outside + dx.max(dy).min(0.0) - sep
+                    outside + dx.max(dy).min(0.0) - grow
                 }
             }
         };
+        let zone_distance = |o: &Obstacle, p: [f64; 2]| grown_distance(o, p, sep);
+        let paid = self.reward.paid_radius_m(sep);
         for (i, o) in self.obstacles.iter().enumerate() {
             // A disk lies inside a convex zone when its centre is at least its radius deep.
             let depth = -zone_distance(o, self.goal.position_m);
@@ -247,6 +249,16 @@ impl Scenario {
                     format!(
                         "the goal region lies inside obstacles[{i}]'s separation zone: no \
                          episode can reach it without a conflict"
+                    ),
+                ));
+            }
+            // A goal step inside the paid radius is paid as a conflict (eq. 14's rule).
+            if -grown_distance(o, self.goal.position_m, paid) >= r {
+                return Err(fail(
+                    "reward.conflict_radius_m",
+                    format!(
+                        "the goal region lies within {paid} m of obstacles[{i}]: no arrival \
+                         would be paid as one"
                     ),
                 ));
             }
