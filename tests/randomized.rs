@@ -419,33 +419,56 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
         nominal.summary = c.scenario.summary.clone();
         if robust == "moving_stochastic_robust" {
             // Trained on a wider berth and the smoothness penalty (the file says why); the
-            // reward is training's only: the protocols score successes.
+            // reward is training's only: the protocols score successes, their conflicts at
+            // the case's separation (the equality below checks `[safety]`).
             let (rw, cw) = (&nominal.reward, &c.scenario.reward);
             assert_eq!(
-                (rw.c_3, rw.conflict, rw.c_turn),
-                (18.0, 500.0, 0.15),
+                (rw.c_3, rw.conflict, rw.c_turn, rw.conflict_radius_m),
+                (18.0, 500.0, 0.05, Some(200.0)),
                 "{robust}"
             );
             assert_eq!(
-                (cw.c_3, cw.conflict, cw.c_turn),
-                (12.0, 180.0, 0.0),
+                (cw.c_3, cw.conflict, cw.c_turn, cw.conflict_radius_m),
+                (12.0, 180.0, 0.0, None),
                 "{robust}"
             );
             // Every other reward term is the case's (the equality below checks them).
             nominal.reward.c_3 = cw.c_3;
             nominal.reward.conflict = cw.conflict;
             nominal.reward.c_turn = cw.c_turn;
+            nominal.reward.conflict_radius_m = None;
         }
         assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
         // Trained as its case, but for moving_stochastic_robust's entropy bonus (0: with the
-        // paper's 0.01 its policy's spread runs away on the randomised case; the file says so)
-        // and its 2×128 networks.
+        // paper's 0.01 its policy's spread runs away on the randomised case; the file says so),
+        // its batch (128 environments), the policy's stages on the intruder slots (sorted
+        // nearest first, read as closest approaches) and its 2×128 networks.
         let mut trained = r.algorithm.clone();
         if robust == "moving_stochastic_robust" {
-            assert_eq!(trained.ppo.ent_coef, 0.0, "{robust}");
+            use workbench::agents::ppo::closest_approach::IntruderFeatures;
+            use workbench::agents::ppo::slots::IntruderSlots;
+            let p = &trained.ppo;
+            assert_eq!(
+                (
+                    p.ent_coef,
+                    p.num_envs,
+                    p.intruder_slots,
+                    p.intruder_features
+                ),
+                (
+                    0.0,
+                    128,
+                    IntruderSlots::NearestFirst,
+                    IntruderFeatures::ClosestApproach
+                ),
+                "{robust}"
+            );
             assert_eq!(r.network.actor.hidden, [128, 128], "{robust}");
             assert_eq!(r.network.critic.hidden, [128, 128], "{robust}");
             trained.ppo.ent_coef = c.algorithm.ppo.ent_coef;
+            trained.ppo.num_envs = c.algorithm.ppo.num_envs;
+            trained.ppo.intruder_slots = c.algorithm.ppo.intruder_slots;
+            trained.ppo.intruder_features = c.algorithm.ppo.intruder_features;
         } else {
             assert_eq!(r.network, c.network, "{robust}");
         }
