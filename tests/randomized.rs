@@ -398,8 +398,8 @@ fn the_binary_refuses_a_bad_distribution() {
 }
 
 /// Each shipped `<case>_robust` experiment is its case at the nominal values — the same
-/// world, observation layout and protocols, and but for moving_stochastic_robust's berth and
-/// smoothness penalty the same reward — with distributions to train on.
+/// world, observation layout and protocols, and but for the berths (and moving_stochastic_robust's
+/// smoothness penalty) the same reward — with distributions to train on.
 #[test]
 fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
     for (robust, case) in [
@@ -436,6 +436,11 @@ fn the_robust_experiments_are_their_cases_at_the_nominal_values() {
             nominal.reward.c_3 = cw.c_3;
             nominal.reward.conflict = cw.conflict;
             nominal.reward.c_turn = cw.c_turn;
+            nominal.reward.conflict_radius_m = None;
+        } else {
+            // Trained on a berth of the nominal 75 m jump; conflicts counted on entering.
+            assert_eq!(nominal.reward.conflict_radius_m, Some(75.0), "{robust}");
+            assert_eq!(c.scenario.reward.conflict_radius_m, None, "{robust}");
             nominal.reward.conflict_radius_m = None;
         }
         assert_eq!(nominal, c.scenario.nominal_episode(), "{robust}");
