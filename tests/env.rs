@@ -227,26 +227,14 @@ fn a_wider_conflict_radius_pays_the_berth_and_counts_at_the_standard() {
             .all(|(a, b)| a.reward.to_bits() == b.reward.to_bits())
     );
     // A radius inside the standard would leave counted conflicts unpaid: refused, named.
-    let e = workbench::experiment::load(
-        "moving_deterministic",
-        std::path::Path::new("no-such-dir"),
-        &["reward.conflict_radius_m=149".to_string()],
-    )
-    .unwrap_err()
-    .to_string();
+    let e = common::load_error("moving_deterministic", &["reward.conflict_radius_m=149"]);
     assert!(
         e.contains("reward.conflict_radius_m") && e.contains("separation_m"),
         "{e}"
     );
     // A goal region wholly within the radius of an obstacle could never be paid as an
     // arrival (a goal step inside the radius is paid as a conflict): refused, named.
-    let e = workbench::experiment::load(
-        "static_circle",
-        std::path::Path::new("no-such-dir"),
-        &["reward.conflict_radius_m=100000".to_string()],
-    )
-    .unwrap_err()
-    .to_string();
+    let e = common::load_error("static_circle", &["reward.conflict_radius_m=100000"]);
     assert!(
         e.contains("reward.conflict_radius_m") && e.contains("obstacles[0]"),
         "{e}"
@@ -408,15 +396,7 @@ fn every_intruder_origin_obeys_the_spawn_rule() {
         );
     }
     // A rule no configuration can meet is refused when the experiment loads.
-    let e = workbench::experiment::load(
-        "moving_stochastic",
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("experiments")
-            .as_path(),
-        &["spawn.min_intruder_distance_m=3000".to_string()],
-    )
-    .unwrap_err()
-    .to_string();
+    let e = common::load_error("moving_stochastic", &["spawn.min_intruder_distance_m=3000"]);
     assert!(
         e.contains("spawn.min_intruder_distance_m") && e.contains("cannot be met"),
         "{e}"

@@ -96,12 +96,6 @@ fn the_smoothness_penalty_matches_hand_computed_values() {
         plain.step(input(1500.0, &ds, false, false))
     );
     // A negative coefficient is refused, naming the field.
-    let e = workbench::experiment::load(
-        "moving_stochastic",
-        std::path::Path::new("no-such-dir"),
-        &["reward.c_turn=-1".to_string()],
-    )
-    .unwrap_err()
-    .to_string();
+    let e = common::load_error("moving_stochastic", &["reward.c_turn=-1"]);
     assert!(e.contains("reward.c_turn"), "{e}");
 }

@@ -39,6 +39,21 @@ pub fn exp(name: &str, set: &[&str]) -> Arc<Experiment> {
     )
 }
 
+/// The error loading a built-in experiment with overrides gives (it must fail), as text.
+pub fn load_error(name: &str, set: &[&str]) -> String {
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    match experiment::load(
+        name,
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("experiments")
+            .as_path(),
+        &set,
+    ) {
+        Ok(_) => panic!("{name} with {set:?} loaded; expected an error"),
+        Err(e) => e.to_string(),
+    }
+}
+
 /// A built-in experiment with [`SHORT_SCHEDULE`] and further overrides.
 pub fn short_exp(name: &str, set: &[&str]) -> Arc<Experiment> {
     let mut all: Vec<&str> = SHORT_SCHEDULE.to_vec();
